@@ -1,0 +1,3 @@
+from coopnav_mav.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""Coordinate frames: WGS-84 geodetic (LLA), ECEF and local ENU/NED; satellite az/el.
+
+All geodesy goes through pymap3d (one well-tested source; pymap3d derives every transform
+from a few primitives, and so do we).  Angles are radians; heights are ellipsoidal metres.
+
+Frame conventions:
+
+* ENU at a reference point (lat0, lon0, h0): x east, y north, z up (ellipsoid normal).
+* NED: x north, y east, z down; ``ned = [enu[1], enu[0], -enu[2]]``.
+* ``R_enu2ecef(lat, lon)`` has the ENU axes as its columns, so ``v_ecef = R @ v_enu``.
+* azimuth is clockwise from north in [0, 2*pi); elevation above the local horizontal plane.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymap3d
+
+OMEGA_E_RPS = 7.2921151467e-5  # WGS-84 Earth rotation rate (IS-GPS-200)
+_ELL = pymap3d.Ellipsoid.from_name("wgs84")
+
+
+def lla2ecef(lat_rad, lon_rad, h_m) -> np.ndarray:
+    """Geodetic -> ECEF; broadcasts, returns ``(..., 3)`` metres."""
+    x, y, z = pymap3d.geodetic2ecef(lat_rad, lon_rad, h_m, ell=_ELL, deg=False)
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1).astype(float)
+
+
+def ecef2lla(pos_ecef_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ECEF ``(..., 3)`` -> (lat_rad, lon_rad, h_m)."""
+    p = np.asarray(pos_ecef_m, dtype=float)
+    lat, lon, h = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], ell=_ELL, deg=False)
+    return np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)
+
+
+def R_enu2ecef(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """3x3 rotation whose columns are the local east, north, up axes in ECEF."""
+    eye = np.eye(3)
+    cols = pymap3d.enu2uvw(eye[0], eye[1], eye[2], lat_rad, lon_rad, deg=False)
+    return np.array(cols, dtype=float)  # row i = ECEF component i of (e, n, u) unit vectors
+
+
+def R_ned2ecef(lat_rad: float, lon_rad: float) -> np.ndarray:
+    """3x3 rotation whose columns are the local north, east, down axes in ECEF."""
+    r = R_enu2ecef(lat_rad, lon_rad)
+    return np.column_stack((r[:, 1], r[:, 0], -r[:, 2]))
+
+
+def ecef2enu(pos_ecef_m, lat0_rad: float, lon0_rad: float, h0_m: float) -> np.ndarray:
+    """ECEF positions ``(..., 3)`` -> ENU about (lat0, lon0, h0)."""
+    p = np.asarray(pos_ecef_m, dtype=float)
+    e, n, u = pymap3d.ecef2enu(
+        p[..., 0], p[..., 1], p[..., 2], lat0_rad, lon0_rad, h0_m, ell=_ELL, deg=False
+    )
+    return np.stack(np.broadcast_arrays(e, n, u), axis=-1).astype(float)
+
+
+def enu2ecef(pos_enu_m, lat0_rad: float, lon0_rad: float, h0_m: float) -> np.ndarray:
+    """ENU ``(..., 3)`` about (lat0, lon0, h0) -> ECEF."""
+    p = np.asarray(pos_enu_m, dtype=float)
+    x, y, z = pymap3d.enu2ecef(
+        p[..., 0], p[..., 1], p[..., 2], lat0_rad, lon0_rad, h0_m, ell=_ELL, deg=False
+    )
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1).astype(float)
+
+
+def enu2ned(v_enu) -> np.ndarray:
+    v = np.asarray(v_enu, dtype=float)
+    return np.stack((v[..., 1], v[..., 0], -v[..., 2]), axis=-1)
+
+
+def ned2enu(v_ned) -> np.ndarray:
+    return enu2ned(v_ned)  # the swap is its own inverse
+
+
+class LocalFrame:
+    """A fixed ENU tangent frame; cheap repeated conversions with one cached rotation.
+
+    ``ecef2enu``/``enu2ecef`` here are affine maps with ``R_enu2ecef`` from pymap3d, exact for
+    the tangent plane (they agree with pymap3d's point transforms to round-off)."""
+
+    __slots__ = ("lat0_rad", "lon0_rad", "h0_m", "origin_ecef_m", "R_enu2ecef")
+
+    def __init__(self, lat0_rad: float, lon0_rad: float, h0_m: float = 0.0):
+        self.lat0_rad = float(lat0_rad)
+        self.lon0_rad = float(lon0_rad)
+        self.h0_m = float(h0_m)
+        self.origin_ecef_m = lla2ecef(lat0_rad, lon0_rad, h0_m)
+        self.R_enu2ecef = R_enu2ecef(lat0_rad, lon0_rad)
+
+    @classmethod
+    def at_ecef(cls, pos_ecef_m) -> LocalFrame:
+        lat, lon, h = ecef2lla(pos_ecef_m)
+        return cls(float(lat), float(lon), float(h))
+
+    def ecef2enu(self, pos_ecef_m) -> np.ndarray:
+        return (np.asarray(pos_ecef_m, dtype=float) - self.origin_ecef_m) @ self.R_enu2ecef
+
+    def enu2ecef(self, pos_enu_m) -> np.ndarray:
+        return np.asarray(pos_enu_m, dtype=float) @ self.R_enu2ecef.T + self.origin_ecef_m
+
+    def vec_ecef2enu(self, v_ecef) -> np.ndarray:
+        return np.asarray(v_ecef, dtype=float) @ self.R_enu2ecef
+
+    def vec_enu2ecef(self, v_enu) -> np.ndarray:
+        return np.asarray(v_enu, dtype=float) @ self.R_enu2ecef.T
+
+
+def los_enu(sat_pos_ecef_m, rx_pos_ecef_m) -> tuple[np.ndarray, np.ndarray]:
+    """Unit line-of-sight vectors receiver->satellite in the receiver's ENU frame, and ranges.
+
+    Returns ``(u_enu (N, 3), range_m (N,))``.  Geometry only (no Sagnac, no light time)."""
+    rx = np.asarray(rx_pos_ecef_m, dtype=float)
+    d = np.atleast_2d(np.asarray(sat_pos_ecef_m, dtype=float)) - rx
+    rng = np.linalg.norm(d, axis=1)
+    lat, lon, _ = ecef2lla(rx)
+    u = (d / rng[:, None]) @ R_enu2ecef(float(lat), float(lon))
+    return u, rng
+
+
+def azel_from_enu(u_enu) -> tuple[np.ndarray, np.ndarray]:
+    """(az_rad in [0, 2pi), el_rad) of ENU direction vectors ``(N, 3)``."""
+    u = np.atleast_2d(np.asarray(u_enu, dtype=float))
+    nrm = np.linalg.norm(u, axis=1)
+    az = np.mod(np.arctan2(u[:, 0], u[:, 1]), 2 * np.pi)
+    el = np.arcsin(np.clip(u[:, 2] / nrm, -1.0, 1.0))
+    return az, el
+
+
+def enu_from_azel(az_rad, el_rad) -> np.ndarray:
+    """Unit ENU vectors ``(N, 3)`` from azimuth/elevation (radians)."""
+    az = np.asarray(az_rad, dtype=float)
+    el = np.asarray(el_rad, dtype=float)
+    ce = np.cos(el)
+    return np.stack((ce * np.sin(az), ce * np.cos(az), np.sin(el)), axis=-1)
+
+
+def azel(sat_pos_ecef_m, rx_pos_ecef_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Azimuth and elevation (radians) of satellites seen from a receiver, and ranges (m)."""
+    u, rng = los_enu(sat_pos_ecef_m, rx_pos_ecef_m)
+    az, el = azel_from_enu(u)
+    return az, el, rng

@@ -1,0 +1,116 @@
+"""Sensor error specifications shared by the simulator (which draws errors from them) and the
+filter (which models them).  Defaults are the paper's values where it gives them
+(Sivaneri & Gross; see ``docs/architecture.md``) and typical datasheet values otherwise.
+
+Noise densities follow Groves (2013) ch. 4: white-noise PSD as a root density
+(``*_rthz``), bias instability as a first-order Gauss-Markov process with steady-state sigma
+and correlation time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+C_MPS = 299_792_458.0
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSpec:
+    """IMU error model, per axis.
+
+    measured = (1 + scale) * true + bias_const + bias_gm(t) + white
+    with bias_gm a first-order Gauss-Markov process
+    ``b[k+1] = exp(-dt/tau) b[k] + sigma*sqrt(1-exp(-2dt/tau)) w[k]``.
+    """
+
+    name: str = "consumer-mems"
+    accel_bias_const_sigma_mps2: float = 0.02  # turn-on bias, ~2 mg
+    accel_bias_instab_sigma_mps2: float = 5e-4  # ~50 ug
+    accel_bias_tau_s: float = 300.0
+    accel_vrw_mps_rthz: float = 2e-3  # velocity random walk, (m/s)/sqrt(s) ~ 0.12 m/s/sqrt(h)
+    accel_scale_sigma: float = 1e-3  # 1000 ppm
+    gyro_bias_const_sigma_rps: float = 5e-4  # ~100 deg/h (after factory calibration)
+    gyro_bias_instab_sigma_rps: float = 2e-5  # ~4 deg/h
+    gyro_bias_tau_s: float = 300.0
+    gyro_arw_rps_rthz: float = 1.5e-4  # angle random walk, rad/sqrt(s) ~ 0.5 deg/sqrt(h)
+    gyro_scale_sigma: float = 1e-3
+
+
+IMU_PRESETS: dict[str, ImuSpec] = {
+    "consumer-mems": ImuSpec(),
+    "tactical": ImuSpec(
+        name="tactical",
+        accel_bias_const_sigma_mps2=1e-2 * 0.98,  # 1 mg
+        accel_bias_instab_sigma_mps2=5e-5 * 9.8,  # 50 ug
+        accel_bias_tau_s=600.0,
+        accel_vrw_mps_rthz=5e-4,  # 0.03 m/s/sqrt(h)
+        accel_scale_sigma=1e-4,
+        gyro_bias_const_sigma_rps=4.85e-6,  # 1 deg/h
+        gyro_bias_instab_sigma_rps=4.85e-7,  # 0.1 deg/h
+        gyro_bias_tau_s=600.0,
+        gyro_arw_rps_rthz=1.45e-5,  # 0.05 deg/sqrt(h)
+        gyro_scale_sigma=1e-4,
+    ),
+    "perfect": ImuSpec(
+        name="perfect",
+        accel_bias_const_sigma_mps2=0.0,
+        accel_bias_instab_sigma_mps2=0.0,
+        accel_vrw_mps_rthz=0.0,
+        accel_scale_sigma=0.0,
+        gyro_bias_const_sigma_rps=0.0,
+        gyro_bias_instab_sigma_rps=0.0,
+        gyro_arw_rps_rthz=0.0,
+        gyro_scale_sigma=0.0,
+    ),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ClockSpec:
+    """Receiver clock: two-state random walk (Groves 9.4.2.2), TCXO by default.
+
+    bias' = drift + w_b,  drift' = w_d, with PSDs ``q_bias_m2ps`` and ``q_drift_m2ps3``
+    (c^2*h0/2 and c^2*2*pi^2*h_-2 with h0 = 2e-19, h_-2 = 2e-20)."""
+
+    q_bias_m2ps: float = 0.009
+    q_drift_m2ps3: float = 0.0355
+    init_bias_sigma_m: float = 3e4  # ~100 us
+    init_drift_sigma_mps: float = 30.0  # ~1e-7 s/s
+
+
+@dataclass(frozen=True, slots=True)
+class GnssNoiseSpec:
+    """Per-satellite observation errors of one receiver.
+
+    Multipath: first-order Gauss-Markov per satellite on code (``mp_sigma_m``,
+    ``mp_tau_s``; the paper's canyon: 8 m, 120 s) and on phase (``mp_phase_sigma_m``)."""
+
+    code_sigma_m: float = 0.5
+    phase_sigma_m: float = 0.003
+    doppler_sigma_hz: float = 0.1
+    mp_sigma_m: float = 8.0
+    mp_tau_s: float = 120.0
+    mp_phase_sigma_m: float = 0.01
+    orbit_error_sigma_m: float = 1.5  # broadcast-minus-true orbit error, per axis RMS
+    iono: bool = False  # Klobuchar off by default: the paper does not name it
+    tropo: bool = True
+
+
+OPEN_SKY_GNSS = GnssNoiseSpec(mp_sigma_m=0.3, mp_tau_s=30.0, mp_phase_sigma_m=0.002)
+
+
+@dataclass(frozen=True, slots=True)
+class UwbSpec:
+    """UWB radio ranging error (Time Domain P410 as the paper measured it).
+
+    range = truth + bias + N(0, sigma^2); bias/sigma depend on LOS/NLOS; with probability
+    ``outlier_prob`` an outlier of +-``outlier_m`` is added."""
+
+    nlos_bias_m: float = 0.061
+    nlos_sigma_m: float = 0.028
+    los_bias_m: float = 0.0
+    los_sigma_m: float = 0.028
+    filter_sigma_m: float = 0.05  # what the paper's filter assumes
+    outlier_prob: float = 0.0
+    outlier_m: float = 5.0
+    max_range_m: float = 500.0

@@ -1,0 +1,174 @@
+"""The typed events and commands that flow through coopnav.
+
+This is the one contract between the simulated world (``sitl_sim``), the MAVLink link layer
+(``coopnav_mav.link``), the navigation filter and the planner.  Every event is a frozen
+dataclass; arrays are numpy arrays that must not be mutated after construction.
+
+Conventions (see ``docs/architecture.md``):
+
+* time ``t_gps_s``: continuous GPS seconds since 1980-01-06 (``core.gnss_time``);
+* positions/velocities in ECEF (WGS-84) metres and m/s unless the name says otherwise;
+* body frame FRD (x forward, y right, z down), as MAVLink's HIL_SENSOR;
+* attitude quaternion ``q_b2e_wxyz`` rotates body-frame vectors into ECEF (scalar first);
+* satellite ids in RINEX style: ``G05``, ``E11``, ``R03``, ``C21``;
+* ``sat_clock_m`` is ``c * dt_sv`` (satellite clock offset in metres): a corrected pseudorange
+  is ``pseudorange_m + sat_clock_m``;
+* ``sat_pos_ecef_m`` is the broadcast satellite position at the signal's transmit time,
+  expressed in the ECEF frame *of the transmit instant* (as RINEX ephemerides give it); the
+  user applies the Earth-rotation (Sagnac) correction.
+
+Dataclasses that hold arrays use ``eq=False`` (array equality is ambiguous); compare fields.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+SYSTEMS = ("G", "R", "E", "C")
+"""GNSS system letters: GPS, GLONASS, Galileo, BeiDou."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ImuSample:
+    """One IMU sample: mean specific force and angular rate over ``[t_gps_s - dt_s, t_gps_s]``."""
+
+    t_gps_s: float
+    dt_s: float
+    f_b_mps2: np.ndarray  # (3,) specific force, body FRD, m/s^2
+    w_ib_b_rps: np.ndarray  # (3,) angular rate of body w.r.t. inertial space, body FRD, rad/s
+    vehicle: str = "uav"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GnssEpoch:
+    """Raw observations of one receiver at one epoch (struct of arrays, one row a satellite).
+
+    Model (simulator and filter agree on it):
+    ``pseudorange_m = r + c*dt_rx - sat_clock_m + T + I + mp + eps`` and
+    ``carrier_cycles * wavelength_m = r + c*dt_rx - sat_clock_m + T - I + N*lambda + mp_phi + eps_phi``
+    where ``r`` includes the Sagnac term.
+    """
+
+    t_gps_s: float  # true GPS time of reception (receiver clock error is in the observables)
+    receiver: str  # "uav" | "ugv"
+    seq: int
+    sat_ids: tuple[str, ...]
+    pseudorange_m: np.ndarray  # (N,)
+    carrier_cycles: np.ndarray  # (N,) L1 carrier phase, cycles
+    doppler_hz: np.ndarray  # (N,) L1 Doppler, Hz (positive when approaching)
+    cn0_dbhz: np.ndarray  # (N,)
+    wavelength_m: np.ndarray  # (N,) carrier wavelength (GLONASS FDMA differs per channel)
+    lock: np.ndarray  # (N,) bool: phase tracked continuously since the previous epoch
+    slip: np.ndarray  # (N,) bool: a cycle slip / loss of lock was flagged at this epoch
+    sat_pos_ecef_m: np.ndarray  # (N, 3) broadcast satellite position at transmit time
+    sat_vel_ecef_mps: np.ndarray  # (N, 3)
+    sat_clock_m: np.ndarray  # (N,) c * broadcast satellite clock offset
+
+    @property
+    def n(self) -> int:
+        return len(self.sat_ids)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class StandaloneFix:
+    """A receiver's own least-squares fix (what GPS_RAW_INT carries)."""
+
+    t_gps_s: float
+    receiver: str
+    fix_type: int  # GPS_FIX_TYPE: 0/1 none, 2 2D, 3 3D
+    pos_ecef_m: np.ndarray  # (3,)
+    vel_ecef_mps: np.ndarray  # (3,)
+    clock_bias_m: float
+    pdop: float
+    hdop: float
+    vdop: float
+    hacc_m: float
+    vacc_m: float
+    sat_ids_used: tuple[str, ...] = ()
+
+    @property
+    def num_sats(self) -> int:
+        return len(self.sat_ids_used)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class UwbRange:
+    """One UWB range from the UAV's radio to the UGV's radio (the anchor), as RANGING_BEACON.
+
+    ``anchor_pos_ecef_m`` is the UGV's position *as the UGV knew it* at ranging time (its own
+    fix), with that fix's accuracy; ``range_sigma_m`` is the radio's own 1-sigma."""
+
+    t_gps_s: float
+    range_m: float
+    range_sigma_m: float
+    anchor_pos_ecef_m: np.ndarray  # (3,)
+    anchor_hacc_m: float
+    anchor_vacc_m: float
+    anchor_id: int = 2
+    los: bool | None = None  # True LOS, False NLOS, None unknown
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class VehicleState:
+    """A vehicle's reported state (the UGV's GLOBAL_POSITION_INT + HEARTBEAT)."""
+
+    t_gps_s: float
+    vehicle: str  # "ugv" | "uav"
+    pos_ecef_m: np.ndarray  # (3,) the vehicle's own estimate
+    vel_ecef_mps: np.ndarray  # (3,)
+    mode: str = "HOLD"  # "MANUAL" | "HOLD" | "GUIDED"
+    armed: bool = False
+    target_pos_ecef_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Truth:
+    """Simulator truth for one vehicle (clearly marked; never fed to the filter)."""
+
+    t_gps_s: float
+    vehicle: str
+    pos_ecef_m: np.ndarray  # (3,)
+    vel_ecef_mps: np.ndarray  # (3,)
+    q_b2e_wxyz: np.ndarray  # (4,)
+    clock_bias_m: float = 0.0
+    clock_drift_mps: float = 0.0
+
+
+Event = ImuSample | GnssEpoch | StandaloneFix | UwbRange | VehicleState | Truth
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class UgvGoto:
+    """Command: drive the UGV toward ``target_pos_ecef_m`` (GUIDED mode)."""
+
+    t_gps_s: float
+    target_pos_ecef_m: np.ndarray  # (3,)
+    epoch_seq: int = -1  # the GNSS epoch this command answers (lockstep handshake)
+
+
+@dataclass(frozen=True, slots=True)
+class UgvHold:
+    """Command: hold position (no new target this epoch)."""
+
+    t_gps_s: float
+    epoch_seq: int = -1
+
+
+Command = UgvGoto | UgvHold
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SatStates:
+    """Satellite states from an orbit source at one instant (struct of arrays).
+
+    ``valid[i]`` is False where no ephemeris covers the instant (its row is NaN)."""
+
+    t_gps_s: float
+    sat_ids: tuple[str, ...]
+    pos_ecef_m: np.ndarray  # (N, 3) in the ECEF frame of t_gps_s
+    vel_ecef_mps: np.ndarray  # (N, 3)
+    clk_bias_s: np.ndarray  # (N,) satellite clock offset dt_sv (relativistic term included)
+    clk_drift_sps: np.ndarray  # (N,)
+    valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))

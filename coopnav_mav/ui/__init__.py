@@ -1,0 +1,1 @@
+"""Views: the rich terminal renderings and matplotlib figures (no estimation logic here)."""

@@ -1,0 +1,3 @@
+from sitl_sim.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Tools: benchmarks, log replay and the paper's experiments."""
