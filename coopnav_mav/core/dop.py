@@ -100,18 +100,21 @@ def uwb_unit_vectors(pos_uav_enu_m: np.ndarray, pos_ugv_enu_m: np.ndarray) -> np
 
 
 def normal_inverse(G: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """``(G^T G)^-1`` or (None, reason) when it does not exist numerically."""
+    """``(G^T G)^-1`` or (None, reason) when it does not exist numerically.
+
+    One symmetric eigendecomposition gives both the conditioning test (eigenvalue spread
+    against ``COND_MAX``) and the inverse ``V diag(1/lambda) V^T``, cheaper than the SVD
+    behind ``np.linalg.cond`` followed by ``np.linalg.inv``."""
     G = np.atleast_2d(np.asarray(G, dtype=float))
     n, k = G.shape
     if not np.all(np.isfinite(G)):
         return None, "non-finite geometry"
     if n < k:
         return None, f"too few observations ({n} rows for {k} unknowns)"
-    A = G.T @ G
-    c = np.linalg.cond(A)
-    if not np.isfinite(c) or c > COND_MAX:
+    ev, V = np.linalg.eigh(G.T @ G)
+    if ev[0] <= ev[-1] / COND_MAX:
         return None, "singular geometry (lines of sight degenerate, e.g. coplanar)"
-    return np.linalg.inv(A), ""
+    return (V / ev) @ V.T, ""
 
 
 def dops_from_H(H: np.ndarray) -> DopResult:
@@ -149,20 +152,43 @@ def augmented_pdop_batch(
     """PDOP of ``G`` augmented with one UWB row, for each of M unit vectors ``(M, 3)``.
 
     Returns ``(M,)``; inf where even the augmented geometry is singular or ``u`` is not
-    finite (a candidate on top of the UAV)."""
+    finite."""
     G = np.atleast_2d(np.asarray(G, dtype=float))
     u = np.atleast_2d(np.asarray(u_uwb_enu, dtype=float))
-    w = 1.0 / float(uwb_sigma_ratio)
     H, _ = normal_inverse(G)
     if H is None:
-        return _augmented_pdop_inverse(G, u, w)
-    Hp = H[:3, :]  # (3, k): the rows of H a only need the position part of a
-    Ha = (w * u) @ Hp  # (M, k) = (H a)^T since H is symmetric
-    aHa = w * np.einsum("ij,ij->i", u, Ha[:, :3])
-    red = np.einsum("ij,ij->i", Ha[:, :3], Ha[:, :3]) / (1.0 + aHa)
-    pdop2 = np.trace(H[:3, :3]) - red
+        return _augmented_pdop_inverse(G, u, 1.0 / float(uwb_sigma_ratio))
+    x, y, z = np.ascontiguousarray(u.T)
+    return _pdop_rank1(H, x, y, z, uwb_sigma_ratio)
+
+
+def _pdop_rank1(H: np.ndarray, x, y, z, uwb_sigma_ratio: float) -> np.ndarray:
+    """Augmented PDOP for range directions with components ``x, y, z`` (M,), any length.
+
+    Only the position block of H matters because the UWB row has no clock entries:
+    with ``a = w d/|d|``, ``(H a)_p = w H_pp d/|d|``, so
+
+        PDOP^2 = tr(H_pp) - w^2 d^T H_pp^2 d / (d^T d + w^2 d^T H_pp d)
+
+    The three quadratic forms come from the six products ``d_i d_j`` (contiguous columns)
+    times a (3, 6) coefficient matrix: one small matmul instead of strided (M, 3) einsums."""
+    w2 = 1.0 / float(uwb_sigma_ratio) ** 2
+    Hpp = H[:3, :3]
+    coef = np.empty((3, 6))
+    for row, Q in enumerate((np.eye(3), Hpp, Hpp @ Hpp)):
+        coef[row] = (Q[0, 0], Q[1, 1], Q[2, 2], 2 * Q[0, 1], 2 * Q[0, 2], 2 * Q[1, 2])
+    prods = np.empty((6, x.size))
+    np.multiply(x, x, out=prods[0])
+    np.multiply(y, y, out=prods[1])
+    np.multiply(z, z, out=prods[2])
+    np.multiply(x, y, out=prods[3])
+    np.multiply(x, z, out=prods[4])
+    np.multiply(y, z, out=prods[5])
+    n2, q, s = coef @ prods
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pdop2 = np.trace(Hpp) - w2 * s / (n2 + w2 * q)
     out = np.sqrt(np.maximum(pdop2, 0.0))
-    out[~np.all(np.isfinite(u), axis=1)] = np.inf
+    out[~(n2 > 0)] = np.inf  # a candidate on top of the UAV, or NaN input
     return out
 
 
@@ -189,9 +215,21 @@ def augmented_pdop_grid(
     pos_uav_enu_m: np.ndarray,
     pos_ugv_enu_m: np.ndarray,
     uwb_sigma_ratio: float = 1.0,
+    H: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Augmented PDOP for a ranging source at each of M candidate UGV positions (ENU)."""
-    return augmented_pdop_batch(G, uwb_unit_vectors(pos_uav_enu_m, pos_ugv_enu_m), uwb_sigma_ratio)
+    """Augmented PDOP for a ranging source at each of M candidate UGV positions (ENU).
+
+    ``H`` may pass a precomputed ``(G^T G)^-1`` (the planner reuses it across candidates)."""
+    G = np.atleast_2d(np.asarray(G, dtype=float))
+    uav = np.asarray(pos_uav_enu_m, dtype=float)
+    ugv = np.atleast_2d(np.asarray(pos_ugv_enu_m, dtype=float))
+    # columns straight from the strided (M, 3) input: one pass, contiguous results
+    x, y, z = uav[0] - ugv[:, 0], uav[1] - ugv[:, 1], uav[2] - ugv[:, 2]
+    if H is None:
+        H, _ = normal_inverse(G)
+    if H is None:
+        return augmented_pdop_batch(G, uwb_unit_vectors(uav, ugv), uwb_sigma_ratio)
+    return _pdop_rank1(H, x, y, z, uwb_sigma_ratio)
 
 
 def ground_grid(size_m: float, step_m: float, center_en_m=(0.0, 0.0), up_m: float = 0.0):
