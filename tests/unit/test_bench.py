@@ -1,0 +1,40 @@
+"""The benchmark harness runs named cases and writes the documented JSON (no timing asserts)."""
+
+import json
+
+from tools import bench
+
+
+def test_cases_are_discovered():
+    cases, _ = bench.discover()
+    for name in ("pdop_grid_2601", "pdop_grid_40401", "pdop_grid_2601_naive"):
+        assert name in cases
+
+
+def test_bench_writes_json(tmp_path, capsys):
+    out = tmp_path / "b.json"
+    code = bench.main(
+        [
+            "--case",
+            "pdop_grid_2601",
+            "--case",
+            "pdop_grid_2601_naive",
+            "--repeats",
+            "2",
+            "--json",
+            str(out),
+        ]
+    )
+    assert code == 0
+    d = json.loads(out.read_text())
+    assert set(d) == {"machine", "cases"}
+    assert d["machine"]["cpu_count"] >= 1
+    for name in ("pdop_grid_2601", "pdop_grid_2601_naive"):
+        c = d["cases"][name]
+        assert set(c) == {"median_s", "min_s", "max_s", "n"}
+        assert 0 < c["min_s"] <= c["median_s"] <= c["max_s"] and c["n"] >= 2
+
+
+def test_unknown_case_is_an_error(capsys):
+    assert bench.main(["--case", "no_such_case"]) == 2
+    assert "unknown case" in capsys.readouterr().err
