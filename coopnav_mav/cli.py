@@ -1,7 +1,7 @@
 """``coopnav``: the companion application's command line.
 
-Subcommands are registered by their modules (``register(subparsers)``); each handler
-returns the process exit code.  User mistakes (bad flags, missing files, impossible inputs)
+Subcommands are registered by their modules (``register(subparsers)``), each setting
+``func`` on its leaf parser; ``args.func(args)`` returns the process exit code.  User mistakes (bad flags, missing files, impossible inputs)
 end as one line on stderr with exit code 2.
 """
 
@@ -33,11 +33,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = build_parser()
     args = ap.parse_args(argv)
-    if not getattr(args, "handler", None):
+    if not getattr(args, "func", None):
         ap.print_help(sys.stderr)
         return 2
     try:
-        return int(args.handler(args))
+        return int(args.func(args))
     except UserError as exc:
         return fail(f"coopnav {args.command}", str(exc))
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:

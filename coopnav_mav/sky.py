@@ -55,7 +55,7 @@ def register(sub) -> None:
     )
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="sky plot (and grid heat map)")
-    p.set_defaults(handler=run)
+    p.set_defaults(func=run)
 
 
 def _source(args):

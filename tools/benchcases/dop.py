@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from coopnav_mav.core.orbits import NominalConstellation
 
 from coopnav_mav.core import dop, frames, masks
+from coopnav_mav.core.orbits import NominalConstellation
 
 
 def _building_geometry() -> np.ndarray:

@@ -1,0 +1,120 @@
+"""``plan_step`` as the companion calls it: configuration checks, malformed input, degenerate
+skies, the ``none`` strategy, and the result's fields."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coopnav_mav.core import dop, frames
+from coopnav_mav.core.planner import PlannerConfig, make_objective, plan_step
+
+UAV = np.array([0.0, 0.0, 30.0])
+
+
+def _G(n: int = 6, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    az = rng.uniform(0, 2 * np.pi, n)
+    el = rng.uniform(np.radians(20), np.radians(80), n)
+    return dop.geometry_matrix(frames.enu_from_azel(az, el))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"strategy": "fastest"}, "unknown strategy"),
+        ({"objective": "gdop"}, "unknown objective"),
+        ({"d_m": 0.0}, "d_m"),
+        ({"d_m": float("nan")}, "d_m"),
+        ({"grid_size_m": -5.0}, "grid_size_m"),
+        ({"grid_size_m": 2.0, "grid_step_m": 3.0}, "grid_step_m"),
+        ({"keepout_radius_m": -1.0}, "keepout_radius_m"),
+        ({"n_headings": 0}, "n_headings"),
+        ({"n_headings": 2.5}, "n_headings"),
+        ({"reach_epochs": 0}, "reach_epochs"),
+        ({"d_m": "1"}, "d_m"),
+        ({"n_headings": "10"}, "n_headings"),
+        ({"uwb_sigma_ratio": 0.0}, "uwb_sigma_ratio"),
+        ({"geofence_enu_m": [[0, 0], [1, 1]]}, "geofence"),
+        ({"geofence_enu_m": [[0, 0], [1, 0], [np.nan, 1]]}, "non-finite"),
+    ],
+)
+def test_bad_configuration_is_rejected(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PlannerConfig(**kwargs)
+
+
+def test_defaults_are_the_papers():
+    cfg = PlannerConfig()
+    assert (cfg.d_m, cfg.n_headings, cfg.grid_size_m, cfg.grid_step_m) == (1.0, 10, 50.0, 1.0)
+    assert cfg.keepout_radius_m == 70.0 and cfg.objective == "pdop"
+    fenced = PlannerConfig(geofence_enu_m=[[0, 0], [1, 0], [0, 1]])
+    assert fenced.geofence_enu_m.shape == (3, 2) and not fenced.geofence_enu_m.flags.writeable
+
+
+def test_malformed_input_raises():
+    cfg = PlannerConfig()
+    with pytest.raises(ValueError, match="pos_uav_enu_m"):
+        plan_step(cfg, _G(), [0.0, np.nan, 30.0], [80.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="pos_ugv_enu_m"):
+        plan_step(cfg, _G(), UAV, [80.0, 0.0])
+    with pytest.raises(ValueError, match="G must be"):
+        plan_step(cfg, np.zeros((5, 3)), UAV, [80.0, 0.0, 0.0])
+    G = _G()
+    G[2, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        plan_step(cfg, G, UAV, [80.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="non-finite"):
+        plan_step(PlannerConfig(strategy="feasible"), _G(), UAV, [80.0, 0.0, 0.0], G_future=[G])
+
+
+@pytest.mark.parametrize("strategy", ["greedy", "regional", "feasible"])
+def test_result_fields_are_consistent(strategy):
+    cfg = PlannerConfig(strategy=strategy, grid_step_m=2.0)
+    ugv = np.array([75.0, -20.0, -1.0])
+    r = plan_step(cfg, _G(), UAV, ugv)
+    obj = make_objective(cfg, _G())
+    assert r.strategy == strategy and r.objective == "pdop"
+    assert r.candidates_enu_m.shape == (r.candidate_values.size, 3)
+    if strategy == "greedy":
+        assert r.candidates_enu_m.shape == (10, 3)
+    if strategy == "regional":
+        assert r.candidates_enu_m.shape == (26 * 26, 3)
+    np.testing.assert_allclose(r.candidate_values, obj.evaluate(UAV, r.candidates_enu_m))
+    assert r.objective_value == pytest.approx(r.candidate_values.min())
+    assert r.objective_now == pytest.approx(obj.evaluate(UAV, ugv[None, :])[0])
+    nxt = obj.evaluate(UAV, r.next_pos_ugv_enu_m[None, :])[0]
+    assert r.objective_next == pytest.approx(nxt)
+    assert r.next_pos_ugv_enu_m[2] == -1.0 and r.target_enu_m[2] == -1.0
+
+
+def test_none_holds_but_still_leaves_the_zone():
+    cfg = PlannerConfig(strategy="none")
+    r = plan_step(cfg, _G(), UAV, [90.0, 0.0, 0.0])
+    np.testing.assert_allclose(r.next_pos_ugv_enu_m, [90.0, 0.0, 0.0])
+    assert r.candidates_enu_m.shape == (0, 3) and r.reason == ""
+    inside = plan_step(cfg, _G(), UAV, [0.0, 40.0, 0.0])
+    np.testing.assert_allclose(inside.next_pos_ugv_enu_m, [0.0, 41.0, 0.0])
+
+
+def test_three_satellites_are_repaired_by_the_range_two_are_not():
+    """With 3 satellites G^T G is singular but one range makes 4 observations of 4 unknowns;
+    with 2 nothing is solvable: hold, and say so."""
+    r3 = plan_step(PlannerConfig(strategy="greedy"), _G(3), UAV, [90.0, 0.0, 0.0])
+    assert np.isfinite(r3.objective_value) and np.linalg.norm(r3.next_pos_ugv_enu_m[:2]) > 0
+    assert np.isinf(dop.dops(_G(3)).pdop)
+    r2 = plan_step(PlannerConfig(strategy="regional"), _G(2), UAV, [90.0, 0.0, 0.0])
+    np.testing.assert_allclose(r2.next_pos_ugv_enu_m, [90.0, 0.0, 0.0])
+    assert "no finite objective" in r2.reason
+    empty = plan_step(PlannerConfig(strategy="greedy"), np.zeros((0, 4)), UAV, [90.0, 0, 0])
+    assert "holding" in empty.reason
+
+
+def test_covariance_objective_uses_the_filter_covariance():
+    """A filter that is unsure only north-south wants a north-south range."""
+    P = np.diag([0.01, 25.0, 0.01])
+    cfg = PlannerConfig(strategy="regional", objective="covariance", keepout_radius_m=0.0)
+    r = plan_step(cfg, _G(), UAV, [90.0, 0.0, 0.0], P_pos_enu_m2=P, sigma_uwb_m=0.05)
+    dE, dN = r.target_enu_m[:2] - UAV[:2]
+    assert abs(dN) == pytest.approx(25.0) and abs(dE) < 1e-9
+    assert r.objective_value < np.trace(P)

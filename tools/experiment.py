@@ -1,0 +1,475 @@
+"""The paper's experiments: ``coopnav experiment NAME [options]``.
+
+Each experiment is a pure-ish ``run_*`` function returning a JSON-ready dict (tests call it
+directly), a ``_add_*`` function declaring its flags and a ``_cmd_*`` handler that runs it,
+prints a summary, and writes ``--json``/``--plot``.  They are listed in ``EXPERIMENTS``;
+:func:`register` adds them all under one ``experiment`` subcommand.  Handlers return an
+exit code; bad flags or values give one line on stderr and exit code 2.
+
+* ``pdop-reduction`` (paper section 2.2, Fig. 2): how much one ranging source on the ground
+  below a UAV can cut its PDOP, against the GNSS-only PDOP, over random places and times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import types
+from collections.abc import Callable
+from contextlib import nullcontext
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopnav_mav.core import dop, frames, masks
+from coopnav_mav.core.orbits import NominalConstellation
+from sitl_sim.sampling import draw_origin_time
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class ExperimentError(Exception):
+    """A user's mistake (bad value, unwritable file): one line on stderr, exit 2."""
+
+
+# --------------------------------------------------------------------------------------
+# shared plumbing
+
+
+def _one_line_error(self: argparse.ArgumentParser, message: str) -> None:
+    print(f"{self.prog}: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _strict_parse_known_args(self: argparse.ArgumentParser, args=None, namespace=None):
+    ns, extras = argparse.ArgumentParser.parse_known_args(self, args, namespace)
+    if extras:
+        self.error(f"unrecognized arguments: {' '.join(extras)}")
+    return ns, extras
+
+
+def _one_line_errors(
+    parser: argparse.ArgumentParser, strict: bool = False
+) -> argparse.ArgumentParser:
+    """Make ``parser`` report mistakes in one line (argparse prints the usage too).
+
+    ``strict``: reject unknown flags here rather than hand them up to the top-level parser
+    (which would report them in its own, two-line, way)."""
+    parser.error = types.MethodType(_one_line_error, parser)  # type: ignore[method-assign]
+    if strict:
+        parser.parse_known_args = types.MethodType(_strict_parse_known_args, parser)  # type: ignore[method-assign]
+    return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
+    return v
+
+
+def _progress(enabled: bool, total: int, description: str):
+    """A rich progress bar on stderr (or nothing); yields an ``advance()`` callable."""
+    if not enabled:
+        return nullcontext(lambda: None)
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    class _Bar:
+        def __enter__(self):
+            self.p = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
+            self.p.__enter__()
+            task = self.p.add_task(description, total=total)
+            return lambda: self.p.advance(task)
+
+        def __exit__(self, *exc):
+            return self.p.__exit__(*exc)
+
+    return _Bar()
+
+
+def _write_json(path: str, payload: dict) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(payload, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+    except OSError as exc:
+        raise ExperimentError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _check_writable(path: str | None) -> None:
+    """Fail before a long run, not after it, when an output cannot be written."""
+    if path is None:
+        return
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ExperimentError(f"cannot write {path}: no such directory")
+    if os.path.isdir(path) or not os.access(parent, os.W_OK):
+        raise ExperimentError(f"cannot write {path}: not a writable file")
+
+
+def _save_figure(fig, path: str) -> None:
+    try:
+        fig.savefig(path, dpi=150)
+    except (OSError, ValueError) as exc:
+        raise ExperimentError(f"cannot write {path}: {exc}") from None
+
+
+# --------------------------------------------------------------------------------------
+# pdop-reduction (paper section 2.2, Fig. 2)
+
+PDOP_BIN_EDGES = (0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0, math.inf)
+"""Bins of GNSS-only PDOP for the medians; the last is open (``pdop_hi`` null in JSON)."""
+
+
+@dataclass(frozen=True, slots=True)
+class PdopReductionConfig:
+    runs: int = 1000
+    mask: str = "building"
+    grid_m: float = 25.0
+    step_m: float = 1.0
+    uav_height_m: float = 30.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if int(self.runs) != self.runs or self.runs < 1:
+            raise ExperimentError(f"runs must be an integer >= 1 (got {self.runs!r})")
+        if self.mask not in masks.PRESETS:
+            raise ExperimentError(
+                f"unknown mask {self.mask!r} (choose from {', '.join(masks.PRESETS)})"
+            )
+        for name in ("grid_m", "step_m", "uav_height_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ExperimentError(f"{name} must be a finite number > 0 (got {v!r})")
+        if self.step_m > self.grid_m:
+            raise ExperimentError(f"step ({self.step_m} m) exceeds the grid ({self.grid_m} m)")
+
+
+def _mask_for(name: str, facing_rad: float, uav_height_m: float) -> masks.Mask:
+    """The preset with its wall (or street) turned to ``facing_rad``."""
+    if name == "building":
+        return masks.preset(name, wall_az_rad=facing_rad)
+    if name == "urban-canyon":
+        return masks.preset(name, street_heading_rad=facing_rad, rx_height_m=uav_height_m)
+    return masks.preset(name)
+
+
+def pdop_reduction_sample(
+    G: np.ndarray, grid_enu_m: np.ndarray
+) -> tuple[float, float, float] | None:
+    """(GNSS-only PDOP, largest and smallest % reduction over the grid) or None if ``G`` is
+    degenerate.  Reduction = ``100 (PDOP_gnss - PDOP_aug) / PDOP_gnss`` (the paper's);
+    the UAV is at the ENU origin and the ranging source at each grid point."""
+    base = dop.dops(G)
+    if not base.ok or not math.isfinite(base.pdop):
+        return None
+    aug = dop.augmented_pdop_grid(G, np.zeros(3), grid_enu_m)
+    red = 100.0 * (base.pdop - aug) / base.pdop
+    return base.pdop, float(red.max()), float(red.min())
+
+
+def bin_reductions(samples: list[dict], edges=PDOP_BIN_EDGES) -> list[dict]:
+    """Median largest/smallest reduction per GNSS-only PDOP bin (non-empty bins only)."""
+    if not samples:
+        return []
+    p = np.array([s["pdop_gnss"] for s in samples])
+    mx = np.array([s["max_reduction_pct"] for s in samples])
+    mn = np.array([s["min_reduction_pct"] for s in samples])
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (p >= lo) & (p < hi)
+        if not np.any(sel):
+            continue
+        out.append(
+            {
+                "pdop_lo": lo,
+                "pdop_hi": None if math.isinf(hi) else hi,
+                "max_reduction_pct_median": float(np.median(mx[sel])),
+                "min_reduction_pct_median": float(np.median(mn[sel])),
+                "n": int(sel.sum()),
+            }
+        )
+    return out
+
+
+def run_pdop_reduction(
+    runs: int = 1000,
+    mask: str = "building",
+    grid_m: float = 25.0,
+    step_m: float = 1.0,
+    uav_height_m: float = 30.0,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """The paper's Fig. 2 Monte Carlo.
+
+    Each run draws a place and GPS time (``sitl_sim.sampling.draw_origin_time``) and a wall
+    facing uniform in [0, 2 pi); the UAV is ``uav_height_m`` above the drawn ground; the
+    nominal 24-satellite GPS is masked by the preset; the ranging source is at each point of
+    a ``grid_m`` square ground grid (``step_m`` spacing) centred under the UAV.  Runs whose
+    GNSS-only geometry is degenerate (fewer than four satellites, coplanar) are counted in
+    ``skipped``.  Raises :class:`ExperimentError` on bad values."""
+    cfg = PdopReductionConfig(runs, mask, grid_m, step_m, uav_height_m, seed)
+    rng = np.random.default_rng(cfg.seed)
+    constellation = NominalConstellation(("G",))
+    grid = dop.ground_grid(cfg.grid_m, cfg.step_m, up_m=-cfg.uav_height_m)
+    samples: list[dict] = []
+    skipped = 0
+    with _progress(progress, cfg.runs, "pdop-reduction") as advance:
+        for _ in range(cfg.runs):
+            ot = draw_origin_time(rng)
+            facing = float(rng.uniform(0.0, 2.0 * np.pi))
+            rx = frames.lla2ecef(ot.lat_rad, ot.lon_rad, ot.h_m + cfg.uav_height_m)
+            sats = constellation.states(ot.t_gps_s)
+            az, el, _ = frames.azel(sats.pos_ecef_m, rx)
+            vis = _mask_for(cfg.mask, facing, cfg.uav_height_m).visible(az, el)
+            G = dop.geometry_matrix(frames.enu_from_azel(az[vis], el[vis]))
+            res = pdop_reduction_sample(G, grid)
+            if res is None:
+                skipped += 1
+            else:
+                samples.append(
+                    {"pdop_gnss": res[0], "max_reduction_pct": res[1], "min_reduction_pct": res[2]}
+                )
+            advance()
+    return {
+        "runs": cfg.runs,
+        "skipped": skipped,
+        "config": {
+            "mask": cfg.mask,
+            "grid_m": cfg.grid_m,
+            "step_m": cfg.step_m,
+            "uav_height_m": cfg.uav_height_m,
+            "seed": cfg.seed,
+            "constellation": "nominal GPS (24 slots)",
+        },
+        "samples": samples,
+        "binned": bin_reductions(samples),
+    }
+
+
+def plot_pdop_reduction(result: dict, path: str, xmax: float = 30.0) -> None:
+    """Fig. 2 as the paper draws it: % reduction against GNSS-only PDOP, the best- and the
+    worst-placed source, with the binned medians."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = result["samples"]
+    p = np.array([x["pdop_gnss"] for x in s])
+    mx = np.array([x["max_reduction_pct"] for x in s])
+    mn = np.array([x["min_reduction_pct"] for x in s])
+    c = result["config"]
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    shown = p <= xmax
+    ax.scatter(p[shown], mx[shown], s=9, c="tab:blue", alpha=0.6, label="max reduction")
+    ax.scatter(p[shown], mn[shown], s=9, c="tab:red", marker="x", alpha=0.5, label="min reduction")
+    # Medians drawn at each bin's median PDOP (not its midpoint), bins of 3 or more only.
+    mid, b = [], []
+    for x in result["binned"]:
+        in_bin = (p >= x["pdop_lo"]) & (p < (x["pdop_hi"] or math.inf))
+        if x["n"] >= 3 and float(np.median(p[in_bin])) <= xmax:
+            mid.append(float(np.median(p[in_bin])))
+            b.append(x)
+    if b:
+        ax.plot(
+            mid,
+            [x["max_reduction_pct_median"] for x in b],
+            "-o",
+            c="navy",
+            ms=4,
+            label="median max (per PDOP bin)",
+        )
+        ax.plot(
+            mid,
+            [x["min_reduction_pct_median"] for x in b],
+            "-s",
+            c="darkred",
+            ms=4,
+            label="median min (per PDOP bin)",
+        )
+    ax.set_xlim(0.0, min(xmax, float(p.max()) * 1.05) if p.size else xmax)
+    ax.set_ylim(0.0, 100.0)
+    ax.set_xlabel("GNSS-only PDOP")
+    ax.set_ylabel("PDOP reduction (%)")
+    beyond = int((~shown).sum())
+    ax.set_title(
+        f"One ranging source on a {c['grid_m']:g} m grid, {c['uav_height_m']:g} m below the UAV\n"
+        f"{c['mask']} mask, {len(s)} geometries ({result['skipped']} degenerate skipped"
+        + (f", {beyond} with PDOP > {xmax:g} not shown)" if beyond else ")"),
+        fontsize=10,
+    )
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    try:
+        _save_figure(fig, path)
+    finally:
+        plt.close(fig)
+
+
+def _print_binned(result: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"PDOP reduction, {len(result['samples'])} geometries")
+    for col in ("GNSS PDOP", "n", "median max %", "median min %"):
+        t.add_column(col, justify="right")
+    for b in result["binned"]:
+        hi = "inf" if b["pdop_hi"] is None else f"{b['pdop_hi']:g}"
+        t.add_row(
+            f"{b['pdop_lo']:g}-{hi}",
+            str(b["n"]),
+            f"{b['max_reduction_pct_median']:.1f}",
+            f"{b['min_reduction_pct_median']:.1f}",
+        )
+    Console().print(t)
+
+
+def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--runs", type=_positive_int, default=1000, metavar="N")
+    p.add_argument(
+        "--mask",
+        choices=masks.PRESETS,
+        default="building",
+        metavar="PRESET",
+        help=f"sky mask ({', '.join(masks.PRESETS)}; default building)",
+    )
+    p.add_argument(
+        "--grid",
+        type=_positive_float,
+        default=25.0,
+        metavar="SIZE_M",
+        help="side of the square ground grid under the UAV (default 25)",
+    )
+    p.add_argument(
+        "--step", type=_positive_float, default=1.0, metavar="M", help="grid spacing (default 1)"
+    )
+    p.add_argument(
+        "--uav-height",
+        type=_positive_float,
+        default=30.0,
+        metavar="M",
+        help="UAV height above the ground grid (default 30)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S")
+    p.add_argument("--json", metavar="FILE", help="write the samples and binned medians")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the paper's Fig. 2")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _cmd_pdop_reduction(args: argparse.Namespace) -> int:
+    _check_writable(args.json)
+    _check_writable(args.plot)
+    res = run_pdop_reduction(
+        args.runs,
+        args.mask,
+        args.grid,
+        args.step,
+        args.uav_height,
+        args.seed,
+        progress=not args.no_progress,
+    )
+    _print_binned(res)
+    if args.json:
+        _write_json(args.json, res)
+    if args.plot:
+        if not res["samples"]:
+            raise ExperimentError("no usable geometry to plot (every run was degenerate)")
+        plot_pdop_reduction(res, args.plot)
+    return 0
+
+
+# --------------------------------------------------------------------------------------
+# registry and argparse wiring
+
+EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Handler]] = {
+    "pdop-reduction": (
+        "paper Fig. 2: PDOP cut by one ranging source vs GNSS-only PDOP",
+        _add_pdop_reduction,
+        _cmd_pdop_reduction,
+    ),
+}
+
+
+def _guarded(handler: Handler, prog: str) -> Handler:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return handler(args)
+        except ExperimentError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+
+    return run
+
+
+def _no_experiment(parser: argparse.ArgumentParser) -> Handler:
+    def run(args: argparse.Namespace) -> int:
+        names = ", ".join(EXPERIMENTS)
+        print(f"{parser.prog}: error: name an experiment ({names})", file=sys.stderr)
+        return 2
+
+    return run
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``experiment`` (and one sub-subcommand per experiment) to a CLI's subparsers.
+
+    Every leaf sets ``func``: ``args.func(args)`` runs it and returns the exit code."""
+    ep = subparsers.add_parser(
+        "experiment", help="the paper's experiments", description=__doc__.splitlines()[0]
+    )
+    _one_line_errors(ep)
+    ep.set_defaults(func=_no_experiment(ep))
+    sub = ep.add_subparsers(dest="experiment", metavar="NAME")
+    for name, (help_text, add_args, handler) in EXPERIMENTS.items():
+        sp = _one_line_errors(
+            sub.add_parser(name, help=help_text, description=help_text), strict=True
+        )
+        add_args(sp)
+        sp.set_defaults(func=_guarded(handler, sp.prog))
+    return ep
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m tools.experiment NAME ...`` (the same as ``coopnav experiment NAME ...``)."""
+    ap = _one_line_errors(argparse.ArgumentParser(prog="coopnav"))
+    register(ap.add_subparsers(dest="command"))
+    args = ap.parse_args(["experiment", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
