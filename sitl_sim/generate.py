@@ -1,0 +1,92 @@
+"""``coopnav-sim generate``: write a simulated data set (with truth) to ``.npz``, no network.
+
+    coopnav-sim generate --scenario building --duration 600 --seed 3 --out run.npz \\
+        [--set constellation=gnss --set imu.preset=tactical ...] [--compress]
+
+``--scenario`` takes a preset name or a ``.toml`` path; ``--set KEY=VALUE`` overrides any
+field (dotted names, TOML values: ``--set uav.height_agl_m=40``, ``--set nav_file="x.rnx"``;
+a bare word is taken as a string).  Bad input -- unknown scenario, malformed TOML, bad
+values, an unwritable output path -- gives one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tomllib
+from pathlib import Path
+
+from sitl_sim.dataset import DatasetError
+from sitl_sim.scenario import ScenarioError, load_scenario
+
+PROG = "coopnav-sim generate"
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of usage + message
+        raise _UsageError(message)
+
+
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise _UsageError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw  # a bare word: a string
+        out[key.strip()] = value
+    return out
+
+
+def _check_writable(path: Path) -> None:
+    parent = path.resolve().parent
+    if path.is_dir():
+        raise OSError(f"{path} is a directory")
+    if not parent.is_dir():
+        raise OSError(f"directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise OSError(f"{path} is not writable")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
+    ap.add_argument("--duration", type=float, default=None, metavar="S", help="seconds")
+    ap.add_argument("--seed", type=int, default=0, metavar="N")
+    ap.add_argument("--out", required=True, metavar="FILE.npz")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--compress", action="store_true", help="zip-deflate the arrays")
+    try:
+        args = ap.parse_args(argv)
+        overrides = _parse_set(args.set)
+        if args.duration is not None:
+            if not args.duration > 0:
+                raise _UsageError(f"--duration must be > 0, got {args.duration:g}")
+            overrides["duration_s"] = args.duration
+        out = Path(args.out)
+        _check_writable(out)
+        from sitl_sim.world import generate
+
+        sc = load_scenario(args.scenario, seed=args.seed, **overrides)
+        data = generate(sc, args.seed, sc.duration_s)
+        data.save_npz(out, compress=args.compress)
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    except (_UsageError, ScenarioError, DatasetError, OSError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    n_uwb = len(data["uwb.t_gps_s"])
+    print(
+        f"wrote {out}: scenario {sc.name}, seed {args.seed}, {sc.duration_s:g} s, "
+        f"{len(data['imu.t_gps_s'])} IMU samples, {len(data['gnss.uav.t_gps_s'])} GNSS epochs, "
+        f"{n_uwb} UWB ranges"
+    )
+    return 0

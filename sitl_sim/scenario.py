@@ -1,0 +1,606 @@
+"""Scenarios: TOML files parsed into frozen dataclasses whose defaults are the paper's values.
+
+``load_scenario(name_or_path, seed, **overrides)`` reads ``sitl_sim/scenarios/NAME.toml``
+(presets ``urban-canyon`` -- the default --, ``building``, ``open-sky``) or a path to a
+``.toml`` file, applies overrides (``"imu.preset"="tactical"``, ``uav__height_agl_m=40``,
+``duration_s=60``; dotted or double-underscore names of nested fields) and *resolves* every
+field left open from the seed, as the paper's Monte Carlo randomises its runs: origin
+(lat, lon, height) and GPS start time (:func:`sitl_sim.sampling.draw_origin_time`, the time
+rounded down to a whole GPS second; inside the navigation file's coverage when one is
+given), the building's wall azimuth, the street heading, the surface humidity and the UGV's
+start.  Any of them can be fixed in the file.  The result is a :class:`Scenario` with no
+open fields; it round-trips through :meth:`Scenario.to_dict` / :func:`scenario_from_dict`.
+
+TOML layout (every key optional; unknown keys are an error)::
+
+    name = "building"          constellation = "gps" | "gnss" | "G,E"     nav_file = "x.rnx"
+    duration_s = 600           imu_hz = 100   gnss_hz = 1   uwb_hz = 1
+    lat_deg = 39.6  lon_deg = -79.9  h_m = 300  t_start_gps_s = 1.33e9  rel_humidity = 0.6
+    [site]     mask = "building"  wall_az_deg = 90  wall_dist_m = 10 ...    (SiteSpec)
+    [uav]      trajectory = "hover" | "loiter" | "racetrack"  height_agl_m = 30 ... (UavSpec)
+    [imu]      preset = "consumer-mems" | "tactical" | "perfect", then any ImuSpec field
+    [uav_gnss] preset = "challenged" | "open-sky", then any GnssNoiseSpec field
+    [ugv_gnss] (same; "open-sky" by default)     [clock] ClockSpec   [uwb] UwbSpec
+    [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  failsafe_timeout_s = 3 ... (UgvSpec)
+    slips = [[120.0, "G05"]]   # (t_rel_s, sat_id) cycle slips injected on the UAV receiver
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coopnav_mav.core import masks
+from coopnav_mav.core.frames import LocalFrame
+from coopnav_mav.core.orbits import nominal_for
+from coopnav_mav.core.sensor_specs import (
+    IMU_PRESETS,
+    OPEN_SKY_GNSS,
+    ClockSpec,
+    GnssNoiseSpec,
+    ImuSpec,
+    UwbSpec,
+)
+from sitl_sim.errors import stream
+from sitl_sim.sampling import draw_origin_time
+from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+PRESETS = ("urban-canyon", "building", "open-sky")
+GNSS_PRESETS: dict[str, GnssNoiseSpec] = {"challenged": GnssNoiseSpec(), "open-sky": OPEN_SKY_GNSS}
+MAX_GNSS_HZ = 10.0
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override the user got wrong (one-line message)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Building:
+    """A box: convex footprint polygon (ENU metres, counter-clockwise) from the ground up to
+    ``height_m``.  Used for UWB LOS/NLOS and, optionally, as UGV obstacles."""
+
+    footprint_en_m: tuple[tuple[float, float], ...]
+    height_m: float
+
+
+def _box(center_en, along_unit, half_len, cross_unit, c0, c1) -> tuple[tuple[float, float], ...]:
+    """Rectangle spanning ``[-half_len, half_len]`` along and ``[c0, c1]`` across, CCW."""
+    ce, a, c = np.asarray(center_en, float), np.asarray(along_unit), np.asarray(cross_unit)
+    pts = [ce + s * half_len * a + x * c for s, x in ((-1, c0), (1, c0), (1, c1), (-1, c1))]
+    p = np.array(pts)
+    area2 = np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    if area2 < 0:
+        p = p[::-1]
+    return tuple((float(x), float(y)) for x, y in p)
+
+
+@dataclass(frozen=True, slots=True)
+class SiteSpec:
+    """Where the UAV flies: the sky mask (``core.masks`` presets) and the matching buildings.
+
+    ``building``: the wall is a vertical plane ``wall_dist_m`` from the UAV's nominal position
+    toward azimuth ``wall_az_deg``; the mask blocks ``block_width_deg`` of azimuth centred on
+    it below ``block_el_deg`` (the paper's Fig. 2 case).  The building behind the wall is
+    ``building_depth_m`` deep, ``building_length_m`` long and as tall as the blocked
+    elevation implies (``height = h_uav + wall_dist tan(block_el)``) unless given.
+    ``urban-canyon``: a street of azimuth ``street_heading_deg`` through the origin between
+    walls ``dist_right_m``/``dist_left_m`` from its axis, ``height_*_m`` tall, blocks
+    ``building_depth_m`` deep and ``block_length_m`` long.  ``open-sky``: no buildings."""
+
+    mask: str = "urban-canyon"
+    el_min_deg: float = 10.0
+    wall_az_deg: float | None = None
+    wall_dist_m: float = 10.0
+    block_width_deg: float = 180.0
+    block_el_deg: float = 50.0
+    building_height_m: float | None = None
+    building_depth_m: float = 30.0
+    building_length_m: float = 200.0
+    street_heading_deg: float | None = None
+    dist_right_m: float = 20.0
+    dist_left_m: float = 20.0
+    height_right_m: float = 50.0
+    height_left_m: float = 50.0
+    block_length_m: float = 1000.0
+
+    def mask_at(self, rx_height_m: float) -> masks.Mask:
+        """The static sky mask at the UAV's nominal height (the paper holds masks constant)."""
+        el_min = np.radians(self.el_min_deg)
+        if self.mask == "open-sky":
+            return masks.preset("open-sky", el_min_rad=el_min)
+        if self.mask == "building":
+            return masks.preset(
+                "building",
+                wall_az_rad=np.radians(self.wall_az_deg or 0.0),
+                width_rad=np.radians(self.block_width_deg),
+                block_el_rad=np.radians(self.block_el_deg),
+                el_min_rad=el_min,
+            )
+        return masks.preset(
+            "urban-canyon",
+            street_heading_rad=np.radians(self.street_heading_deg or 0.0),
+            dist_right_m=self.dist_right_m,
+            dist_left_m=self.dist_left_m,
+            height_right_m=self.height_right_m,
+            height_left_m=self.height_left_m,
+            rx_height_m=rx_height_m,
+            el_min_rad=el_min,
+        )
+
+    def buildings(self, uav_height_m: float) -> tuple[Building, ...]:
+        if self.mask == "building":
+            az = np.radians(self.wall_az_deg or 0.0)
+            normal = np.array([np.sin(az), np.cos(az)])  # UAV -> wall
+            along = np.array([normal[1], -normal[0]])
+            h = self.building_height_m
+            if h is None:
+                h = uav_height_m + self.wall_dist_m * np.tan(np.radians(self.block_el_deg))
+            d0 = self.wall_dist_m
+            fp = _box(
+                (0, 0), along, self.building_length_m / 2, normal, d0, d0 + self.building_depth_m
+            )
+            return (Building(fp, float(h)),)
+        if self.mask == "urban-canyon":
+            hd = np.radians(self.street_heading_deg or 0.0)
+            axis = np.array([np.sin(hd), np.cos(hd)])
+            right = np.array([np.cos(hd), -np.sin(hd)])
+            half = self.block_length_m / 2
+            dr, dl, dep = self.dist_right_m, self.dist_left_m, self.building_depth_m
+            return (
+                Building(_box((0, 0), axis, half, right, dr, dr + dep), float(self.height_right_m)),
+                Building(
+                    _box((0, 0), axis, half, right, -dl - dep, -dl), float(self.height_left_m)
+                ),
+            )
+        return ()
+
+
+@dataclass(frozen=True, slots=True)
+class UavSpec:
+    """The UAV's flight.  Positions are ENU metres about the origin (ground level)."""
+
+    trajectory: str = "racetrack"
+    center_en_m: tuple[float, float] = (0.0, 0.0)
+    height_agl_m: float = 30.0
+    height_amp_m: float = 2.0
+    sway_m: float = 0.5
+    sway_period_s: float = 20.0
+    loiter_radius_m: float = 5.0
+    loiter_period_s: float = 40.0
+    racetrack_length_m: float = 200.0
+    racetrack_width_m: float = 16.0
+    lap_period_s: float = 80.0
+
+
+@dataclass(frozen=True, slots=True)
+class UgvSpec:
+    """The UGV: start, motion limit, GUIDED failsafe and obstacles (ENU metres).
+
+    ``start_enu_m`` is drawn from the seed when not given (``start_dist_m`` from the UAV,
+    on the street for the canyon, on the open side for the building).  ``geofence_enu_m``
+    is a tuple of polygons (each a tuple of (east, north) vertices) the UGV cannot enter;
+    ``geofence_buildings`` adds the site's building footprints."""
+
+    start_enu_m: tuple[float, float] | None = None
+    start_dist_m: tuple[float, float] = (75.0, 120.0)
+    antenna_height_m: float = 0.5
+    max_step_m: float = 1.0
+    failsafe_timeout_s: float = 3.0
+    arrive_tol_m: float = 0.05
+    geofence_enu_m: tuple[tuple[tuple[float, float], ...], ...] | None = None
+    geofence_buildings: bool = False
+    initial_mode: str = "GUIDED"
+    initial_armed: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A resolved scenario (see the module docstring).  Angles in degrees are config-edge
+    values; use the ``*_rad`` properties inside the code."""
+
+    name: str = "urban-canyon"
+    description: str = ""
+    seed: int = 0
+    constellation: str = "gps"
+    nav_file: str | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    h_m: float | None = None
+    t_start_gps_s: float | None = None
+    duration_s: float = 600.0
+    imu_hz: float = 100.0
+    gnss_hz: float = 1.0
+    uwb_hz: float = 1.0
+    rel_humidity: float | None = None
+    site: SiteSpec = field(default_factory=SiteSpec)
+    uav: UavSpec = field(default_factory=UavSpec)
+    imu: ImuSpec = field(default_factory=ImuSpec)
+    uav_gnss: GnssNoiseSpec = field(default_factory=GnssNoiseSpec)
+    ugv_gnss: GnssNoiseSpec = OPEN_SKY_GNSS
+    clock: ClockSpec = field(default_factory=ClockSpec)
+    uwb: UwbSpec = field(default_factory=UwbSpec)
+    ugv: UgvSpec = field(default_factory=UgvSpec)
+    slips: tuple[tuple[float, str], ...] = ()
+    ugv_slips: tuple[tuple[float, str], ...] = ()
+
+    # --- derived views -------------------------------------------------------------------
+    @property
+    def lat_rad(self) -> float:
+        return float(np.radians(self.lat_deg))
+
+    @property
+    def lon_rad(self) -> float:
+        return float(np.radians(self.lon_deg))
+
+    @property
+    def frame(self) -> LocalFrame:
+        """ENU frame at the origin, ground level."""
+        return LocalFrame(self.lat_rad, self.lon_rad, float(self.h_m))
+
+    @property
+    def mask(self) -> masks.Mask:
+        return self.site.mask_at(self.uav.height_agl_m)
+
+    @property
+    def buildings(self) -> tuple[Building, ...]:
+        return self.site.buildings(self.uav.height_agl_m)
+
+    @property
+    def systems(self) -> tuple[str, ...]:
+        return nominal_for(self.constellation).systems
+
+    def trajectory(self) -> Trajectory:
+        u = self.uav
+        c = (u.center_en_m[0], u.center_en_m[1], u.height_agl_m)
+        if u.trajectory == "hover":
+            az = np.radians(self.site.wall_az_deg or 0.0)
+            return Hover(c, u.sway_m, u.sway_period_s, yaw_rad=float(az))
+        if u.trajectory == "loiter":
+            return Loiter(c, u.loiter_radius_m, u.loiter_period_s, u.height_amp_m)
+        hd = np.radians(self.site.street_heading_deg or 0.0)
+        return Racetrack(
+            c, float(hd), u.racetrack_length_m, u.racetrack_width_m, u.lap_period_s,
+            height_amp_m=u.height_amp_m,
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+
+# --- building from dictionaries ----------------------------------------------------------
+_NESTED: dict[str, type] = {
+    "site": SiteSpec,
+    "uav": UavSpec,
+    "imu": ImuSpec,
+    "uav_gnss": GnssNoiseSpec,
+    "ugv_gnss": GnssNoiseSpec,
+    "clock": ClockSpec,
+    "uwb": UwbSpec,
+    "ugv": UgvSpec,
+}
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Check/convert a TOML/JSON value against a field's annotation (a small subset of
+    typing: float, int, bool, str, None unions and nested tuples)."""
+    origin = typing.get_origin(tp)
+    if origin in (types.UnionType, typing.Union):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _coerce(value, a, where)
+            except ScenarioError as exc:
+                errors.append(str(exc))
+        raise ScenarioError(errors[0] if errors else f"{where}: bad value {value!r}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ScenarioError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ScenarioError(f"{where}: expected {len(args)} items, got {len(value)}")
+        return tuple(
+            _coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(f"{where}: expected a number, got {value!r}")
+        if not np.isfinite(value):
+            raise ScenarioError(f"{where}: must be finite, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+        return int(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: expected true/false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise ScenarioError(f"{where}: unsupported field type {tp!r}")
+
+
+def _build(cls: type, data: dict[str, Any], where: str, base: Any = None) -> Any:
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a table, got {data!r}")
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ScenarioError(f"{where or 'scenario'}: unknown key(s) {', '.join(unknown)}")
+    kwargs = {}
+    hints = typing.get_type_hints(cls)
+    for k, v in data.items():
+        kwargs[k] = _coerce(v, hints[k], f"{where}.{k}" if where else k)
+    return replace(base, **kwargs) if base is not None else cls(**kwargs)
+
+
+def _nested_spec(key: str, table: Any) -> Any:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{key}: expected a table, got {table!r}")
+    table = dict(table)
+    base = None
+    preset = table.pop("preset", None)
+    if key == "imu":
+        name = preset or table.get("name")
+        if name is not None:
+            if name not in IMU_PRESETS:
+                raise ScenarioError(
+                    f"imu: unknown preset {name!r} (choose from {', '.join(IMU_PRESETS)})"
+                )
+            base = IMU_PRESETS[name]
+    elif key in ("uav_gnss", "ugv_gnss") and preset is not None:
+        if preset not in GNSS_PRESETS:
+            raise ScenarioError(
+                f"{key}: unknown preset {preset!r} (choose from {', '.join(GNSS_PRESETS)})"
+            )
+        base = GNSS_PRESETS[preset]
+    elif preset is not None:
+        raise ScenarioError(f"{key}: no presets (got preset = {preset!r})")
+    return _build(_NESTED[key], table, key, base)
+
+
+def scenario_from_dict(data: dict[str, Any]) -> Scenario:
+    """Build (and validate) a :class:`Scenario` from a TOML/JSON-shaped dict; no resolution."""
+    data = dict(data)
+    ugv = data.get("ugv")
+    if isinstance(ugv, dict) and _is_one_polygon(ugv.get("geofence_enu_m")):
+        data["ugv"] = {**ugv, "geofence_enu_m": [ugv["geofence_enu_m"]]}
+    nested = {k: _nested_spec(k, data.pop(k)) for k in list(data) if k in _NESTED}
+    for key in ("slips", "ugv_slips"):
+        if key in data:
+            data[key] = _coerce_slips(data[key], key)
+    sc = _build(Scenario, {k: v for k, v in data.items() if k not in ("slips", "ugv_slips")}, "")
+    sc = replace(sc, **nested, **{k: data[k] for k in ("slips", "ugv_slips") if k in data})
+    if sc.ugv.geofence_enu_m is not None:
+        sc = replace(
+            sc, ugv=replace(sc.ugv, geofence_enu_m=_normalise_polys(sc.ugv.geofence_enu_m))
+        )
+    _validate(sc)
+    return sc
+
+
+def _coerce_slips(value: Any, where: str) -> tuple[tuple[float, str], ...]:
+    if not isinstance(value, list | tuple):
+        raise ScenarioError(f"{where}: expected a list of [t_rel_s, sat_id]")
+    out = []
+    for i, item in enumerate(value):
+        if not isinstance(item, list | tuple) or len(item) != 2:
+            raise ScenarioError(f"{where}[{i}]: expected [t_rel_s, sat_id], got {item!r}")
+        out.append(
+            (_coerce(item[0], float, f"{where}[{i}]"), _coerce(item[1], str, f"{where}[{i}]"))
+        )
+    return tuple(out)
+
+
+def _is_one_polygon(value: Any) -> bool:
+    """True for ``[[x, y], ...]`` (one polygon) as opposed to ``[[[x, y], ...], ...]``."""
+    return (
+        isinstance(value, list | tuple)
+        and len(value) > 0
+        and isinstance(value[0], list | tuple)
+        and len(value[0]) > 0
+        and not isinstance(value[0][0], list | tuple)
+    )
+
+
+def _normalise_polys(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """Check a tuple of polygons (each at least a triangle)."""
+    polys = []
+    for i, poly in enumerate(value):
+        pts = tuple((float(p[0]), float(p[1])) for p in poly)
+        if len(pts) < 3:
+            raise ScenarioError(f"ugv.geofence_enu_m[{i}]: a polygon needs 3 or more vertices")
+        polys.append(pts)
+    return tuple(polys)
+
+
+def _validate(sc: Scenario) -> None:
+    def bad(msg: str) -> None:
+        raise ScenarioError(msg)
+
+    try:
+        nominal_for(sc.constellation)
+    except ValueError as exc:
+        bad(f"constellation: {exc}")
+    if sc.site.mask not in masks.PRESETS:
+        bad(f"site.mask: unknown mask {sc.site.mask!r} (choose from {', '.join(masks.PRESETS)})")
+    if sc.uav.trajectory not in ("hover", "loiter", "racetrack"):
+        bad(f"uav.trajectory: unknown {sc.uav.trajectory!r} (hover, loiter or racetrack)")
+    if not sc.duration_s > 0:
+        bad(f"duration_s: must be > 0, got {sc.duration_s}")
+    if not (0 < sc.gnss_hz <= MAX_GNSS_HZ):
+        bad(f"gnss_hz: must be in (0, {MAX_GNSS_HZ:g}], got {sc.gnss_hz}")
+    if not sc.imu_hz > 0:
+        bad(f"imu_hz: must be > 0, got {sc.imu_hz}")
+    ratio = sc.imu_hz / sc.gnss_hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        bad(f"imu_hz/gnss_hz must be a whole number, got {sc.imu_hz}/{sc.gnss_hz}")
+    if sc.uwb_hz < 0 or sc.uwb_hz > sc.gnss_hz:
+        bad(f"uwb_hz: must be in [0, gnss_hz], got {sc.uwb_hz}")
+    if sc.uwb_hz > 0:
+        r = sc.gnss_hz / sc.uwb_hz
+        if abs(r - round(r)) > 1e-9:
+            bad(f"gnss_hz/uwb_hz must be a whole number, got {sc.gnss_hz}/{sc.uwb_hz}")
+    if sc.lat_deg is not None and not -90 <= sc.lat_deg <= 90:
+        bad(f"lat_deg: must be in [-90, 90], got {sc.lat_deg}")
+    if sc.rel_humidity is not None and not 0 <= sc.rel_humidity <= 1:
+        bad(f"rel_humidity: must be in [0, 1], got {sc.rel_humidity}")
+    low = sc.uav.height_agl_m - sc.uav.height_amp_m - sc.uav.sway_m
+    if low < 2.0:
+        bad(f"uav: the flight comes within {low:.1f} m of the ground (keep >= 2 m)")
+    if sc.ugv.max_step_m < 0 or sc.ugv.failsafe_timeout_s <= 0:
+        bad("ugv: max_step_m must be >= 0 and failsafe_timeout_s > 0")
+    if sc.ugv.initial_mode not in ("MANUAL", "HOLD", "GUIDED"):
+        bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not MANUAL, HOLD or GUIDED")
+    for what, spec in (("uav_gnss", sc.uav_gnss), ("ugv_gnss", sc.ugv_gnss)):
+        if spec.mp_tau_s <= 0 or spec.mp_sigma_m < 0 or spec.code_sigma_m < 0:
+            bad(f"{what}: sigmas must be >= 0 and mp_tau_s > 0")
+
+
+# --- resolution from the seed ------------------------------------------------------------
+def resolve(sc: Scenario, seed: int) -> Scenario:
+    """Fill every open field from the ``scenario`` stream of ``seed``.  All draws are made
+    in a fixed order whether or not the field is open, so fixing one field never changes
+    the others."""
+    rng = stream(seed, "scenario")
+    ot = draw_origin_time(rng)
+    wall_az = float(rng.uniform(0.0, 360.0))
+    street = float(rng.uniform(0.0, 180.0))
+    humidity = float(rng.uniform(0.2, 0.9))
+    ugv_dist = float(rng.uniform(*sc.ugv.start_dist_m))
+    ugv_u = float(rng.uniform(-1.0, 1.0))
+    ugv_side = 1.0 if rng.uniform() < 0.5 else -1.0
+    t_in_nav = float(rng.uniform())  # where in a navigation file's coverage to start
+    site = sc.site
+    site = replace(
+        site,
+        wall_az_deg=wall_az if site.wall_az_deg is None else site.wall_az_deg,
+        street_heading_deg=street if site.street_heading_deg is None else site.street_heading_deg,
+    )
+    t_start = sc.t_start_gps_s
+    if t_start is None:
+        if sc.nav_file is not None:
+            t0, t1 = nav_coverage(sc.nav_file)
+            hi = t1 - sc.duration_s - 1.0
+            if hi < t0:
+                raise ScenarioError(f"nav_file {sc.nav_file}: covers less than duration_s")
+            t_start = t0 + t_in_nav * (hi - t0)
+        else:
+            t_start = ot.t_gps_s
+        t_start = float(np.floor(t_start))
+    ugv = sc.ugv
+    if ugv.start_enu_m is None:
+        ce = np.asarray(sc.uav.center_en_m, float)
+        if site.mask == "urban-canyon":
+            hd = np.radians(site.street_heading_deg)
+            axis = np.array([np.sin(hd), np.cos(hd)])
+            right = np.array([np.cos(hd), -np.sin(hd)])
+            half_w = 0.4 * min(site.dist_right_m, site.dist_left_m)
+            st = ce + ugv_side * ugv_dist * axis + ugv_u * half_w * right
+        else:
+            if site.mask == "building":  # on the open side, away from the wall
+                bearing = np.radians(site.wall_az_deg + 180.0 + 80.0 * ugv_u)
+            else:
+                bearing = np.pi * ugv_u
+            st = ce + ugv_dist * np.array([np.sin(bearing), np.cos(bearing)])
+        ugv = replace(ugv, start_enu_m=(float(st[0]), float(st[1])))
+    return replace(
+        sc,
+        seed=int(seed),
+        lat_deg=float(np.degrees(ot.lat_rad)) if sc.lat_deg is None else sc.lat_deg,
+        lon_deg=float(np.degrees(ot.lon_rad)) if sc.lon_deg is None else sc.lon_deg,
+        h_m=ot.h_m if sc.h_m is None else sc.h_m,
+        t_start_gps_s=t_start,
+        rel_humidity=humidity if sc.rel_humidity is None else sc.rel_humidity,
+        site=site,
+        ugv=ugv,
+    )
+
+
+def nav_coverage(nav_file: str) -> tuple[float, float]:
+    """GPS-time coverage of a RINEX navigation file (via ``coopnav_mav.gnss_files``)."""
+    return load_orbit_file(nav_file).coverage()
+
+
+@functools.lru_cache(maxsize=4)
+def load_orbit_file(nav_file: str):
+    """The broadcast-ephemeris orbit source of a RINEX navigation file (cached: resolving a
+    scenario and building its world read the same file)."""
+    try:
+        from coopnav_mav.gnss_files import load_nav
+    except ImportError as exc:  # the loader lands with the orbits package
+        raise ScenarioError(f"nav_file {nav_file}: no RINEX loader available ({exc})") from exc
+    try:
+        return load_nav(nav_file)
+    except (OSError, ValueError) as exc:
+        raise ScenarioError(f"nav_file {nav_file}: {exc}") from exc
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.replace("__", ".").split(".")
+    d = data
+    for p in parts[:-1]:
+        nxt = d.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ScenarioError(f"override {key}: {p} is not a table")
+        d = nxt
+    if isinstance(value, tuple):
+        value = list(value)
+    d[parts[-1]] = value
+
+
+def scenario_path(name_or_path: str) -> Path:
+    if name_or_path in PRESETS:
+        return SCENARIO_DIR / f"{name_or_path}.toml"
+    p = Path(name_or_path)
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"scenario file not found: {name_or_path}")
+        return p
+    raise ScenarioError(
+        f"unknown scenario {name_or_path!r} (choose from {', '.join(PRESETS)} or give a .toml path)"
+    )
+
+
+def load_scenario(name_or_path: str = "urban-canyon", seed: int = 0, **overrides: Any) -> Scenario:
+    """Read a preset or TOML file, apply ``overrides`` and resolve it with ``seed``.
+
+    Raises :class:`ScenarioError` (a ``ValueError``) with a one-line message for an unknown
+    name, unreadable or malformed TOML, unknown keys or bad values."""
+    path = scenario_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: bad TOML: {exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc}") from exc
+    for k, v in overrides.items():
+        _set_dotted(data, k, v)
+    if data.get("nav_file") and not Path(data["nav_file"]).is_absolute():
+        cand = (path.parent / data["nav_file"]).resolve()
+        if cand.exists():
+            data["nav_file"] = str(cand)
+    sc = scenario_from_dict(data)
+    return resolve(sc, seed)

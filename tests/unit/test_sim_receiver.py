@@ -1,0 +1,207 @@
+"""Simulated GNSS receivers: exact error closure, visibility, ambiguities, multipath."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopnav_mav.core import frames
+from coopnav_mav.core.orbits import C_MPS, geometric_range_m
+from coopnav_mav.core.sensor_specs import ClockSpec, GnssNoiseSpec
+from sitl_sim.errors import OrbitErrorModel, stream
+from sitl_sim.receiver import F_L1_HZ, Receiver, Sky, carrier_freq_hz
+from sitl_sim.scenario import load_orbit_file, load_scenario
+from sitl_sim.world import generate, make_sky
+
+
+@pytest.fixture(scope="module")
+def canyon():
+    sc = load_scenario("urban-canyon", seed=4, constellation="gnss")
+    d = generate(sc, 4, 120.0)
+    # inject slips on two satellites tracked across t_rel = 29..31 s (epoch seq 28..30)
+    g = d.section("gnss.uav")
+    seen = [set(g["sat_id"][g["start"][k] : g["start"][k + 1]].tolist()) for k in (28, 29, 30)]
+    sats = sorted(seen[0] & seen[1] & seen[2])[:2]
+    assert sats
+    sc = load_scenario(
+        "urban-canyon", seed=4, constellation="gnss", slips=[[30.0, s] for s in sats]
+    )
+    return generate(sc, 4, 120.0)
+
+
+def _per_obs_epoch(d, rx):
+    g = d.section(f"gnss.{rx}")
+    return g, np.repeat(np.arange(len(g["t_gps_s"])), np.diff(g["start"]))
+
+
+@pytest.mark.parametrize("rx", ["uav", "ugv"])
+def test_pseudorange_minus_range_is_the_sum_of_the_modelled_errors(canyon, rx):
+    g, e = _per_obs_epoch(canyon, rx)
+    # an independent geometric range from the truth: broadcast minus orbit error
+    truth_pos = canyon[f"truth.{rx}.pos_ecef_m"]
+    sat_true = g["sat_pos_ecef_m"] - g["orbit_err_m"]
+    rng = np.empty(len(e))
+    for k in range(len(g["t_gps_s"])):
+        sl = slice(g["start"][k], g["start"][k + 1])
+        rng[sl] = geometric_range_m(sat_true[sl], truth_pos[k])
+    np.testing.assert_allclose(rng, g["range_m"], atol=1e-6)
+    terms = (
+        g["clock_m"][e]
+        - g["sat_clock_m"]
+        + g["tropo_m"]
+        + g["iono_m"]
+        + g["mp_code_m"]
+        + g["noise_code_m"]
+    )
+    np.testing.assert_allclose(g["pseudorange_m"] - rng, terms, atol=1e-6)
+    phase = (
+        g["clock_m"][e] - g["sat_clock_m"] + g["tropo_m"] - g["iono_m"]
+        + g["ambiguity_cycles"] * g["wavelength_m"] + g["mp_phase_m"] + g["noise_phase_m"]
+    )  # fmt: skip
+    np.testing.assert_allclose(g["carrier_cycles"] * g["wavelength_m"] - rng, phase, atol=1e-6)
+    assert np.all(g["ambiguity_cycles"] == np.round(g["ambiguity_cycles"]))
+    assert np.all(g["tropo_m"] > 2.0) and np.all(g["iono_m"] == 0.0)  # Klobuchar off by default
+    # truth clock in the Truth records is the one in the observables
+    np.testing.assert_array_equal(canyon[f"truth.{rx}.clock_bias_m"], g["clock_m"])
+
+
+def test_visibility_matches_the_mask(canyon):
+    sc = canyon.scenario
+    g, e = _per_obs_epoch(canyon, "uav")
+    assert np.all(sc.mask.visible(g["az_rad"], g["el_rad"]))
+    # and every satellite above the mask is reported: recompute the sky at a few epochs
+    sky = make_sky(sc, canyon.seed)
+    for k in (0, 50, 119):
+        rx = canyon["truth.uav.pos_ecef_m"][k]
+        b = sky.transmit(np.array([g["t_gps_s"][k]]), rx[None, :])
+        az, el, _ = frames.azel(b.pos_rot_ecef_m[0], rx)
+        expect = {s for s, a, z in zip(sky.sat_ids, az, el, strict=True) if sc.mask.visible(a, z)}
+        got = set(g["sat_id"][g["start"][k] : g["start"][k + 1]].tolist())
+        assert got == expect
+    ug, _ = _per_obs_epoch(canyon, "ugv")
+    assert np.all(ug["el_rad"] > np.radians(sc.site.el_min_deg))
+    assert np.mean(np.diff(ug["start"])) > 2 * np.mean(np.diff(g["start"]))  # open sky vs canyon
+
+
+def test_ambiguity_held_while_tracked_and_changed_by_a_slip(canyon):
+    g, e = _per_obs_epoch(canyon, "uav")
+    ids = g["sat_id"]
+    n_slips = 0
+    for sat in np.unique(ids):
+        sel = np.flatnonzero(ids == sat)
+        ep, amb, lock, slip = e[sel], g["ambiguity_cycles"][sel], g["lock"][sel], g["slip"][sel]
+        assert not lock[0]  # newly acquired
+        cont = np.diff(ep) == 1
+        same = np.diff(amb) == 0
+        # continuous tracking without a slip keeps N; a slip changes it and drops the lock
+        assert np.all(same[cont & ~slip[1:]])
+        assert np.all(~same[cont & slip[1:]])
+        assert np.all(~lock[1:][slip[1:]]) and np.all(lock[1:][cont & ~slip[1:]])
+        n_slips += int(slip.sum())
+        if slip.any():
+            assert g["seq"][ep[slip]][0] == 29  # t_rel 30 s is epoch seq 29
+    assert n_slips >= 1
+
+
+def test_multipath_and_cn0():
+    sc = load_scenario("building", seed=9, constellation="gnss")
+    d = generate(sc, 9, 900.0)
+    g, e = _per_obs_epoch(d, "uav")
+    assert np.std(g["mp_code_m"]) == pytest.approx(8.0, rel=0.25)  # paper: sigma 8 m
+    assert np.std(g["mp_phase_m"]) == pytest.approx(0.01, rel=0.25)  # about 1 cm
+    assert np.std(d["gnss.ugv.mp_code_m"]) == pytest.approx(0.3, rel=0.25)  # open sky: small
+    cn0 = 35 + 15 * np.sin(g["el_rad"]) - 6 * np.minimum(np.abs(g["mp_code_m"]) / 10, 1)
+    np.testing.assert_allclose(g["cn0_dbhz"], cn0)
+    assert np.std(g["noise_code_m"]) == pytest.approx(sc.uav_gnss.code_sigma_m, rel=0.1)
+
+
+def test_glonass_fdma_and_beidou_wavelengths():
+    f = carrier_freq_hz(("G01", "E05", "R01", "R02", "C20"))
+    assert f[0] == f[1] == F_L1_HZ
+    assert f[2] == pytest.approx(1602e6 + 1 * 0.5625e6) and f[3] == pytest.approx(
+        1602e6 - 4 * 0.5625e6
+    )
+    assert f[4] == pytest.approx(1561.098e6)
+
+
+def _receiver(spec, seed=0):
+    sc = load_scenario("open-sky", seed=seed)
+    sky = make_sky(sc, seed)
+    return sc, Receiver("ugv", sky, spec, ClockSpec(), sc.mask, 1.0, seed, 0.5)
+
+
+def test_iono_on_delays_code_and_advances_phase():
+    sc, rx = _receiver(
+        GnssNoiseSpec(
+            iono=True, mp_sigma_m=0.0, code_sigma_m=0.0, phase_sigma_m=0.0, mp_phase_sigma_m=0.0
+        )
+    )
+    p = sc.frame.origin_ecef_m
+    ob = rx.observe([sc.t_start_gps_s + 1], p, np.zeros(3), [0])
+    v = ob.visible
+    assert np.all(ob.iono_m[v] > 0.5)
+    lam = rx.sky.wavelength_m
+    code_minus_phase = ob.pseudorange_m[v] - ob.carrier_cycles[v] * lam[v[0]]
+    np.testing.assert_allclose(
+        code_minus_phase, 2 * ob.iono_m[v] - ob.ambiguity_cycles[v] * lam[v[0]], atol=1e-5
+    )
+
+
+def test_doppler_matches_the_carrier_phase_rate():
+    spec = GnssNoiseSpec(
+        mp_sigma_m=0.0, mp_phase_sigma_m=0.0, phase_sigma_m=0.0, doppler_sigma_hz=0.0
+    )
+    sc, rx = _receiver(spec, seed=2)
+    p = sc.frame.origin_ecef_m
+    t = sc.t_start_gps_s + np.arange(1, 4)
+    ob = rx.observe(t, np.tile(p, (3, 1)), np.zeros((3, 3)), np.arange(3))
+    both = ob.visible.all(axis=0)
+    lam = rx.sky.wavelength_m[both]
+    rate = (ob.carrier_cycles[2, both] - ob.carrier_cycles[0, both]) / 2.0
+    rate -= (ob.tropo_m[2, both] - ob.tropo_m[0, both]) / 2.0 / lam  # not in the Doppler model
+    diff = -ob.doppler_hz[1, both] - rate
+    # common to all satellites: the clock bias's white part over the 2 s (the Doppler sees
+    # only the instantaneous drift); what is left is the central-difference error
+    assert np.std(diff) * C_MPS / F_L1_HZ < 1e-3
+    assert np.abs(np.mean(diff)) * C_MPS / F_L1_HZ < 0.5
+
+
+def test_orbit_error_is_one_to_two_metres(canyon):
+    g = canyon.section("gnss.uav")
+    rms = np.sqrt(np.mean(np.sum(g["orbit_err_m"] ** 2, axis=1)))
+    assert 1.0 < rms / np.sqrt(3) < 2.0
+    assert np.all(np.isfinite(g["sat_pos_ecef_m"]))
+
+
+def test_sky_shared_error_model_is_seeded():
+    ids = ("G01", "G02")
+    a = OrbitErrorModel(ids, 1.5, stream(1, "orbit")).amp_m
+    b = OrbitErrorModel(ids, 1.5, stream(2, "orbit")).amp_m
+    assert not np.allclose(a, b)
+    assert isinstance(make_sky(load_scenario("open-sky"), 0), Sky)
+
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+
+
+@pytest.mark.skipif(not (DATA / "gnss/rtklib/brdc1820.10n").exists(), reason="shared data missing")
+def test_rinex_navigation_file_drives_the_sky():
+    nav = str(DATA / "gnss/rtklib/brdc1820.10n")
+    sc = load_scenario("open-sky", seed=3, nav_file=nav)
+    src = load_orbit_file(nav)
+    t0, t1 = src.coverage()
+    assert t0 <= sc.t_start_gps_s <= t1 - sc.duration_s
+    d = generate(sc, 3, 20.0)
+    g, e = _per_obs_epoch(d, "ugv")
+    assert np.all(np.char.startswith(g["sat_id"], "G")) and np.ptp(g["sat_clock_m"]) > 1e3
+    # broadcast minus the simulated orbit error is the ephemeris at the transmit time
+    k = 5
+    sl = slice(g["start"][k], g["start"][k + 1])
+    tau = g["range_m"][sl] / C_MPS  # Sagnac range / c: within 1e-13 s of the light time
+    st = src.states_at(g["t_gps_s"][k] - tau, tuple(g["sat_id"][sl].tolist()))
+    np.testing.assert_allclose(
+        g["sat_pos_ecef_m"][sl] - g["orbit_err_m"][sl], st.pos_ecef_m, atol=1e-3
+    )
+    np.testing.assert_allclose(g["sat_clock_m"][sl], C_MPS * st.clk_bias_s, atol=1e-3)
+    fix_err = d["fix.ugv.pos_ecef_m"] - d["truth.ugv.pos_ecef_m"]
+    assert np.all(np.linalg.norm(fix_err, axis=1) < 15.0)

@@ -1,0 +1,115 @@
+"""Scenarios: presets with the paper's defaults, seeded resolution, overrides, bad input."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sitl_sim.scenario import PRESETS, Scenario, ScenarioError, load_scenario, scenario_from_dict
+
+
+def test_presets_and_paper_defaults():
+    assert PRESETS[0] == "urban-canyon" and load_scenario().name == "urban-canyon"
+    for name in PRESETS:
+        sc = load_scenario(name, seed=1)
+        assert sc.name == name and sc.site.mask == name
+        assert sc.imu_hz == 100 and sc.gnss_hz == 1 and sc.uwb_hz == 1 and sc.duration_s == 600
+        assert (
+            sc.ugv.max_step_m == 1.0
+            and sc.uwb.nlos_bias_m == 0.061
+            and sc.uwb.nlos_sigma_m == 0.028
+        )
+        assert sc.ugv_gnss.mp_sigma_m < 1.0  # the UGV is not GNSS-challenged
+    b = load_scenario("building")
+    assert (
+        b.site.block_width_deg == 180 and b.site.block_el_deg == 50 and b.uav.trajectory == "hover"
+    )
+    assert b.uav_gnss.mp_sigma_m == 8.0 and b.uav_gnss.mp_tau_s == 120.0
+    assert load_scenario("urban-canyon").uav.trajectory == "racetrack"
+    assert load_scenario("open-sky").uav_gnss.mp_sigma_m == 0.3
+    assert Scenario().uav_gnss.mp_sigma_m == 8.0  # dataclass defaults are the paper's too
+
+
+def test_resolution_from_the_seed():
+    a, b, c = (load_scenario("building", seed=s) for s in (5, 5, 6))
+    assert a == b and a != c
+    for sc in (a, c):
+        assert -60 <= sc.lat_deg <= 60 and 0 <= sc.h_m <= 500
+        assert sc.t_start_gps_s == np.floor(sc.t_start_gps_s)
+        assert 0 <= sc.site.wall_az_deg < 360 and sc.rel_humidity is not None
+        assert sc.ugv.start_enu_m is not None
+    # fixing one field does not change the others
+    d = load_scenario("building", seed=5, lat_deg=10.0)
+    assert d.lat_deg == 10.0 and d.lon_deg == a.lon_deg and d.t_start_gps_s == a.t_start_gps_s
+    assert d.site.wall_az_deg == a.site.wall_az_deg
+    # the drawn UGV start lies on the open side of the building, 75-120 m away
+    az = np.radians(a.site.wall_az_deg)
+    s = np.array(a.ugv.start_enu_m)
+    assert 75 <= np.linalg.norm(s) <= 120 and s @ [np.sin(az), np.cos(az)] < 0
+
+
+def test_overrides_dotted_and_dunder_and_round_trip():
+    sc = load_scenario(
+        "open-sky",
+        seed=2,
+        **{"imu.preset": "tactical", "uav__height_agl_m": 45.0},
+        constellation="gnss",
+    )
+    assert (
+        sc.imu.name == "tactical"
+        and sc.uav.height_agl_m == 45.0
+        and sc.systems == ("G", "E", "R", "C")
+    )
+    again = scenario_from_dict(sc.to_dict())
+    assert again == sc
+    assert dataclasses.is_dataclass(sc) and sc.frame.lat0_rad == pytest.approx(
+        np.radians(sc.lat_deg)
+    )
+
+
+def test_file_and_values(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text(
+        'name = "mine"\nlat_deg = 40.0\nlon_deg = -80.0\nh_m = 300\nt_start_gps_s = 1330560000\n'
+        '[site]\nmask = "building"\nwall_az_deg = 90.0\n[uav]\ntrajectory = "loiter"\n'
+        "[ugv]\ngeofence_enu_m = [[0, 0], [5, 0], [5, 5]]\nstart_enu_m = [50.0, 50.0]\n"
+    )
+    sc = load_scenario(str(p), seed=9)
+    assert (sc.lat_deg, sc.lon_deg, sc.h_m, sc.t_start_gps_s) == (40.0, -80.0, 300.0, 1330560000.0)
+    assert sc.site.wall_az_deg == 90.0 and sc.ugv.geofence_enu_m == (
+        ((0.0, 0.0), (5.0, 0.0), (5.0, 5.0)),
+    )
+    sc = load_scenario(str(p), slips=[[12.0, "G05"]])
+    assert sc.slips == ((12.0, "G05"),)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("name = [", "bad TOML"),
+        ("bogus = 1", "unknown key"),
+        ("[uav]\nspeed = 3", "unknown key"),
+        ("duration_s = -1", "duration_s"),
+        ("gnss_hz = 30", "gnss_hz"),
+        ("imu_hz = 100\ngnss_hz = 3", "whole number"),
+        ("constellation = 'qzss'", "constellation"),
+        ("[site]\nmask = 'forest'", "site.mask"),
+        ("[imu]\npreset = 'navigation'", "imu"),
+        ("duration_s = 'long'", "number"),
+        ("[uav]\nheight_agl_m = 1.0", "ground"),
+        ("slips = [[1.0]]", "slips"),
+    ],
+)
+def test_bad_input_is_a_one_line_scenario_error(tmp_path, text, match):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError, match=match) as exc:
+        load_scenario(str(p))
+    assert "\n" not in str(exc.value)
+
+
+def test_unknown_name_and_missing_file():
+    with pytest.raises(ScenarioError, match="unknown scenario"):
+        load_scenario("canyon")
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario("/nonexistent/x.toml")

@@ -1,0 +1,206 @@
+"""The world: determinism, World == Dataset, event order, UGV commands, UWB, Fig. 2 PDOP."""
+
+import numpy as np
+import pytest
+
+from coopnav_mav.core import dop, frames
+from coopnav_mav.core.types import (
+    GnssEpoch,
+    ImuSample,
+    StandaloneFix,
+    Truth,
+    UgvGoto,
+    UgvHold,
+    UwbRange,
+    VehicleState,
+)
+from sitl_sim.dataset import Dataset, DatasetError, load_npz
+from sitl_sim.scenario import load_scenario
+from sitl_sim.world import World, generate, make_sky
+
+ORDER = [Truth, GnssEpoch, StandaloneFix, Truth, GnssEpoch, StandaloneFix, VehicleState, UwbRange]
+
+
+def _same(a, b, tol=1e-9):
+    assert type(a) is type(b)
+    for f in a.__slots__:
+        x, y = getattr(a, f), getattr(b, f)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=tol, equal_nan=True, err_msg=f)
+        elif isinstance(x, float):
+            assert x == pytest.approx(y, rel=1e-12, abs=tol, nan_ok=True), f
+        else:
+            assert x == y, f
+
+
+def test_event_order_and_rates():
+    sc = load_scenario("building", seed=1, gnss_hz=2.0, uwb_hz=1.0)
+    w = World(sc)
+    first = w.step()
+    assert len(first) == 1 and isinstance(first[0], ImuSample)
+    assert first[0].t_gps_s == pytest.approx(sc.t_start_gps_s + 0.01)
+    evs = []
+    while w.tick < 50:
+        evs = w.step()
+    assert [type(e) for e in evs] == [ImuSample] + ORDER[:-1]  # epoch 0 at 0.5 s: no UWB
+    while w.tick < 100:
+        evs = w.step()
+    assert [type(e) for e in evs] == [ImuSample] + ORDER
+    assert evs[2].receiver == "uav" and evs[5].receiver == "ugv" and evs[2].seq == 1
+    assert all(e.t_gps_s == pytest.approx(sc.t_start_gps_s + 1.0) for e in evs)
+
+
+def test_world_equals_dataset_and_seeds_behave():
+    sc = load_scenario("urban-canyon", seed=3)
+    a = list(World(sc).events(12.0))
+    b = list(generate(sc, 3, 12.0).events())
+    assert len(a) == len(b) == 1200 + 12 * 8
+    for x, y in zip(a, b, strict=True):
+        _same(x, y)
+    c = list(World(sc).events(12.0))
+    for x, y in zip(a, c, strict=True):
+        _same(x, y, tol=0.0)
+    d = list(World(sc, seed=4).events(2.0))
+    assert not np.allclose(a[0].f_b_mps2, d[0].f_b_mps2)
+    assert not np.allclose(a[101].pseudorange_m[:2], d[101].pseudorange_m[:2])
+
+
+def test_npz_round_trip(tmp_path):
+    sc = load_scenario("open-sky", seed=2, constellation="gnss")
+    d = generate(sc, 2, 5.0)
+    p = tmp_path / "run.npz"
+    d.save_npz(p)
+    e = load_npz(p)
+    assert e.scenario == sc and e.seed == 2
+    assert set(e.keys()) == set(d.keys())
+    for k in d.keys():
+        np.testing.assert_array_equal(e[k], d[k])
+    for x, y in zip(d.events(), e.events(), strict=True):
+        _same(x, y, tol=0.0)
+    assert e["imu.t_gps_s"].shape == (500,) and e["gnss.uav.t_gps_s"].shape == (5,)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(DatasetError):
+        load_npz(tmp_path / "bad.npz")
+    with pytest.raises(DatasetError):
+        load_npz(tmp_path / "missing.npz")
+    with pytest.raises(DatasetError):
+        Dataset({"imu.t_gps_s": np.zeros(1)})
+
+
+def test_ugv_guided_commands_step_limit_and_failsafe():
+    sc = load_scenario(
+        "open-sky", seed=5, ugv__start_enu_m=[100.0, 0.0], ugv__failsafe_timeout_s=3.0
+    )
+    w = World(sc)
+    fr = w.frame
+    states = []
+
+    def run_epochs(n, cmd=None):
+        for _ in range(n):
+            if cmd is not None:
+                w.command(cmd(w.t_gps_s))
+            for _ in range(w.per):
+                for ev in w.step():
+                    if isinstance(ev, Truth) and ev.vehicle == "ugv":
+                        states.append(fr.ecef2enu(ev.pos_ecef_m))
+
+    tgt = fr.enu2ecef(np.array([100.0, 20.0, 0.0]))
+    run_epochs(1)
+    w.command(UgvGoto(w.t_gps_s, tgt))
+    run_epochs(1)  # applied at this epoch: moves 1 m
+    assert states[-1][1] - states[-2][1] == pytest.approx(1.0, abs=1e-9)
+    run_epochs(5, cmd=lambda t: UgvGoto(t, tgt))
+    steps = np.linalg.norm(np.diff(np.array(states)[:, :2], axis=0), axis=1)
+    assert np.all(steps <= 1.0 + 1e-9)
+    y_before = states[-1][1]
+    run_epochs(6)  # commands stop: failsafe after 3 s
+    assert w.ugv.failsafes == 1 and w.ugv.target_enu_m is None
+    assert states[-1][1] - y_before == pytest.approx(3.0, abs=1e-9)
+    # HOLD rejects goto; hold command clears the target
+    w.set_ugv_mode("HOLD", True)
+    w.command(UgvGoto(w.t_gps_s, tgt))
+    run_epochs(2)
+    assert w.ugv.rejected == 1 and states[-1][1] == states[-3][1]
+    w.set_ugv_mode("GUIDED", True)
+    w.command(UgvGoto(w.t_gps_s, tgt))
+    w.command(UgvHold(w.t_gps_s))
+    run_epochs(1)
+    assert w.ugv.target_enu_m is None
+    with pytest.raises(TypeError):
+        w.command("go")
+
+
+def test_ugv_arrives_and_holds_and_state_reports_target():
+    sc = load_scenario("open-sky", seed=6, ugv__start_enu_m=[80.0, 0.0])
+    w = World(sc)
+    tgt = w.frame.enu2ecef(np.array([82.5, 0.0, 0.0]))
+    vs = []
+    for _ in range(6):
+        w.command(UgvGoto(w.t_gps_s, tgt))
+        for _ in range(w.per):
+            vs += [e for e in w.step() if isinstance(e, VehicleState)]
+    assert w.ugv.pos_enu_m[0] == pytest.approx(82.5)
+    assert vs[-1].mode == "GUIDED" and vs[-1].armed
+    np.testing.assert_allclose(
+        w.frame.ecef2enu(vs[-1].target_pos_ecef_m)[:2], [82.5, 0.0], atol=1e-6
+    )
+    # the reported position is the UGV's own fix, metres from the truth
+    err = np.linalg.norm(vs[-1].pos_ecef_m - w.frame.enu2ecef(w.ugv.pos_enu_m))
+    assert 0.0 < err < 15.0
+
+
+def test_uwb_statistics_los_and_nlos():
+    # canyon: a UGV 80 m down the street sees the UAV (LOS); behind a block it does not
+    sc = load_scenario(
+        "urban-canyon", seed=7, site__street_heading_deg=0.0, ugv__start_enu_m=[0.0, 80.0]
+    )
+    d = generate(sc, 7, 400.0)
+    assert np.all(d["uwb.los"] == 1)
+    err = d["uwb.range_m"] - d["uwb.range_true_m"]
+    assert np.mean(err) == pytest.approx(0.0, abs=0.006)
+    assert np.std(err) == pytest.approx(0.028, rel=0.15)
+    sc = load_scenario(
+        "urban-canyon", seed=7, site__street_heading_deg=0.0, ugv__start_enu_m=[45.0, 20.0]
+    )
+    d = generate(sc, 7, 400.0)
+    assert np.all(d["uwb.los"] == 0)
+    err = d["uwb.range_m"] - d["uwb.range_true_m"]
+    assert np.mean(err) == pytest.approx(0.061, abs=0.006)  # P410 NLOS bias
+    assert np.std(err) == pytest.approx(0.028, rel=0.15)
+    # each range carries the UGV's own fix and its accuracy
+    np.testing.assert_array_equal(d["uwb.anchor_pos_ecef_m"], d["fix.ugv.pos_ecef_m"])
+    np.testing.assert_array_equal(d["uwb.anchor_hacc_m"], d["fix.ugv.hacc_m"])
+    assert np.all(d["uwb.range_sigma_m"] == sc.uwb.filter_sigma_m)
+
+
+def test_uwb_outliers_and_max_range():
+    sc = load_scenario("open-sky", seed=8, uwb__outlier_prob=0.2, uwb__outlier_m=3.0)
+    d = generate(sc, 8, 300.0)
+    o = d["uwb.outlier_m"]
+    assert np.mean(o != 0) == pytest.approx(0.2, abs=0.07)
+    assert set(np.abs(o[o != 0])) == {3.0}
+    sc = load_scenario("open-sky", seed=8, uwb__max_range_m=50.0)
+    assert len(generate(sc, 8, 10.0)["uwb.t_gps_s"]) == 0
+
+
+def test_building_pdop_spreads_like_fig2():
+    """Over 200 random origins, times and wall facings, GNSS-only PDOP of the building
+    preset runs from about 2 to beyond 10 (the x axis of the paper's Fig. 2)."""
+    pdops = []
+    for seed in range(200):
+        sc = load_scenario("building", seed=seed)
+        sky = make_sky(sc, seed)
+        rx = sc.frame.enu2ecef(np.array([0.0, 0.0, sc.uav.height_agl_m]))
+        b = sky.transmit(np.array([sc.t_start_gps_s]), rx[None, :])
+        az, el, _ = frames.azel(b.pos_rot_ecef_m[0], rx)
+        vis = sc.mask.visible(az, el)
+        pdops.append(
+            dop.dops_from_los(frames.enu_from_azel(az[vis], el[vis])).pdop
+            if vis.sum() >= 4
+            else np.inf
+        )
+    p = np.array(pdops)
+    assert 1.5 < np.min(p) < 2.6
+    assert np.mean(p > 10) > 0.05
+    assert np.mean(p > 8) >= 0.10
+    assert np.mean(np.isfinite(p)) > 0.7
