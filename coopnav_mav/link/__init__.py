@@ -1,0 +1,51 @@
+"""coopnav's MAVLink layer: the only code that imports pymavlink or mavsdk.
+
+* :mod:`~coopnav_mav.link.dialect` -- ``dialect/coopnav.xml`` generated (mavgen) into a cache
+  keyed by its hash and loaded by path (``load()``);
+* :mod:`~coopnav_mav.link.framing` -- MAVLink 2 frames: per-datagram parsing with counted
+  rejections, building with sequence numbers and signing;
+* :mod:`~coopnav_mav.link.codec` -- MAVLink <-> the core's dataclasses (and
+  :mod:`~coopnav_mav.link.messages`), validated;
+* :mod:`~coopnav_mav.link.transports` -- :class:`Link` over mavutil connection strings;
+* :mod:`~coopnav_mav.link.signing`, :mod:`~coopnav_mav.link.tlog`,
+  :mod:`~coopnav_mav.link.lockstep`, :mod:`~coopnav_mav.link.ugv` (UGV clients).
+
+Names are imported lazily so that ``import coopnav_mav.link`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "Codec": "codec",
+    "Frame": "framing",
+    "FrameBuilder": "framing",
+    "FrameParser": "framing",
+    "Link": "transports",
+    "LinkError": "transports",
+    "parse_url": "transports",
+    "wait_any": "transports",
+    "Signer": "signing",
+    "Verifier": "signing",
+    "parse_key": "signing",
+    "TlogWriter": "tlog",
+    "iter_tlog": "tlog",
+    "EpochGate": "lockstep",
+    "NullCompanion": "lockstep",
+    "answer_epoch": "lockstep",
+    "NavSolution": "messages",
+    "PlannerStatus": "messages",
+    "EpochAck": "messages",
+    "SimStatus": "messages",
+    "PymavlinkUgvClient": "ugv",
+    "MavsdkUgvClient": "ugv",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'coopnav_mav.link' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"coopnav_mav.link.{mod}"), name)

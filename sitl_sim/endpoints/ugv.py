@@ -1,0 +1,267 @@
+"""The simulated UGV as MAVLink system 2, behaving toward a companion or GCS as an
+ArduPilot Rover does.
+
+Sends HEARTBEAT (MAV_TYPE_GROUND_ROVER, MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode MANUAL 0 /
+HOLD 4 / GUIDED 15, the armed flag), SYSTEM_TIME, GLOBAL_POSITION_INT, GPS_RAW_INT,
+POSITION_TARGET_GLOBAL_INT (the target it drives to), the UGV's raw GNSS and truth, and on
+request AUTOPILOT_VERSION, HOME_POSITION and GPS_GLOBAL_ORIGIN; COMMAND_ACK for every command.
+
+Accepts MAV_CMD_DO_SET_MODE and SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM,
+SET_POSITION_TARGET_GLOBAL_INT and SET_POSITION_TARGET_LOCAL_NED (position setpoints, only
+when armed and in GUIDED; otherwise ignored with a STATUSTEXT), MAV_CMD_DO_REPOSITION as
+COMMAND_INT (switches to GUIDED when its CHANGE_MODE flag is set, as Rover does) and the
+lockstep COOPNAV_EPOCH_ACK (HOLD -> ``UgvHold``).  Mode, arming, targets, the command
+timeout and the 1 m-per-epoch motion live in the world's UGV (``sitl_sim.ugv``); this class
+only translates MAVLink.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coopnav_mav.core import frames
+from coopnav_mav.core.types import GnssEpoch, StandaloneFix, Truth, UgvGoto, UgvHold, VehicleState
+from coopnav_mav.link.codec import ROVER_MODE_NAMES, ROVER_MODES, unix_us_from_gps
+from coopnav_mav.link.lockstep import EpochGate
+from coopnav_mav.link.messages import EpochAck
+from sitl_sim.endpoints.base import SimEndpoint
+
+FORCE_ARM_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: force
+_POS_IGNORE = 0b111  # type_mask bits: x, y, z ignored
+_GLOBAL_ABS = (0, 5)  # MAV_FRAME_GLOBAL(_INT): alt AMSL
+_GLOBAL_REL = (3, 6)  # relative to home
+_GLOBAL_TERRAIN = (10, 11)  # above terrain (flat ground here: relative to home)
+
+
+class UgvEndpoint(SimEndpoint):
+    mav_type = 10  # MAV_TYPE_GROUND_ROVER
+    autopilot = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+    params = {"SYSID_THISMAV": 2.0, "FRAME_CLASS": 1.0, "WP_SPEED": 1.0, "GUID_TIMEOUT": 3.0}
+
+    def __init__(self, link, world, gate: EpochGate | None = None):
+        super().__init__(link, world)
+        self.params = dict(self.params)
+        spec = world.scenario.ugv
+        self.params["GUID_TIMEOUT"] = float(spec.failsafe_timeout_s)
+        self.params["WP_SPEED"] = float(spec.max_step_m * world.scenario.gnss_hz)
+        self.gate = gate
+        ugv = world.ugv
+        self.home_ecef_m = world.frame.enu2ecef(np.asarray(ugv.pos_enu_m, dtype=float))
+        lat, lon, h = frames.ecef2lla(self.home_ecef_m)
+        self.home_lla = (float(lat), float(lon), float(h))
+        self.home_frame = frames.LocalFrame(*self.home_lla)
+        link.codec.home_h_m = self.home_lla[2]
+        self.epoch_seq = -1  # the last GNSS epoch sent (commands answer it)
+        self.ignored = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def ugv(self):
+        return self.world.ugv
+
+    def base_mode(self) -> int:
+        m = self.m
+        bm = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        mode = self.ugv.mode
+        if mode == "MANUAL":
+            bm |= m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        else:
+            bm |= m.MAV_MODE_FLAG_STABILIZE_ENABLED | m.MAV_MODE_FLAG_GUIDED_ENABLED
+            if mode == "GUIDED":
+                bm |= m.MAV_MODE_FLAG_AUTO_ENABLED
+        if self.ugv.armed:
+            bm |= m.MAV_MODE_FLAG_SAFETY_ARMED
+        return bm
+
+    def custom_mode(self) -> int:
+        return ROVER_MODES.get(self.ugv.mode, 4)
+
+    def system_status(self) -> int:
+        return self.m.MAV_STATE_ACTIVE if self.ugv.armed else self.m.MAV_STATE_STANDBY
+
+    # ------------------------------------------------------------------ telemetry
+    def publish(self, events) -> None:
+        send = self.link.send
+        for e in events:
+            tp = type(e)
+            if tp is VehicleState or (
+                tp in (Truth, GnssEpoch, StandaloneFix)
+                and getattr(e, "vehicle", getattr(e, "receiver", None)) == "ugv"
+            ):
+                if tp is GnssEpoch:
+                    self.epoch_seq = max(self.epoch_seq, e.seq)
+                send(e)
+
+    def requested_message(self, msgid: int):
+        m = self.m
+        if msgid == m.MAVLINK_MSG_ID_HOME_POSITION:
+            return self.send_home
+        if msgid == m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            return self.send_origin
+        return super().requested_message(msgid)
+
+    def _lla_int(self) -> tuple[int, int, int]:
+        lat, lon, h = self.home_lla
+        return round(math.degrees(lat) * 1e7), round(math.degrees(lon) * 1e7), round(h * 1000)
+
+    def send_home(self) -> None:
+        la, lo, al = self._lla_int()
+        t_us = unix_us_from_gps(self.world.t_gps_s)
+        self.link.send(
+            self.m.MAVLink_home_position_message(
+                la, lo, al, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us
+            )
+        )
+
+    def send_origin(self) -> None:
+        la, lo, al = self._lla_int()
+        t_us = unix_us_from_gps(self.world.t_gps_s)
+        self.link.send(self.m.MAVLink_gps_global_origin_message(la, lo, al, t_us))
+
+    # ------------------------------------------------------------------ commands
+    def handle_command(self, msg, is_int: bool) -> int | None:
+        m = self.m
+        cmd = msg.command
+        if cmd == m.MAV_CMD_DO_SET_MODE:
+            return self._set_mode(int(msg.param1), int(msg.param2))
+        if cmd == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            if not math.isfinite(msg.param1):
+                self.stats["cmd_invalid"] += 1
+                return m.MAV_RESULT_DENIED
+            self.world.set_ugv_mode(self.ugv.mode, msg.param1 > 0.5)
+            return m.MAV_RESULT_ACCEPTED
+        if cmd == m.MAV_CMD_DO_REPOSITION:
+            return self._reposition(msg) if is_int else None  # Rover: COMMAND_INT only
+        return None
+
+    def _set_mode(self, base_mode: int, custom: int) -> int:
+        m = self.m
+        if not base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or custom not in ROVER_MODE_NAMES:
+            self.statustext(f"Mode change to {custom} failed: unsupported")
+            return m.MAV_RESULT_FAILED
+        self.world.set_ugv_mode(ROVER_MODE_NAMES[custom], self.ugv.armed)
+        return m.MAV_RESULT_ACCEPTED
+
+    def _reposition(self, msg) -> int:
+        m = self.m
+        change_mode = (
+            int(msg.param2) & m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+            if math.isfinite(msg.param2)
+            else 0
+        )
+        if self.ugv.mode != "GUIDED" and not change_mode:
+            return m.MAV_RESULT_DENIED
+        tgt = self._global_target(msg.frame, msg.x, msg.y, msg.z, nan_alt_ok=True)
+        if tgt is None:
+            return m.MAV_RESULT_DENIED
+        if not self.ugv.armed:
+            self.statustext("Reposition denied: not armed")
+            return m.MAV_RESULT_DENIED
+        if self.ugv.mode != "GUIDED":
+            self.world.set_ugv_mode("GUIDED", True)
+        self._goto(tgt)
+        return m.MAV_RESULT_ACCEPTED
+
+    def _global_target(self, frame: int, lat_e7: int, lon_e7: int, alt: float, nan_alt_ok=False):
+        """ECEF of a global setpoint, or None (counted) if it is unusable.  A rover ignores
+        the altitude; it is only used to convert.  NaN is 'current altitude' for
+        DO_REPOSITION (``nan_alt_ok``) and invalid in a position target."""
+        if (
+            abs(lat_e7) > 900_000_000
+            or abs(lon_e7) > 1_800_000_000
+            or (lat_e7 == 0 and lon_e7 == 0)
+        ):
+            self.stats["cmd_out_of_range"] += 1
+            return None
+        if math.isinf(alt) or (math.isnan(alt) and not nan_alt_ok):
+            self.stats["cmd_invalid"] += 1
+            return None
+        h0 = self.home_lla[2]
+        if math.isnan(alt):
+            h = h0
+        elif frame in _GLOBAL_ABS:
+            h = alt
+        elif frame in _GLOBAL_REL or frame in _GLOBAL_TERRAIN:
+            h = h0 + alt
+        else:
+            self.stats["cmd_bad_frame"] += 1
+            return None
+        if not -1e4 < h < 1e5:
+            self.stats["cmd_out_of_range"] += 1
+            return None
+        return frames.lla2ecef(math.radians(lat_e7 * 1e-7), math.radians(lon_e7 * 1e-7), h)
+
+    def _local_target(self, msg):
+        x, y, z = msg.x, msg.y, msg.z
+        if not all(math.isfinite(v) for v in (x, y, z)) or max(abs(x), abs(y)) > 1e5:
+            self.stats["cmd_invalid"] += 1
+            return None
+        f = msg.coordinate_frame
+        m = self.m
+        if f == m.MAV_FRAME_LOCAL_NED:
+            return self.home_frame.enu2ecef([y, x, -z])
+        pos = self.world.frame.enu2ecef(np.asarray(self.ugv.pos_enu_m, dtype=float))
+        here = frames.LocalFrame.at_ecef(pos)
+        if f == m.MAV_FRAME_LOCAL_OFFSET_NED:
+            return here.enu2ecef([y, x, -z])
+        if f in (m.MAV_FRAME_BODY_NED, m.MAV_FRAME_BODY_OFFSET_NED, m.MAV_FRAME_BODY_FRD):
+            hd = float(getattr(self.ugv, "heading_rad", 0.0))
+            n = x * math.cos(hd) - y * math.sin(hd)
+            e = x * math.sin(hd) + y * math.cos(hd)
+            return here.enu2ecef([e, n, -z])
+        self.stats["cmd_bad_frame"] += 1
+        return None
+
+    def _guided_ok(self, what: str) -> bool:
+        """ArduPilot ignores guided setpoints unless armed and in GUIDED."""
+        if self.ugv.mode != "GUIDED":
+            self.ignored += 1
+            self.statustext(f"{what} ignored: not in GUIDED mode")
+            return False
+        if not self.ugv.armed:
+            self.ignored += 1
+            self.statustext(f"{what} ignored: not armed")
+            return False
+        return True
+
+    def _goto(self, tgt_ecef: np.ndarray) -> None:
+        self.world.command(UgvGoto(self.world.t_gps_s, tgt_ecef, self.epoch_seq))
+
+    def handle(self, item) -> None:
+        if isinstance(item, EpochAck):
+            if item.target_system in (0, self.sysid):
+                if item.action == "hold":
+                    self.world.command(UgvHold(self.world.t_gps_s, item.epoch_seq))
+                if self.gate is not None:
+                    self.gate.offer_ugv(item)
+            return
+        get_type = getattr(item, "get_type", None)
+        if get_type is None or not self.for_us(item):
+            return
+        t = get_type()
+        m = self.m
+        if t == "SET_MODE":
+            result = self._set_mode(int(item.base_mode), int(item.custom_mode))
+            self.ack(item, m.MAVLINK_MSG_ID_SET_MODE, result)  # as ArduPilot acks SET_MODE
+        elif t == "SET_POSITION_TARGET_GLOBAL_INT":
+            if item.type_mask & _POS_IGNORE == _POS_IGNORE:
+                self.stats["cmd_unsupported"] += 1
+                self.statustext("Velocity/attitude setpoints are not supported")
+                return
+            if not self._guided_ok("Position target"):
+                return
+            tgt = self._global_target(item.coordinate_frame, item.lat_int, item.lon_int, item.alt)
+            if tgt is not None:
+                self._goto(tgt)
+        elif t == "SET_POSITION_TARGET_LOCAL_NED":
+            if item.type_mask & _POS_IGNORE == _POS_IGNORE:
+                self.stats["cmd_unsupported"] += 1
+                self.statustext("Velocity/attitude setpoints are not supported")
+                return
+            if not self._guided_ok("Position target"):
+                return
+            tgt = self._local_target(item)
+            if tgt is not None:
+                self._goto(tgt)

@@ -1,0 +1,534 @@
+"""``coopnav-sim --uav URL --ugv URL [...]``: the simulated world served as two MAVLink systems.
+
+One process steps :class:`sitl_sim.world.World` and speaks MAVLink 2 as the UAV (system 1,
+:mod:`sitl_sim.endpoints.uav`) on one link and the UGV (system 2, an ArduPilot-Rover-like
+vehicle, :mod:`sitl_sim.endpoints.ugv`) on the other.  URLs are mavutil connection strings
+(``udpin:127.0.0.1:14550``, ``udpout:127.0.0.1:14540``, ``tcp:...``, ``tcpin:...``, serial).
+
+Clocks:
+
+* ``--clock realtime`` paces ticks by the wall clock, ``--speed X`` times faster.  A thread
+  (:class:`AheadStepper`) computes the world a few ticks ahead and the main thread sends
+  each tick at its deadline (HIL_SENSOR first), so a GNSS epoch's several milliseconds of
+  computation never delay the 100 Hz IMU stream.  Commands received meanwhile are queued
+  and applied before the next step (:class:`WorldView`); the world applies them at its
+  next GNSS epoch anyway.
+* ``--clock lockstep`` runs as fast as the CPU allows but steps past GNSS epoch ``k`` only
+  after the companion answered it (docs/lockstep.md; :mod:`coopnav_mav.link.lockstep`).  It
+  first waits for the companion to appear on both links.  No answer within
+  ``--lockstep-timeout`` -> one line on stderr, exit status 3.
+
+Exit status: 0 done or stopped by SIGINT/SIGTERM (the tlog is flushed and closed), 2 bad
+input (one line on stderr), 3 lockstep timeout, 1 an unexpected runtime error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_RUNTIME = 1
+EXIT_USAGE = 2
+HEARTBEAT_PERIOD_S = 1.0
+MAX_LAG_S = 0.5  # realtime: further behind than this, re-anchor the clock instead of bursting
+WAIT_SLICE_S = 0.2  # longest blocking wait, so SIGINT/SIGTERM are seen promptly
+LOOKAHEAD_TICKS = 5  # realtime: how far the world is computed ahead of the wall clock
+GIL_SWITCH_INTERVAL_S = 2e-4
+YIELD_AFTER_IMU_S = 3e-4
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not argparse's usage block
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="coopnav-sim",
+        description="Serve the simulated UAV (system 1) and UGV (system 2) over MAVLink 2.",
+    )
+    p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
+    p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
+    p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X", help="realtime factor")
+    p.add_argument("--signing-key", default=None, metavar="HEX|FILE")
+    p.add_argument("--tlog", default=None, metavar="FILE", help="record every frame in and out")
+    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S")
+    p.add_argument("--startup-timeout", type=float, default=None, metavar="S")
+    p.add_argument("--stats", default=None, metavar="FILE", help="write link counters (JSON)")
+    p.add_argument("--quiet", action="store_true", help="no summary line at exit")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+        setup = _setup(args)
+    except UsageError as exc:
+        print(f"coopnav-sim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    sim = setup
+    return sim.run_and_close()
+
+
+def _positive(name: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{name} must be a positive number, got {value}")
+
+
+def _setup(args) -> Simulation:
+    from coopnav_mav.link.lockstep import DEFAULT_TIMEOUT_S, STARTUP_TIMEOUT_S
+    from coopnav_mav.link.signing import SigningKeyError, parse_key
+    from coopnav_mav.link.transports import LinkError, parse_url
+
+    for name in ("speed", "duration", "lockstep_timeout", "startup_timeout"):
+        _positive("--" + name.replace("_", "-"), getattr(args, name))
+    try:
+        parse_url(args.uav)
+        parse_url(args.ugv)
+    except LinkError as exc:
+        raise UsageError(str(exc)) from None
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = parse_key(args.signing_key)
+        except SigningKeyError as exc:
+            raise UsageError(str(exc)) from None
+    from sitl_sim.scenario import load_scenario
+    from sitl_sim.world import World
+
+    overrides = {} if args.duration is None else {"duration_s": float(args.duration)}
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
+        world = World(scenario, args.seed)
+    except ValueError as exc:  # ScenarioError is a ValueError
+        raise UsageError(str(exc).splitlines()[0]) from None
+    return Simulation(
+        world,
+        args.uav,
+        args.ugv,
+        clock=args.clock,
+        speed=args.speed,
+        signing_key=key,
+        tlog_path=args.tlog,
+        lockstep_timeout_s=args.lockstep_timeout or DEFAULT_TIMEOUT_S,
+        startup_timeout_s=args.startup_timeout or STARTUP_TIMEOUT_S,
+        stats_path=args.stats,
+        quiet=args.quiet,
+    )
+
+
+class WorldView:
+    """What the endpoints see of the world.  Reads go to the world; in realtime mode the
+    world is stepped ahead in a thread, so its writes (``command``, ``set_ugv_mode``) are
+    queued and applied by that thread before its next step.  Meanwhile the UGV reads back
+    the mode and arming it was last given (so "arm" then "reposition" works at once, as on
+    a Rover), and ``t_gps_s`` is the time of the last tick sent rather than the one being
+    computed."""
+
+    def __init__(self, world):
+        self._world = world
+        self.pending: deque | None = None  # None: apply at once (lockstep, single thread)
+        self.lock = threading.Lock()
+        self.mode_given: tuple[str, bool] | None = None
+        self.t_sent_gps_s = float(world.t_gps_s)
+        self._ugv = _UgvView(self)
+
+    def __getattr__(self, name):
+        return getattr(self._world, name)
+
+    @property
+    def t_gps_s(self) -> float:
+        return self.t_sent_gps_s if self.pending is not None else self._world.t_gps_s
+
+    @property
+    def ugv(self):
+        return self._ugv if self.pending is not None else self._world.ugv
+
+    def command(self, cmd) -> None:
+        if self.pending is None:
+            self._world.command(cmd)
+            return
+        with self.lock:
+            self.pending.append((self._world.command, (cmd,)))
+
+    def set_ugv_mode(self, mode: str, armed: bool) -> None:
+        if self.pending is None:
+            self._world.set_ugv_mode(mode, armed)
+            return
+        with self.lock:
+            self.pending.append((self._world.set_ugv_mode, (mode, armed)))
+            self.mode_given = (mode, bool(armed))
+
+    def apply_pending(self) -> None:
+        """(Stepper thread) apply the queued writes, in order."""
+        with self.lock:
+            while self.pending:
+                fn, args = self.pending.popleft()
+                fn(*args)
+            self.mode_given = None
+
+
+class _UgvView:
+    """The world's UGV with the mode/arming given but not applied yet."""
+
+    def __init__(self, view: WorldView):
+        self._view = view
+
+    def __getattr__(self, name):
+        return getattr(self._view._world.ugv, name)
+
+    @property
+    def mode(self) -> str:
+        given = self._view.mode_given
+        return given[0] if given is not None else self._view._world.ugv.mode
+
+    @property
+    def armed(self) -> bool:
+        given = self._view.mode_given
+        return given[1] if given is not None else self._view._world.ugv.armed
+
+
+class AheadStepper(threading.Thread):
+    """Steps the world up to ``lookahead`` ticks ahead of the wall clock in a thread, so the
+    sender never waits for a GNSS epoch's computation (the world's commands take effect at
+    its next epoch anyway).  The GIL switch interval is shortened so that the sender gets
+    the interpreter back within a fraction of a millisecond."""
+
+    def __init__(self, world, view: WorldView, lookahead: int = LOOKAHEAD_TICKS):
+        super().__init__(name="world-ahead", daemon=True)
+        self.world = world
+        self.view = view
+        view.pending = deque()
+        self.queue: queue.Queue = queue.Queue(maxsize=lookahead)
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        w = self.world
+        try:
+            while not self.stop.is_set() and w.tick < w.n_ticks:
+                self.view.apply_pending()
+                item = (w.step(), w.t_gps_s, w.tick)
+                while not self.stop.is_set():
+                    try:
+                        self.queue.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+        except BaseException as exc:  # handed to the sender, which reports it
+            self.error = exc
+        finally:
+            while not self.stop.is_set():
+                try:
+                    self.queue.put(None, timeout=0.1)
+                    break
+                except queue.Full:
+                    continue
+
+    def next(self):
+        """``(events, t_gps_s, tick)`` of the next tick, or None at the end."""
+        while True:
+            try:
+                item = self.queue.get(timeout=1.0)
+                break
+            except queue.Empty:
+                if not self.is_alive():
+                    item = None
+                    break
+        if item is None and self.error is not None:
+            raise self.error
+        return item
+
+
+class Simulation:
+    """The world, its two endpoints and the clock (module docstring)."""
+
+    def __init__(
+        self,
+        world,
+        uav_url: str,
+        ugv_url: str,
+        *,
+        clock: str = "realtime",
+        speed: float = 1.0,
+        signing_key: bytes | None = None,
+        tlog_path: str | None = None,
+        lockstep_timeout_s: float = 10.0,
+        startup_timeout_s: float = 30.0,
+        stats_path: str | None = None,
+        quiet: bool = False,
+    ):
+        from coopnav_mav.link.codec import Codec
+        from coopnav_mav.link.lockstep import EpochGate
+        from coopnav_mav.link.tlog import TlogWriter
+        from coopnav_mav.link.transports import Link, LinkError
+        from sitl_sim.endpoints import UavEndpoint, UgvEndpoint
+
+        self.world = world
+        self.clock = clock
+        self.speed = float(speed)
+        self.lockstep_timeout_s = float(lockstep_timeout_s)
+        self.startup_timeout_s = float(startup_timeout_s)
+        self.stats_path = stats_path
+        self.quiet = quiet
+        self.stop_requested = False
+        self.gate = EpochGate()
+        self.epochs = 0
+        self.overruns = 0
+        self.tlog = None
+        self.links = []
+        try:
+            if tlog_path is not None:
+                try:
+                    self.tlog = TlogWriter(tlog_path)
+                except OSError as exc:
+                    raise UsageError(f"cannot write tlog {tlog_path}: {exc.strerror}") from None
+            imu_dt = 1.0 / world.scenario.imu_hz
+            for url, sysid in ((uav_url, 1), (ugv_url, 2)):
+                codec = Codec(vehicles={1: "uav", 2: "ugv"}, imu_dt_s=imu_dt)
+                try:
+                    lk = Link(url, sysid=sysid, compid=1, codec=codec, signing_key=signing_key,
+                              tlog=self.tlog)  # fmt: skip
+                except LinkError as exc:
+                    raise UsageError(str(exc)) from None
+                self.links.append(lk)
+        except BaseException:
+            self.close()
+            raise
+        self.uav_link, self.ugv_link = self.links
+        self.view = WorldView(world)
+        self.uav = UavEndpoint(self.uav_link, self.view, self.gate)
+        self.ugv = UgvEndpoint(self.ugv_link, self.view, self.gate)
+        self.endpoints = (self.uav, self.ugv)
+
+    # ------------------------------------------------------------------ lifecycle
+    def run_and_close(self) -> int:
+        from coopnav_mav.link.lockstep import EXIT_LOCKSTEP_TIMEOUT, LockstepTimeout
+
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s in old:
+            signal.signal(s, self._on_signal)
+        code = EXIT_OK
+        try:
+            self.run()
+        except LockstepTimeout as exc:
+            print(f"coopnav-sim: {exc}", file=sys.stderr)
+            code = EXIT_LOCKSTEP_TIMEOUT
+        except Exception as exc:  # not a user mistake: keep it to one line, but say what
+            print(f"coopnav-sim: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            code = EXIT_RUNTIME
+        finally:
+            self.close()
+            for s, h in old.items():
+                signal.signal(s, h)
+        return code
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.stop_requested = True
+
+    def close(self) -> None:
+        for lk in self.links:
+            lk.close()
+        if self.tlog is not None:
+            self.tlog.close()
+        if self.stats_path is not None:
+            self._write_stats()
+        if not self.quiet and hasattr(self, "uav_link"):
+            print(f"coopnav-sim: {self.summary()}", file=sys.stderr)
+
+    def counters(self) -> dict[str, dict[str, int]]:
+        return {"uav": dict(self.uav_link.counters), "ugv": dict(self.ugv_link.counters)}
+
+    def summary(self) -> str:
+        w = self.world
+        dropped = {}
+        for name, c in self.counters().items():
+            d = {k: v for k, v in c.items() if not k.startswith(("tx_", "rx_"))}
+            dropped[name] = sum(d.values())
+        return (
+            f"stopped at t_rel={w.tick / w.scenario.imu_hz:.2f} s after {self.epochs} epochs; "
+            f"rejected frames uav={dropped.get('uav', 0)} ugv={dropped.get('ugv', 0)}"
+        )
+
+    def _write_stats(self) -> None:
+        w = self.world
+        data = {
+            "ticks": w.tick,
+            "epochs": self.epochs,
+            "t_gps_s": w.t_gps_s,
+            "overruns": self.overruns,
+            "ugv": {"mode": w.ugv.mode, "armed": bool(w.ugv.armed),
+                    "pos_enu_m": [float(v) for v in w.ugv.pos_enu_m]},
+            "links": self.counters() if hasattr(self, "uav_link") else {},
+        }  # fmt: skip
+        try:
+            Path(self.stats_path).write_text(json.dumps(data, indent=1, sort_keys=True))
+        except OSError as exc:
+            print(f"coopnav-sim: cannot write stats {self.stats_path}: {exc}", file=sys.stderr)
+
+    # ------------------------------------------------------------------ the loop
+    def _service(self, links=None) -> None:
+        for lk in links if links is not None else self.links:
+            (self.uav if lk is self.uav_link else self.ugv).service()
+
+    def _wait_service(self, timeout_s: float) -> None:
+        from coopnav_mav.link.transports import wait_any
+
+        ready = wait_any(self.links, max(0.0, min(timeout_s, WAIT_SLICE_S)))
+        if ready:
+            self._service(ready)
+
+    def _heartbeats(self, t_gps_s: float) -> None:
+        for ep in self.endpoints:
+            ep.send_heartbeat()
+            ep.send_system_time(t_gps_s)
+
+    def run(self) -> None:
+        from coopnav_mav.link.messages import SimStatus
+
+        w = self.world
+        lockstep = self.clock == "lockstep"
+        if lockstep:
+            self._startup()
+        t0 = w.t_gps_s
+        self._heartbeats(t0)
+        next_hb = t0 + HEARTBEAT_PERIOD_S
+        wall0 = time.monotonic()
+        speed = self.speed
+        stepper = None
+        if not lockstep:
+            stepper = AheadStepper(w, self.view)
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+            stepper.start()
+        try:
+            self._loop(stepper, t0, next_hb, wall0, speed)
+        finally:
+            if stepper is not None:
+                stepper.stop.set()
+                stepper.join(timeout=5)
+        if not self.stop_requested:
+            seq = max(self.ugv.epoch_seq, 0)
+            fin = SimStatus(w.t_gps_s, seq, self.clock, "finished", self.lockstep_timeout_s)
+            self.uav_link.send(fin)
+            self.ugv_link.send(fin)
+
+    def _loop(self, stepper, t0: float, next_hb: float, wall0: float, speed: float) -> None:
+        from coopnav_mav.core.types import GnssEpoch
+        from coopnav_mav.link.messages import SimStatus
+
+        w = self.world
+        lockstep = stepper is None
+        while not self.stop_requested:
+            if lockstep:
+                if w.tick >= w.n_ticks:
+                    break
+                events = w.step()
+                t = w.t_gps_s
+                self._service()
+            else:
+                item = stepper.next()  # computed ahead of its deadline ...
+                if item is None:
+                    break
+                events, t, _tick = item
+                deadline = wall0 + (t - t0) / speed
+                while not self.stop_requested:
+                    now = time.monotonic()
+                    if now >= deadline:
+                        if now - deadline > MAX_LAG_S:
+                            wall0 += now - deadline
+                            self.overruns += 1
+                        break
+                    self._wait_service(deadline - now)
+                self.view.t_sent_gps_s = t
+            if t >= next_hb - 1e-9:
+                self._heartbeats(t)
+                next_hb += HEARTBEAT_PERIOD_S
+            if not lockstep and len(events) > 1:
+                # an epoch: the IMU sample goes first, then the CPU is offered to its receiver
+                # before a millisecond or two of encoding the epoch (on a busy 2-core machine
+                # the receiver otherwise wakes up only after it)
+                self.uav.publish(events[:1])
+                time.sleep(YIELD_AFTER_IMU_S)
+                self.uav.publish(events[1:])
+            else:
+                self.uav.publish(events)  # ... and sent at it
+            self.ugv.publish(events)
+            epoch = next((e for e in events if type(e) is GnssEpoch and e.receiver == "uav"), None)
+            if epoch is not None:
+                self.epochs += 1
+                if lockstep:
+                    st = SimStatus(t, epoch.seq, "lockstep", "waiting", self.lockstep_timeout_s)
+                    self.uav_link.send(st)
+                    self.ugv_link.send(st)
+                    self._await(epoch.seq)
+
+    def _startup(self) -> None:
+        from coopnav_mav.link.lockstep import LockstepTimeout
+
+        deadline = time.monotonic() + self.startup_timeout_s
+        next_hb = 0.0
+        while not self.stop_requested:
+            if self._peer(self.uav_link) and self._peer(self.ugv_link):
+                return
+            now = time.monotonic()
+            if now >= deadline:
+                missing = [n for n, lk in (("UAV", self.uav_link), ("UGV", self.ugv_link))
+                           if not self._peer(lk)]  # fmt: skip
+                raise LockstepTimeout(
+                    f"lockstep: no companion on the {' and '.join(missing)} link(s) within "
+                    f"{self.startup_timeout_s:g} s"
+                )
+            if now >= next_hb:
+                self._heartbeats(self.world.t_gps_s)
+                next_hb = now + 0.5
+            self._wait_service(min(deadline, next_hb) - now)
+
+    @staticmethod
+    def _peer(link) -> bool:
+        return any(s != link.sysid for s in link.peers)
+
+    def _await(self, k: int) -> None:
+        from coopnav_mav.link.lockstep import LockstepTimeout
+
+        gate = self.gate
+        self._service()
+        if gate.answered(k):
+            return
+        start = time.monotonic()
+        deadline = start + self.lockstep_timeout_s
+        next_hb = start + HEARTBEAT_PERIOD_S
+        while not gate.answered(k):
+            if self.stop_requested:
+                return
+            now = time.monotonic()
+            if now >= deadline:
+                raise LockstepTimeout(
+                    f"lockstep: no {gate.missing(k)} for GNSS epoch {k} within "
+                    f"{self.lockstep_timeout_s:g} s (did the companion stop?)"
+                )
+            if now >= next_hb:  # keep GCS links alive while we wait
+                for ep in self.endpoints:
+                    ep.send_heartbeat()
+                next_hb = now + HEARTBEAT_PERIOD_S
+            self._wait_service(min(deadline, next_hb) - now)
+
+
+__all__ = ["Simulation", "main"]
