@@ -1,4 +1,4 @@
-"""The lockstep handshake between coopnav-sim and the companion (docs/lockstep.md).
+"""The lockstep handshake between coopnav-sim and the companion (docs/architecture.md, "Lockstep handshake").
 
 For every GNSS epoch ``k`` (the UAV receiver's ``GnssEpoch.seq``) the simulator
 
