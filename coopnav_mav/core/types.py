@@ -87,10 +87,12 @@ class StandaloneFix:
     hacc_m: float
     vacc_m: float
     sat_ids_used: tuple[str, ...] = ()
+    num_sats: int = -1  # satellites used; -1 derives it from sat_ids_used (GPS_RAW_INT has
+    # only the count, so a decoded fix carries the count and no ids)
 
-    @property
-    def num_sats(self) -> int:
-        return len(self.sat_ids_used)
+    def __post_init__(self) -> None:
+        if self.num_sats < 0:
+            object.__setattr__(self, "num_sats", len(self.sat_ids_used))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -648,6 +648,7 @@ class Codec:
                 vdop=vd,
                 hacc_m=hacc * 1e-3 if hacc != U32_MAX else math.nan,
                 vacc_m=vacc * 1e-3 if vacc != U32_MAX else math.nan,
+                num_sats=int(nsat) if nsat != 255 else 0,
             )
         ]
 

@@ -90,6 +90,7 @@ def test_gps_raw_int_vector_decodes_and_reencodes_byte_exact():
     assert np.degrees(lon) == pytest.approx(0.8123456, abs=1e-9)
     assert float(h) == pytest.approx(50.0, abs=1e-6)  # no alt_ellipsoid: alt is used
     assert fix.hdop == pytest.approx(65.44) and fix.fix_type == 3
+    assert fix.num_sats == 9 and fix.sat_ids_used == ()
     b = FrameBuilder(42, 150)
     b.seq = 5
     assert b.build(*c.encode_message(msg)) == raw
@@ -195,6 +196,7 @@ def test_standalone_fix_roundtrip():
     assert np.linalg.norm(out.pos_ecef_m - pos) < 0.02
     assert np.linalg.norm(out.vel_ecef_mps - vel) < 0.02
     assert (out.hdop, out.vdop, out.hacc_m, out.vacc_m) == (1.2, 1.8, 3.5, 6.0)
+    assert e.num_sats == 2 and out.num_sats == 2  # the count survives; ids do not travel
     assert math.isnan(out.clock_bias_m)
 
 
