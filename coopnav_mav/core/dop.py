@@ -147,15 +147,19 @@ def dops_from_los(u_los_enu: np.ndarray, systems: Sequence[str] | None = None) -
 
 
 def augmented_pdop_batch(
-    G: np.ndarray, u_uwb_enu: np.ndarray, uwb_sigma_ratio: float = 1.0
+    G: np.ndarray,
+    u_uwb_enu: np.ndarray,
+    uwb_sigma_ratio: float = 1.0,
+    H: np.ndarray | None = None,
 ) -> np.ndarray:
     """PDOP of ``G`` augmented with one UWB row, for each of M unit vectors ``(M, 3)``.
 
     Returns ``(M,)``; inf where even the augmented geometry is singular or ``u`` is not
-    finite."""
+    finite.  ``H`` may pass a precomputed ``(G^T G)^-1`` (from :func:`normal_inverse`)."""
     G = np.atleast_2d(np.asarray(G, dtype=float))
     u = np.atleast_2d(np.asarray(u_uwb_enu, dtype=float))
-    H, _ = normal_inverse(G)
+    if H is None:
+        H, _ = normal_inverse(G)
     if H is None:
         return _augmented_pdop_inverse(G, u, 1.0 / float(uwb_sigma_ratio))
     x, y, z = np.ascontiguousarray(u.T)

@@ -100,7 +100,11 @@ class UwbRange:
     """One UWB range from the UAV's radio to the UGV's radio (the anchor), as RANGING_BEACON.
 
     ``anchor_pos_ecef_m`` is the UGV's position *as the UGV knew it* at ranging time (its own
-    fix), with that fix's accuracy; ``range_sigma_m`` is the radio's own 1-sigma."""
+    fix), with that fix's accuracy; ``range_sigma_m`` is the accuracy the radio states for
+    the range (RANGING_BEACON's ``range_accuracy``).  The simulator states the paper's
+    conservative 5 cm whatever the channel, so the value does not reveal LOS/NLOS; ``los``
+    is known only to the simulator (RANGING_BEACON's SIGNAL_POOR flag carries NLOS, so a
+    decoded range has ``los`` False or None)."""
 
     t_gps_s: float
     range_m: float
