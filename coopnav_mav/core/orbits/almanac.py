@@ -25,6 +25,7 @@ import numpy as np
 from coopnav_mav.core.orbits.base import (
     MU_GPS_M3PS2,
     OMEGA_E_WGS84_RPS,
+    PerRowStates,
     empty_states,
     make_states,
     resolve_ids,
@@ -67,7 +68,7 @@ def resolve_week(week: int, toa_s: float, week_hint: float | None) -> int:
 
 
 @dataclass(frozen=True, eq=False)
-class AlmanacOrbit:
+class AlmanacOrbit(PerRowStates):
     """GPS almanac orbits (an :class:`OrbitSource`); build with :func:`parse_yuma` or
     :func:`parse_sem`.  ``records.toe_gps_s`` holds each toa as GPS seconds."""
 
@@ -97,10 +98,6 @@ class AlmanacOrbit:
 
     def coverage(self) -> tuple[float, float]:
         return self._sel.coverage
-
-    def states(self, t_gps_s: float, sat_ids: Sequence[str] | None = None) -> SatStates:
-        ids = resolve_ids(self.sat_ids, sat_ids)
-        return self.states_at(np.full(len(ids), float(t_gps_s)), ids, t_label=float(t_gps_s))
 
     def states_at(
         self,

@@ -55,6 +55,18 @@ class OrbitSource(Protocol):
     def coverage(self) -> tuple[float, float]: ...
 
 
+class PerRowStates:
+    """Mixin for sources built on ``states_at`` (one epoch per row): ``states(t)`` is
+    ``states_at`` with every requested row at the same instant."""
+
+    __slots__ = ()
+
+    def states(self, t_gps_s: float, sat_ids: Sequence[str] | None = None) -> SatStates:
+        ids = resolve_ids(self.sat_ids, sat_ids)  # type: ignore[attr-defined]
+        t = np.full(len(ids), float(t_gps_s))
+        return self.states_at(t, ids, t_label=float(t_gps_s))  # type: ignore[attr-defined]
+
+
 def resolve_ids(own: tuple[str, ...], sat_ids: Sequence[str] | None) -> tuple[str, ...]:
     """The requested ids as a tuple (all of ``own`` when ``sat_ids`` is None).
 

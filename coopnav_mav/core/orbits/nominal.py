@@ -50,6 +50,7 @@ from coopnav_mav.core.orbits.base import (
     MU_GLO_M3PS2,
     MU_GPS_M3PS2,
     OMEGA_E_WGS84_RPS,
+    PerRowStates,
     index_of,
     make_states,
     resolve_ids,
@@ -123,7 +124,7 @@ _ALIASES: dict[str, tuple[str, ...]] = {
 }
 
 
-class NominalConstellation:
+class NominalConstellation(PerRowStates):
     """Design constellations of GPS/Galileo/GLONASS/BeiDou on circular orbits (see module
     docstring for the model and the reference epochs).  Coverage is unbounded."""
 
@@ -186,10 +187,6 @@ class NominalConstellation:
     def radius_m(self) -> np.ndarray:
         """Orbit radius of each satellite (same order as ``sat_ids``)."""
         return self._a_m.copy()
-
-    def states(self, t_gps_s: float, sat_ids: Sequence[str] | None = None) -> SatStates:
-        ids = resolve_ids(self.sat_ids, sat_ids)
-        return self.states_at(np.full(len(ids), float(t_gps_s)), ids, t_label=float(t_gps_s))
 
     def states_at(
         self,

@@ -40,6 +40,7 @@ from coopnav_mav.core.orbits.base import (
     MU_GPS_M3PS2,
     OMEGA_E_BDS_RPS,
     OMEGA_E_WGS84_RPS,
+    PerRowStates,
     empty_states,
     make_states,
     resolve_ids,
@@ -351,7 +352,7 @@ def _glonass_columns(raws: list[_RawRecord]) -> tuple[GlonassRecords, int]:
 
 
 @dataclass(frozen=True, eq=False)
-class BroadcastEphemeris:
+class BroadcastEphemeris(PerRowStates):
     """Broadcast ephemerides of GPS, Galileo, BeiDou and GLONASS (an :class:`OrbitSource`).
 
     Build with :func:`parse_rinex_nav`.  ``states`` picks, per satellite, the applicable
@@ -413,10 +414,6 @@ class BroadcastEphemeris:
         kidx = np.array([self._ksel.index.get(s, -1) for s in ids], dtype=np.int64)
         gidx = np.array([self._gsel.index.get(s, -1) for s in ids], dtype=np.int64)
         return self._ksel.select(kidx, t), self._gsel.select(gidx, t)
-
-    def states(self, t_gps_s: float, sat_ids: Sequence[str] | None = None) -> SatStates:
-        ids = resolve_ids(self.sat_ids, sat_ids)
-        return self.states_at(np.full(len(ids), float(t_gps_s)), ids, t_label=float(t_gps_s))
 
     def states_at(
         self,

@@ -35,6 +35,7 @@ from coopnav_mav.core.orbits.base import (
     C_MPS,
     MU_GAL_M3PS2,
     OMEGA_E_WGS84_RPS,
+    PerRowStates,
     index_of,
     make_states,
     resolve_ids,
@@ -76,7 +77,7 @@ def _sat_id(tok: str) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class PreciseOrbit:
+class PreciseOrbit(PerRowStates):
     """Tabulated precise orbit and clock (an :class:`OrbitSource`); build with
     :func:`parse_sp3`.  ``pos_ecef_m`` is (epochs, satellites, 3), ``clk_bias_s``
     (epochs, satellites), both NaN where the file has no value."""
@@ -122,10 +123,6 @@ class PreciseOrbit:
             n_nodes,
             self.add_relativity,
         )
-
-    def states(self, t_gps_s: float, sat_ids: Sequence[str] | None = None) -> SatStates:
-        ids = resolve_ids(self.sat_ids, sat_ids)
-        return self.states_at(np.full(len(ids), float(t_gps_s)), ids, t_label=float(t_gps_s))
 
     def states_at(
         self,
