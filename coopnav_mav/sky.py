@@ -58,7 +58,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _source(args):
+def _source(args, t_gps_s: float):
     from coopnav_mav.core.orbits import NominalConstellation
 
     try:
@@ -69,7 +69,8 @@ def _source(args):
         if args.sp3:
             return gnss_files.load_sp3(args.sp3), args.sp3
         if args.almanac:
-            return gnss_files.load_almanac(args.almanac), args.almanac
+            # an almanac's week is 10-bit: resolve the rollover against the requested time
+            return gnss_files.load_almanac(args.almanac, week_hint=t_gps_s), args.almanac
     except ValueError as exc:
         raise UserError(str(exc)) from None
     names = [s.strip().lower() for s in args.constellation.split(",") if s.strip()]
@@ -111,11 +112,11 @@ def _receiver(args) -> np.ndarray:
 
 
 def build_view(args) -> tuple[SkyView, masks.Mask, str]:
-    source, label = _source(args)
     try:
         t = gnss_time.gps_s_from_iso(args.time or DEFAULT_TIME, args.time_scale)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    source, label = _source(args, t)
     t0, t1 = source.coverage()
     if not t0 <= t <= t1:
         a = gnss_time.datetime_from_gps_s(t0, args.time_scale).isoformat(timespec="seconds")

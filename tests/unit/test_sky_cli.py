@@ -61,6 +61,18 @@ def test_real_broadcast_file_matches_google_azel(capsys, tmp_path):
         assert sats[sid]["el_deg"] == pytest.approx(el, abs=0.1)
 
 
+def test_almanac_week_rollover_resolved_against_the_requested_time(capsys, tmp_path):
+    """YUMA week 377 is 10-bit: near 2007-01 it must mean GPS week 1401, not 1987's 377."""
+    js = tmp_path / "a.json"
+    alm = DATA / "almanac" / "test_input_yuma377.txt"
+    code, out, err = _run(
+        capsys, "--almanac", str(alm), "--time", "2006-11-13T12:00:00", "--json", str(js)
+    )
+    assert code == 0, err
+    sats = json.loads(js.read_text())["sats"]
+    assert sats and all(2.5e7 < np.linalg.norm(s["ecef_m"]) < 2.7e7 for s in sats)
+
+
 def test_sats_filter_and_plot(capsys, tmp_path):
     js, png = tmp_path / "s.json", tmp_path / "s.png"
     code, out, err = _run(
