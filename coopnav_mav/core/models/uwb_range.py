@@ -1,0 +1,158 @@
+"""UWB range from the UAV's radio to the UGV's radio, a moving anchor (paper Eq. 9-10).
+
+Observable (metres)::
+
+    y = | r_uav - (a + R e) | + beta + eps
+
+* ``r_uav`` the UAV position (ECEF), ``a`` the anchor position the UGV reported (its own
+  fix) and ``e`` that report's error in the anchor's ENU axes (``R`` = ENU-to-ECEF there).
+  The paper takes ``e = 0``.  Here the anchor's uncertainty (its ``hacc``/``vacc``) is
+  either added to the range variance along the line of sight (``u^T R Sigma_e R^T u``,
+  mode ``white``, the issue's prescription) or carried as states (mode ``gm``): the UGV's
+  fix errors are its multipath and broadcast-orbit errors, correlated over minutes to
+  hours, so as white noise they would be averaged away by repeated ranges.
+
+Correlated anchor (the navigator's ``gm`` mode when it knows the UGV's fix geometry): the
+UGV's standalone fix is unweighted least squares, so its error is ``K eps`` with
+``K = [(G^T G)^-1 G^T]_pos`` of its satellites (:func:`anchor_sensitivity`) and ``eps`` their
+range errors -- the same broadcast-orbit errors the UAV's filter carries as states for the
+satellites both see.  The range then reads ``|r_uav - a| + u^T K eps + beta + ...``: the
+row has ``u^T K_j`` on satellite ``j``'s orbit state, so the filter knows that a UGV fix
+and the UAV's own solution share their orbit errors (in open sky the range then carries
+little absolute information, and the filter must not pretend otherwise).
+* ``beta`` the radio's bias when known: ``los_bias_m``/``nlos_bias_m`` of
+  :class:`~coopnav_mav.core.sensor_specs.UwbSpec` for a range flagged LOS/NLOS; for an
+  unflagged one the midpoint, its half-spread added to the variance.
+* ``eps`` white, ``max(filter_sigma_m, range_sigma_m)`` (the paper's 5 cm, or the radio's
+  own figure if worse).
+
+Second order (Gelb's second-order filter, the range's Hessian ``(I - u u^T) / rho``): an
+uncertainty ``P`` of the relative position across the line of sight lengthens the expected
+range by ``tr(M P) / 2`` and adds ``tr(M P M P) / 2`` of variance, ``M = (I - u u^T)/rho``
+(:func:`curvature`).  With 10 m across a 100 m range that is 0.5 m, ten times the radio's
+noise: a plain EKF row would be biased.
+
+Partials: ``d y / d r_uav = u^T`` with ``u = (r_uav - a) / |r_uav - a|`` (Eq. 9: position
+columns only, no clock, troposphere or ambiguity), ``d y / d e = -u^T R``.
+``hacc`` is read as the horizontal radial 1-sigma (``sigma_E^2 + sigma_N^2 = hacc^2``, as
+a GNSS receiver reports ``h_acc`` from ``HDOP * sigma``), so each horizontal axis has
+``hacc^2 / 2``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coopnav_mav.core.models import pseudorange
+from coopnav_mav.core.sensor_specs import UwbSpec
+
+MIN_RANGE_M = 0.05
+"""Below this the line of sight is undefined; such ranges are refused by the navigator."""
+MAX_PERP_SIGMA_FRACTION = 0.1
+"""A range is deferred while the relative position's uncertainty across the line of sight
+(largest axis) exceeds this fraction of the range: the line of sight at the estimate may
+then point far from the true one, and the posterior is a curved shell, not a Gaussian."""
+MAX_ALONG_SIGMA_FRACTION = 0.5
+"""...or while the uncertainty along it exceeds this fraction (the range could fold over
+the anchor)."""
+N_ITER = 3
+"""Iterations of the iterated-EKF range update (Gauss-Newton): the line of sight is taken at
+the posterior, not at the prior, estimate."""
+MAX_CURVATURE_FRACTION = 0.25
+"""...and while the second-order (curvature) term exceeds this fraction of the linear
+innovation sigma.  That term is a *bias* that persists from epoch to epoch as long as the
+cross-range error does, so carrying it as white variance would let repeated ranges average
+it away: the filter would pin the along-range position to a wrong value, confidently (seen
+in the canyon: a 30 m height error at 130 m range biases the range by 3 m).  Deferring
+instead lets the along-range precision improve only down to ~4x the curvature bias."""
+
+
+def predict(
+    uav_pos_ecef_m: np.ndarray,
+    anchor_pos_ecef_m: np.ndarray,
+    anchor_err_enu_m: np.ndarray | None = None,
+    R_enu2ecef: np.ndarray | None = None,
+    bias_m: float = 0.0,
+) -> tuple[float, np.ndarray]:
+    """``(range_m, u_ecef)``: predicted range and unit vector anchor -> UAV."""
+    a = np.asarray(anchor_pos_ecef_m, dtype=float)
+    if anchor_err_enu_m is not None and R_enu2ecef is not None:
+        a = a + R_enu2ecef @ np.asarray(anchor_err_enu_m, dtype=float)
+    d = np.asarray(uav_pos_ecef_m, dtype=float) - a
+    rng = float(np.sqrt(d @ d))
+    return rng + bias_m, d / max(rng, 1e-12)
+
+
+def curvature(u_ecef: np.ndarray, range_m: float, P_rel_m2: np.ndarray) -> tuple[float, float]:
+    """``(bias_m, var_m2)`` of the second-order range terms for a relative-position
+    covariance ``P_rel_m2`` (3, 3, ECEF) (module docstring)."""
+    u = np.asarray(u_ecef, dtype=float)
+    M = (np.eye(3) - np.outer(u, u)) / max(float(range_m), MIN_RANGE_M)
+    MP = M @ np.asarray(P_rel_m2, dtype=float)
+    return 0.5 * float(np.trace(MP)), 0.5 * float(np.sum(MP * MP.T))
+
+
+def split_variance(u_ecef: np.ndarray, P_rel_m2: np.ndarray) -> tuple[float, float]:
+    """``(along, perp)``: the relative position's variance (m^2) along the line of sight,
+    and its largest variance across it."""
+    u = np.asarray(u_ecef, dtype=float)
+    P = np.asarray(P_rel_m2, dtype=float)
+    Q = np.eye(3) - np.outer(u, u)
+    return float(u @ P @ u), float(np.max(np.linalg.eigvalsh(Q @ P @ Q)))
+
+
+def jacobian(u_ecef: np.ndarray, R_enu2ecef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d y / d r_uav (3,), d y / d e (3,))`` (module docstring)."""
+    u = np.asarray(u_ecef, dtype=float)
+    return u.copy(), -(u @ R_enu2ecef)
+
+
+def anchor_var_enu(hacc_m: float, vacc_m: float) -> np.ndarray:
+    """Per-axis variance (E, N, U) of the anchor's reported position (m^2)."""
+    h2 = max(float(hacc_m), 0.0) ** 2 / 2.0
+    return np.array([h2, h2, max(float(vacc_m), 0.0) ** 2])
+
+
+def bias(spec: UwbSpec, los: bool | None) -> tuple[float, float]:
+    """``(bias_m, extra_var_m2)`` of the radio for a LOS flag (True, False or None)."""
+    if los is True:
+        return spec.los_bias_m, 0.0
+    if los is False:
+        return spec.nlos_bias_m, 0.0
+    half = 0.5 * (spec.nlos_bias_m - spec.los_bias_m)
+    return spec.los_bias_m + half, half * half
+
+
+def noise(
+    spec: UwbSpec,
+    range_sigma_m: float,
+    los: bool | None,
+    u_ecef: np.ndarray | None = None,
+    R_enu2ecef: np.ndarray | None = None,
+    anchor_var_enu_m2: np.ndarray | None = None,
+) -> float:
+    """White range variance (m^2): radio noise, unknown-LOS bias spread and (mode ``white``,
+    when ``anchor_var_enu_m2`` is given) the anchor uncertainty along the line of sight."""
+    sig = max(spec.filter_sigma_m, float(range_sigma_m) if np.isfinite(range_sigma_m) else 0.0)
+    var = sig * sig + bias(spec, los)[1]
+    if anchor_var_enu_m2 is not None and u_ecef is not None and R_enu2ecef is not None:
+        u_enu = np.asarray(u_ecef, dtype=float) @ R_enu2ecef
+        var += float(u_enu * u_enu @ np.asarray(anchor_var_enu_m2, dtype=float))
+    return var
+
+
+def anchor_sensitivity(
+    sat_pos_tx_ecef_m: np.ndarray, anchor_pos_ecef_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(K (3, n), m (n,))``: how the anchor's standalone fix moves per metre of range
+    error on each of its ``n`` satellites (ECEF; ``G = [-u^T, 1]``, unit weights as
+    :func:`coopnav_mav.core.spp.solve_spp`), and their troposphere mapping values.
+
+    Raises ``ValueError`` for a degenerate geometry (fewer than 4 satellites)."""
+    geom = pseudorange.geometry(sat_pos_tx_ecef_m, anchor_pos_ecef_m)
+    n = geom.range_m.size
+    if n < 4:
+        raise ValueError(f"anchor fix geometry needs 4 or more satellites, got {n}")
+    G = np.column_stack((-geom.u_ecef, np.ones(n)))
+    K = np.linalg.solve(G.T @ G, G.T)[:3]
+    return K, geom.tropo_map
