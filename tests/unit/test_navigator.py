@@ -110,7 +110,11 @@ def test_fewer_than_four_satellites_predicts_only_then_recovers(open_sky):
 
 
 def test_no_fix_no_start():
-    sc, evs = events("urban-canyon", seed=3, duration_s=5.0)  # 3 satellites in this street
+    # a deep street (60 m walls, the UAV at 30 m): 3 satellites, so never a standalone fix
+    sc, evs = events(
+        "urban-canyon", seed=3, duration_s=5.0, site__height_right_m=60.0, site__height_left_m=60.0
+    )
+    assert max(e.n for e in evs if isinstance(e, GnssEpoch) and e.receiver == "uav") < 4
     nav = Navigator(config(sc))
     for ev in evs:
         nav.on_event(ev)

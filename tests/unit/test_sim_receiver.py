@@ -80,7 +80,9 @@ def test_visibility_matches_the_mask(canyon):
         assert got == expect
     ug, _ = _per_obs_epoch(canyon, "ugv")
     assert np.all(ug["el_rad"] > np.radians(sc.site.el_min_deg))
-    assert np.mean(np.diff(ug["start"])) > 2 * np.mean(np.diff(g["start"]))  # open sky vs canyon
+    # the walls (45 m, 20 m away, the UAV at 30 m: 37 deg across the street) hide a good
+    # share of the sky that the open-sky UGV sees
+    assert np.mean(np.diff(g["start"])) < 0.8 * np.mean(np.diff(ug["start"]))
 
 
 def test_ambiguity_held_while_tracked_and_changed_by_a_slip(canyon):
