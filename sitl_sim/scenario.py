@@ -109,8 +109,8 @@ class SiteSpec:
     street_heading_deg: float | None = None
     dist_right_m: float = 20.0
     dist_left_m: float = 20.0
-    height_right_m: float = 50.0
-    height_left_m: float = 50.0
+    height_right_m: float = 45.0
+    height_left_m: float = 45.0
     block_length_m: float = 1000.0
 
     def mask_at(self, rx_height_m: float) -> masks.Mask:

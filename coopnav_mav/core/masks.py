@@ -103,8 +103,8 @@ def canyon_mask(
     street_heading_rad: float = 0.0,
     dist_right_m: float = 20.0,
     dist_left_m: float = 20.0,
-    height_right_m: float = 50.0,
-    height_left_m: float = 50.0,
+    height_right_m: float = 45.0,
+    height_left_m: float = 45.0,
     rx_height_m: float = 30.0,
     el_min_rad: float = DEFAULT_EL_MASK_RAD,
 ) -> Mask:

@@ -39,7 +39,11 @@ troposphere) plus keyed dynamic states (:class:`~coopnav_mav.core.ekf.ErrorState
 
 UWB update: one iterated-EKF row (the line of sight at the posterior), with the
 second-order range terms, deferred (counted ``uwb_deferred``) while the relative position
-is too uncertain for a Gaussian update: across the line of sight more than
+is too uncertain for a Gaussian update (the relative position ``dr + M x``, the UAV's error
+minus the anchor's, with their cross-covariance from the states -- not the UAV's ``P`` plus
+an independent hacc/vacc, which overstated the along-range uncertainty several times and let
+the curvature test pass while the curvature bias dominated; canyon seed 17: mean NEES 13.5):
+across the line of sight more than
 ``MAX_PERP_SIGMA_FRACTION`` (0.1) of the range, along it more than half of it, or a
 curvature bias above a quarter of the innovation sigma.  Looser thresholds let the filter
 pin the along-range position on a mis-pointed line of sight and become over-confident (the
@@ -768,10 +772,30 @@ class Navigator:
                 var_white = var_enu
             rvar = uwb_range.noise(c.uwb, u.range_sigma_m, u.los, u0, R, var_white)
         es = self._es
-        # linearisation guard and second-order terms from the relative-position uncertainty
-        var_anc = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
-        var_anc = np.where(np.isfinite(var_anc), var_anc, 100.0)
-        P_rel = es.P[POS, POS] + (R * var_anc) @ R.T
+        # linearisation guard and second-order terms from the relative-position uncertainty:
+        # the covariance of ``dr + M x[cols]`` (the UAV's error minus the anchor's, from the
+        # states, with their cross-covariance: in the correlated model both carry the same
+        # orbit errors) plus the anchor's white share -- the uncertainty the update itself
+        # sees.  Adding the anchor's hacc/vacc to the UAV's P as if independent overstated
+        # it (1-2 m along the line of sight against a true 0.3-1 m), so the curvature test
+        # below passed while the curvature bias dominated the along-range error budget.
+        # ``var_rel_white``: the part of P_rel along the line of sight already in ``rvar``
+        if cols.size:
+            P_pc = es.P[POS][:, cols] @ M.T
+            P_rel = es.P[POS, POS] + P_pc + P_pc.T + M @ es.P[np.ix_(cols, cols)] @ M.T
+            if var_white is not None:
+                P_w = (R * var_white) @ R.T
+            else:
+                P_w = c.ugv_gnss.code_sigma_m**2 * (ag.K @ ag.K.T)
+            P_rel += P_w
+            var_rel_white = float(u0 @ P_w @ u0)
+        else:
+            var_anc = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
+            var_anc = np.where(np.isfinite(var_anc), var_anc, 100.0)
+            P_rel = es.P[POS, POS] + (R * var_anc) @ R.T
+            var_rel_white = 0.0
+            if var_white is not None:
+                var_rel_white = float(u0 @ ((R * var_white) @ R.T) @ u0)
         rho = float(np.linalg.norm(r - a))
         v_along, v_perp = uwb_range.split_variance(u0, P_rel)
         if (
@@ -781,7 +805,7 @@ class Navigator:
             self.counters["uwb_deferred"] += 1
             return
         b2, v2 = uwb_range.curvature(u0, rho, P_rel)
-        s_lin = math.sqrt(float(u0 @ P_rel @ u0) + rvar)
+        s_lin = math.sqrt(max(float(u0 @ P_rel @ u0) - var_rel_white, 0.0) + rvar)
         if b2 > uwb_range.MAX_CURVATURE_FRACTION * s_lin:
             self.counters["uwb_deferred"] += 1
             return
