@@ -1,7 +1,9 @@
 """Benchmarks: ``python -m tools.bench [--case NAME ...] [--repeats N] --json FILE``.
 
 Runs each named case (all by default) with a warm-up and then ``n`` timed repeats, and
-writes ``{"machine": {...}, "cases": {NAME: {"median_s", "min_s", "max_s", "n"}}}``.
+writes ``{"machine": {...}, "cases": {NAME: {"median_s", "min_s", "max_s", "n"}}}``; a case
+whose callable returns a dict of measurements (a jitter percentile, say) also gets
+``"extra": {"repeats": [...], "median": {...}}``.
 Cases live in ``tools/benchcases/*.py`` (see its package docstring).  Baselines run in the
 same process and the same run, so ratios are measured side by side.
 """
@@ -61,18 +63,32 @@ def time_case(fn: Callable[[], object], repeats: int, min_time_s: float = 0.02) 
     fn()
     one = max(time.perf_counter() - t0, 1e-9)
     batch = max(1, int(min_time_s / one))
-    samples = []
+    samples, extras = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         for _ in range(batch):
-            fn()
+            r = fn()
         samples.append((time.perf_counter() - t0) / batch)
-    return {
+        if isinstance(r, dict):
+            extras.append(dict(r))
+    out: dict = {
         "median_s": statistics.median(samples),
         "min_s": min(samples),
         "max_s": max(samples),
         "n": repeats * batch,
     }
+    if extras:
+        # a case may measure more than its time (e.g. a jitter percentile): each timed
+        # repeat's dict, and the median of each numeric key across repeats
+        out["extra"] = {
+            "repeats": extras,
+            "median": {
+                k: statistics.median(e[k] for e in extras)
+                for k in extras[0]
+                if all(isinstance(e.get(k), int | float) for e in extras)
+            },
+        }
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

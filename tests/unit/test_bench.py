@@ -38,3 +38,14 @@ def test_bench_writes_json(tmp_path, capsys):
 def test_unknown_case_is_an_error(capsys):
     assert bench.main(["--case", "no_such_case"]) == 2
     assert "unknown case" in capsys.readouterr().err
+
+
+def test_cases_that_measure_more_than_time_report_it():
+    values = iter(range(100))
+    res = bench.time_case(
+        lambda: {"p99_ms": float(next(values)), "label": "x"}, repeats=3, min_time_s=0
+    )
+    extra = res["extra"]
+    assert [e["p99_ms"] for e in extra["repeats"]] == [2.0, 3.0, 4.0]  # two warm-up calls first
+    assert extra["median"] == {"p99_ms": 3.0}  # non-numeric keys are kept per repeat only
+    assert "extra" not in bench.time_case(lambda: None, repeats=2, min_time_s=0)
