@@ -12,10 +12,24 @@ class UserError(Exception):
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error prints ``prog: error: message`` on one line (exit 2)."""
+    """argparse, but a usage error prints ``prog: error: message`` on one line (exit 2).
+
+    The one parser class of every coopnav command line (``coopnav``, ``coopnav-sim``,
+    ``python -m tools.experiment``).  ``strict=True`` makes a subcommand reject unknown
+    flags itself, so the message names the subcommand rather than the top-level program."""
+
+    def __init__(self, *args, strict: bool = False, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._strict = strict
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, extras = super().parse_known_args(args, namespace)
+        if self._strict and extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns, extras
 
 
 def fail(prog: str, message: str, code: int = 2) -> int:

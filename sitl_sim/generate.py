@@ -11,25 +11,16 @@ values, an unwritable output path -- gives one line on stderr and exit status 2.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tomllib
 from pathlib import Path
 
+from coopnav_mav.cliutil import OneLineParser, UserError
 from sitl_sim.dataset import DatasetError
 from sitl_sim.scenario import ScenarioError, load_scenario
 
 PROG = "coopnav-sim generate"
-
-
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line instead of usage + message
-        raise _UsageError(message)
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -37,7 +28,7 @@ def _parse_set(items: list[str]) -> dict:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
-            raise _UsageError(f"--set expects KEY=VALUE, got {item!r}")
+            raise UserError(f"--set expects KEY=VALUE, got {item!r}")
         try:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
@@ -57,7 +48,7 @@ def _check_writable(path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
     ap.add_argument("--duration", type=float, default=None, metavar="S", help="seconds")
     ap.add_argument("--seed", type=int, default=0, metavar="N")
@@ -69,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides = _parse_set(args.set)
         if args.duration is not None:
             if not args.duration > 0:
-                raise _UsageError(f"--duration must be > 0, got {args.duration:g}")
+                raise UserError(f"--duration must be > 0, got {args.duration:g}")
             overrides["duration_s"] = args.duration
         out = Path(args.out)
         _check_writable(out)
@@ -78,9 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         sc = load_scenario(args.scenario, seed=args.seed, **overrides)
         data = generate(sc, args.seed, sc.duration_s)
         data.save_npz(out, compress=args.compress)
-    except SystemExit as exc:  # --help
+    except SystemExit as exc:  # the parser has printed its one line (or --help)
         return int(exc.code or 0)
-    except (_UsageError, ScenarioError, DatasetError, OSError) as exc:
+    except (UserError, ScenarioError, DatasetError, OSError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     n_uwb = len(data["uwb.t_gps_s"])

@@ -35,6 +35,8 @@ import time
 from collections import deque
 from pathlib import Path
 
+from coopnav_mav.cliutil import OneLineParser, UserError
+
 EXIT_OK = 0
 EXIT_RUNTIME = 1
 EXIT_USAGE = 2
@@ -46,19 +48,11 @@ GIL_SWITCH_INTERVAL_S = 2e-4
 YIELD_AFTER_IMU_S = 3e-4
 
 
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not argparse's usage block
-        raise UsageError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog="coopnav-sim",
-        description="Serve the simulated UAV (system 1) and UGV (system 2) over MAVLink 2.",
+        description="Serve the simulated UAV (system 1) and UGV (system 2) over MAVLink 2. "
+        "To write a data set without any network instead: coopnav-sim generate --help.",
     )
     p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
     p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
@@ -80,17 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(argv)
-        setup = _setup(args)
-    except UsageError as exc:
-        print(f"coopnav-sim: {exc}", file=sys.stderr)
+        sim = _setup(args)
+    except SystemExit as exc:  # the parser has printed its one line (or --help)
+        return int(exc.code or 0)
+    except UserError as exc:
+        print(f"coopnav-sim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    sim = setup
     return sim.run_and_close()
 
 
 def _positive(name: str, value: float | None) -> None:
     if value is not None and not (math.isfinite(value) and value > 0):
-        raise UsageError(f"{name} must be a positive number, got {value}")
+        raise UserError(f"{name} must be a positive number, got {value}")
 
 
 def _setup(args) -> Simulation:
@@ -104,13 +99,13 @@ def _setup(args) -> Simulation:
         parse_url(args.uav)
         parse_url(args.ugv)
     except LinkError as exc:
-        raise UsageError(str(exc)) from None
+        raise UserError(str(exc)) from None
     key = None
     if args.signing_key is not None:
         try:
             key = parse_key(args.signing_key)
         except SigningKeyError as exc:
-            raise UsageError(str(exc)) from None
+            raise UserError(str(exc)) from None
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import World
 
@@ -119,7 +114,7 @@ def _setup(args) -> Simulation:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
         world = World(scenario, args.seed)
     except ValueError as exc:  # ScenarioError is a ValueError
-        raise UsageError(str(exc).splitlines()[0]) from None
+        raise UserError(str(exc).splitlines()[0]) from None
     return Simulation(
         world,
         args.uav,
@@ -300,7 +295,7 @@ class Simulation:
                 try:
                     self.tlog = TlogWriter(tlog_path)
                 except OSError as exc:
-                    raise UsageError(f"cannot write tlog {tlog_path}: {exc.strerror}") from None
+                    raise UserError(f"cannot write tlog {tlog_path}: {exc.strerror}") from None
             imu_dt = 1.0 / world.scenario.imu_hz
             for url, sysid in ((uav_url, 1), (ugv_url, 2)):
                 codec = Codec(vehicles={1: "uav", 2: "ugv"}, imu_dt_s=imu_dt)
@@ -308,7 +303,7 @@ class Simulation:
                     lk = Link(url, sysid=sysid, compid=1, codec=codec, signing_key=signing_key,
                               tlog=self.tlog)  # fmt: skip
                 except LinkError as exc:
-                    raise UsageError(str(exc)) from None
+                    raise UserError(str(exc)) from None
                 self.links.append(lk)
         except BaseException:
             self.close()

@@ -17,13 +17,13 @@ import json
 import math
 import os
 import sys
-import types
 from collections.abc import Callable
 from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
 
+from coopnav_mav.cliutil import OneLineParser
 from coopnav_mav.core import dop, frames, masks
 from coopnav_mav.core.orbits import NominalConstellation
 from sitl_sim.sampling import draw_origin_time
@@ -37,31 +37,6 @@ class ExperimentError(Exception):
 
 # --------------------------------------------------------------------------------------
 # shared plumbing
-
-
-def _one_line_error(self: argparse.ArgumentParser, message: str) -> None:
-    print(f"{self.prog}: error: {message}", file=sys.stderr)
-    sys.exit(2)
-
-
-def _strict_parse_known_args(self: argparse.ArgumentParser, args=None, namespace=None):
-    ns, extras = argparse.ArgumentParser.parse_known_args(self, args, namespace)
-    if extras:
-        self.error(f"unrecognized arguments: {' '.join(extras)}")
-    return ns, extras
-
-
-def _one_line_errors(
-    parser: argparse.ArgumentParser, strict: bool = False
-) -> argparse.ArgumentParser:
-    """Make ``parser`` report mistakes in one line (argparse prints the usage too).
-
-    ``strict``: reject unknown flags here rather than hand them up to the top-level parser
-    (which would report them in its own, two-line, way)."""
-    parser.error = types.MethodType(_one_line_error, parser)  # type: ignore[method-assign]
-    if strict:
-        parser.parse_known_args = types.MethodType(_strict_parse_known_args, parser)  # type: ignore[method-assign]
-    return parser
 
 
 def _positive_int(text: str) -> int:
@@ -447,17 +422,15 @@ def _no_experiment(parser: argparse.ArgumentParser) -> Handler:
 def register(subparsers) -> argparse.ArgumentParser:
     """Add ``experiment`` (and one sub-subcommand per experiment) to a CLI's subparsers.
 
-    Every leaf sets ``func``: ``args.func(args)`` runs it and returns the exit code."""
+    Every leaf sets ``func``: ``args.func(args)`` runs it and returns the exit code.  The
+    subparsers must come from a :class:`~coopnav_mav.cliutil.OneLineParser` (one-line errors)."""
     ep = subparsers.add_parser(
         "experiment", help="the paper's experiments", description=__doc__.splitlines()[0]
     )
-    _one_line_errors(ep)
     ep.set_defaults(func=_no_experiment(ep))
-    sub = ep.add_subparsers(dest="experiment", metavar="NAME")
+    sub = ep.add_subparsers(dest="experiment", metavar="NAME", parser_class=OneLineParser)
     for name, (help_text, add_args, handler) in EXPERIMENTS.items():
-        sp = _one_line_errors(
-            sub.add_parser(name, help=help_text, description=help_text), strict=True
-        )
+        sp = sub.add_parser(name, help=help_text, description=help_text, strict=True)
         add_args(sp)
         sp.set_defaults(func=_guarded(handler, sp.prog))
     return ep
@@ -465,8 +438,8 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m tools.experiment NAME ...`` (the same as ``coopnav experiment NAME ...``)."""
-    ap = _one_line_errors(argparse.ArgumentParser(prog="coopnav"))
-    register(ap.add_subparsers(dest="command"))
+    ap = OneLineParser(prog="coopnav")
+    register(ap.add_subparsers(dest="command", parser_class=OneLineParser))
     args = ap.parse_args(["experiment", *(sys.argv[1:] if argv is None else argv)])
     return args.func(args)
 

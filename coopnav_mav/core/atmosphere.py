@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-C_MPS = 299_792_458.0
+from coopnav_mav.core.constants import C_MPS
+
 F_L1_HZ = 1575.42e6
 
 STD_REL_HUMIDITY = 0.5

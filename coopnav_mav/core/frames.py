@@ -16,7 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pymap3d
 
-OMEGA_E_RPS = 7.2921151467e-5  # WGS-84 Earth rotation rate (IS-GPS-200)
+from coopnav_mav.core.constants import OMEGA_E_WGS84_RPS
+
+OMEGA_E_RPS = OMEGA_E_WGS84_RPS  # the INS and gravity models' Earth rate (WGS-84)
 _ELL = pymap3d.Ellipsoid.from_name("wgs84")
 
 

@@ -20,7 +20,8 @@ import datetime as _dt
 
 import numpy as np
 
-SECONDS_PER_WEEK = 604800.0
+from coopnav_mav.core.constants import SECONDS_PER_WEEK
+
 GPS_EPOCH = _dt.datetime(1980, 1, 6, tzinfo=_dt.UTC)
 BDT_MINUS_GPS_S = -14.0
 BDT_WEEK0_IN_GPS_WEEKS = 1356

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-C_MPS = 299_792_458.0
-
 
 @dataclass(frozen=True, slots=True)
 class ImuSpec:

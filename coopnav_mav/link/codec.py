@@ -114,18 +114,14 @@ I32_MAX = 0x7FFFFFFF
 
 
 @functools.lru_cache(maxsize=256)
-def _leap_at(second: int) -> int:
-    return leap_seconds_at_gps(second)
-
-
 def unix_us_from_gps(t_gps_s: float) -> int:
     """UNIX microseconds of a GPS time (leap seconds applied)."""
-    return round((t_gps_s - _leap_at(int(t_gps_s)) + GPS_UNIX_OFFSET_S) * 1e6)
+    return round((t_gps_s - leap_seconds_at_gps(int(t_gps_s)) + GPS_UNIX_OFFSET_S) * 1e6)
 
 
 def gps_from_unix_us(t_unix_us: int) -> float:
     g = t_unix_us * 1e-6 - GPS_UNIX_OFFSET_S
-    return g + _leap_at(int(g) + _leap_at(int(g)))
+    return g + leap_seconds_at_gps(int(g) + leap_seconds_at_gps(int(g)))
 
 
 def sat_fields(sat_id: str) -> tuple[int, int]:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 import pytest
 
+from coopnav_mav.cliutil import OneLineParser
 from coopnav_mav.core import dop, frames
 from tools import experiment
 from tools.experiment import pdop_reduction_sample, run_pdop_reduction
@@ -93,8 +93,8 @@ def test_progress_bar_runs(capsys):
 
 
 def _cli(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="coopnav")
-    experiment.register(ap.add_subparsers(dest="command"))
+    ap = OneLineParser(prog="coopnav")
+    experiment.register(ap.add_subparsers(dest="command", parser_class=OneLineParser))
     args = ap.parse_args(argv)
     return args.func(args)
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coopnav_mav.core.constants import SECONDS_PER_WEEK
 from coopnav_mav.core.orbits.base import (
     MU_GPS_M3PS2,
     OMEGA_E_WGS84_RPS,
@@ -36,7 +37,6 @@ from coopnav_mav.core.orbits.kepler import KeplerRecords, kepler_states
 from coopnav_mav.core.orbits.select import RecordSelector
 from coopnav_mav.core.types import SatStates
 
-WEEK_S = 604800.0
 ALMANAC_HALF_WINDOW_S = 7 * 86400.0
 """An almanac is used up to a week either side of toa (errors grow to ~10 km by then)."""
 
@@ -62,7 +62,7 @@ def resolve_week(week: int, toa_s: float, week_hint: float | None) -> int:
     if week_hint is None:
         return int(week)
     w10 = int(week) % 1024
-    ref_weeks = (float(week_hint) - toa_s) / WEEK_S
+    ref_weeks = (float(week_hint) - toa_s) / SECONDS_PER_WEEK
     k = round((ref_weeks - w10) / 1024.0)
     return w10 + 1024 * max(k, 0)
 
@@ -88,13 +88,13 @@ class AlmanacOrbit(PerRowStates):
         object.__setattr__(self, "sat_ids", sel.sat_ids)
 
     def __repr__(self) -> str:
-        weeks = sorted({int(t // WEEK_S) for t in self.records.toe_gps_s})
+        weeks = sorted({int(t // SECONDS_PER_WEEK) for t in self.records.toe_gps_s})
         return f"AlmanacOrbit(fmt={self.fmt!r}, records={len(self.records)}, weeks={weeks})"
 
     @property
     def week(self) -> int:
         """Full GPS week of the (first) almanac reference time."""
-        return int(self.records.toe_gps_s[0] // WEEK_S)
+        return int(self.records.toe_gps_s[0] // SECONDS_PER_WEEK)
 
     def coverage(self) -> tuple[float, float]:
         return self._sel.coverage
@@ -203,7 +203,7 @@ def parse_yuma(
         if missing:
             raise ValueError(f"YUMA block for PRN {e.get('prn', '?')} lacks {sorted(missing)}")
         e["week_full"] = resolve_week(int(e["week"]), e["toa"], week_hint)
-        e["toa_gps_s"] = e["week_full"] * WEEK_S + e["toa"]
+        e["toa_gps_s"] = e["week_full"] * SECONDS_PER_WEEK + e["toa"]
     return AlmanacOrbit(_records(entries, half_window_s), "yuma", exclude_unhealthy)
 
 
@@ -250,7 +250,7 @@ def parse_sem(
                 "af1": v[11],
                 "health": v[12],
                 "toa": toa,
-                "toa_gps_s": full * WEEK_S + toa,
+                "toa_gps_s": full * SECONDS_PER_WEEK + toa,
             }
         )
     if not entries:

@@ -17,16 +17,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+# re-exported (``X as X``) so the orbit modules keep one import line for their constants
+from coopnav_mav.core.constants import C_MPS as C_MPS
+from coopnav_mav.core.constants import OMEGA_E_BDS_RPS as OMEGA_E_BDS_RPS
+from coopnav_mav.core.constants import OMEGA_E_WGS84_RPS as OMEGA_E_WGS84_RPS
 from coopnav_mav.core.types import SatStates
-
-C_MPS = 299_792_458.0
-"""Speed of light in vacuum (exact, IS-GPS-200)."""
-
-OMEGA_E_WGS84_RPS = 7.2921151467e-5
-"""Earth rotation rate of WGS-84 / IS-GPS-200 (also used by Galileo), rad/s."""
-
-OMEGA_E_BDS_RPS = 7.292115e-5
-"""Earth rotation rate of CGCS2000 (BDS ICD) and PZ-90 (GLONASS ICD), rad/s."""
 
 MU_GPS_M3PS2 = 3.986005e14
 """Earth gravitational parameter as IS-GPS-200 fixes it (not the WGS-84 G84 value)."""

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coopnav_mav.core.constants import SECONDS_PER_WEEK
 from coopnav_mav.core.gnss_time import BDT_MINUS_GPS_S, GPS_EPOCH, leap_seconds_at_utc
 from coopnav_mav.core.orbits.base import (
     MU_GAL_M3PS2,
@@ -52,7 +53,6 @@ from coopnav_mav.core.orbits.kepler import KeplerRecords, is_bds_geo, kepler_sta
 from coopnav_mav.core.orbits.select import RecordSelector
 from coopnav_mav.core.types import SatStates
 
-WEEK_S = 604800.0
 G_DEFAULT_FIT_H = 4.0
 E_HALF_WINDOW_S = 4 * 3600.0
 C_HALF_WINDOW_S = 4 * 3600.0
@@ -199,8 +199,10 @@ def _kepler_columns(raws: list[_RawRecord]) -> tuple[KeplerRecords, int]:
         toc_sys, _ = _calendar_s(*rr.epoch)
         toe_sow = v[11]
         # place toe in the week closest to toc (week fields are unreliable, see module doc)
-        toc_sow = toc_sys % WEEK_S
-        toe_sys = toc_sys + ((toe_sow - toc_sow + WEEK_S / 2) % WEEK_S - WEEK_S / 2)
+        toc_sow = toc_sys % SECONDS_PER_WEEK
+        toe_sys = toc_sys + (
+            (toe_sow - toc_sow + SECONDS_PER_WEEK / 2) % SECONDS_PER_WEEK - SECONDS_PER_WEEK / 2
+        )
         shift = -BDT_MINUS_GPS_S if sysl == "C" else 0.0
         health = _val(v, 24)
         health = 0.0 if not np.isfinite(health) else health
