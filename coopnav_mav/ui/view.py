@@ -1,0 +1,234 @@
+"""The dashboard's data contract: what the companion app fills, what :mod:`.dashboard` draws.
+
+A :class:`DashboardView` holds only plain, immutable values (floats, ints, str, bools and
+tuples of them, in frozen dataclasses): no numpy arrays, no references into the navigator.
+The producer builds one per epoch in its own thread and hands it over; the render thread
+reads it without a lock.  Every field has a default, so a view made before start-up (or one
+the app fills only in part) renders: an unknown number is ``nan`` (drawn as "—"), unknown
+truth is ``None``.
+
+Frames and units (the names carry them):
+
+* ENU: east/north/up metres in the companion's local frame (``LocalFrame``, origin fixed at
+  start-up); a 3-tuple ``(e, n, u)``.  ``lat_deg``/``lon_deg`` are geodetic degrees (WGS-84),
+  ``h_m`` the ellipsoidal height (no geoid anywhere in coopnav).
+* Errors are estimate minus truth (ENU, m); sigmas are the square roots of the diagonal of
+  the ENU position covariance (m).
+* Test ratios follow the filter's gate (ArduPilot's ``testRatio``):
+  ``ratio = y^2 / (S * gate)``, accepted when ``ratio <= 1``.
+* Times: ``t_gps_s`` continuous GPS seconds (``coopnav_mav.core.gnss_time``); ages, elapsed
+  times and periods in seconds; rates in Hz; C/N0 in dB-Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+NAN = math.nan
+Vec3 = tuple[float, float, float]
+NAN3: Vec3 = (NAN, NAN, NAN)
+
+SatState = Literal["used", "gated", "unused"]
+SAT_USED: SatState = "used"  # in the last update
+SAT_GATED: SatState = "gated"  # tracked, rejected by the innovation gate
+SAT_UNUSED: SatState = "unused"  # tracked, not used (masked, no ephemeris, below cut-off...)
+
+HISTORY_LEN = 60  # PDOP samples the app keeps (one per GNSS epoch: a minute at 1 Hz)
+PATH_POINTS_MAX = 200  # UGV path points the app keeps (after decimation)
+
+
+@dataclass(frozen=True)
+class UavView:
+    """The UAV's estimate.
+
+    ``lat_deg``, ``lon_deg`` (deg), ``h_m`` (ellipsoidal, m); ``pos_enu_m`` (m) and
+    ``vel_enu_mps`` (m/s) in the local ENU frame; ``sigma_enu_m`` the 1-sigma position
+    uncertainty E/N/U (m); ``err_enu_m`` estimate minus truth E/N/U (m), ``None`` when the
+    truth is not known (always, against real vehicles)."""
+
+    lat_deg: float = NAN
+    lon_deg: float = NAN
+    h_m: float = NAN
+    pos_enu_m: Vec3 = NAN3
+    vel_enu_mps: Vec3 = NAN3
+    sigma_enu_m: Vec3 = NAN3
+    err_enu_m: Vec3 | None = None
+
+
+@dataclass(frozen=True)
+class DopView:
+    """PDOP of the UAV's geometry: GNSS only, and augmented by the UWB range to the UGV
+    (dimensionless; ``inf`` when the geometry gives no fix).  The histories are the last
+    values, oldest first (at most :data:`HISTORY_LEN` are drawn)."""
+
+    pdop_gnss: float = NAN
+    pdop_aug: float = NAN
+    pdop_gnss_history: tuple[float, ...] = ()
+    pdop_aug_history: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class SatView:
+    """One tracked satellite of the UAV's last epoch: ``sat_id`` ("G05", "E11"...),
+    azimuth/elevation (deg), ``cn0_dbhz`` (dB-Hz), ``state`` (:data:`SAT_USED`,
+    :data:`SAT_GATED` or :data:`SAT_UNUSED`) and the pseudorange ``code_test_ratio``
+    (``nan``: not tested)."""
+
+    sat_id: str
+    az_deg: float = NAN
+    el_deg: float = NAN
+    cn0_dbhz: float = NAN
+    state: SatState = SAT_UNUSED
+    code_test_ratio: float = NAN
+
+
+@dataclass(frozen=True)
+class UwbView:
+    """The last UWB range UAV-UGV (m), its prior innovation ``residual_m`` (measured minus
+    predicted, m) and ``test_ratio``; counters since start: ``used`` (fused), ``rejected``
+    (gated or refused), ``deferred`` (held for a later epoch)."""
+
+    range_m: float = NAN
+    residual_m: float = NAN
+    test_ratio: float = NAN
+    used: int = 0
+    rejected: int = 0
+    deferred: int = 0
+
+
+@dataclass(frozen=True)
+class UgvView:
+    """The UGV: ``pos_enu_m`` (m, local ENU), the commanded ``target_enu_m`` (``None``: no
+    target, holding), its autopilot ``mode`` name ("GUIDED", "HOLD"... empty: unknown),
+    ``armed``, ``keepout_clearance_m`` = horizontal distance from the UAV minus the keep-out
+    radius (m; negative: inside the circle), and ``path_enu_m``, its recent positions
+    (oldest first, decimated by the app to at most :data:`PATH_POINTS_MAX`)."""
+
+    pos_enu_m: Vec3 = NAN3
+    target_enu_m: Vec3 | None = None
+    mode: str = ""
+    armed: bool = False
+    keepout_clearance_m: float = NAN
+    path_enu_m: tuple[Vec3, ...] = ()
+
+
+@dataclass(frozen=True)
+class LinkView:
+    """One MAVLink link ("UAV", "UGV"...): received ``rate_hz`` (messages/s),
+    ``last_seen_age_s`` (s since the last valid frame), ``bad`` (frames dropped: CRC,
+    garbled, NaN fields...) and ``lost`` (sequence gaps) counts since start."""
+
+    name: str
+    rate_hz: float = NAN
+    last_seen_age_s: float = NAN
+    bad: int = 0
+    lost: int = 0
+
+
+@dataclass(frozen=True)
+class HealthView:
+    """The filter's health flags (the navigator's ``health`` mapping, plus ``stale``: no
+    GNSS epoch for too long, the solution is coasting)."""
+
+    initialised: bool = False
+    predict_only: bool = False
+    few_sats: bool = False
+    uwb_active: bool = False
+    stale: bool = False
+
+
+@dataclass(frozen=True)
+class DashboardView:
+    """Everything the dashboard shows, at one instant.
+
+    * ``t_gps_s`` (s, continuous GPS time of the last epoch), ``elapsed_s`` (s since start);
+    * ``status``: one free line of text (the app's latest news: "running", "UGV link lost"...);
+    * ``strategy``: the planner's strategy ("none", "greedy", "regional", "feasible");
+    * ``keepout_radius_m`` (m): the keep-out circle about the UAV (horizontal);
+    * ``uav`` (:class:`UavView`), ``dop`` (:class:`DopView`), ``sats`` (a tuple of
+      :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`), ``links``
+      (a tuple of :class:`LinkView`), ``health`` (:class:`HealthView`).
+    """
+
+    t_gps_s: float = NAN
+    elapsed_s: float = NAN
+    status: str = "starting"
+    strategy: str = ""
+    keepout_radius_m: float = NAN
+    uav: UavView = field(default_factory=UavView)
+    dop: DopView = field(default_factory=DopView)
+    sats: tuple[SatView, ...] = ()
+    uwb: UwbView = field(default_factory=UwbView)
+    ugv: UgvView = field(default_factory=UgvView)
+    links: tuple[LinkView, ...] = ()
+    health: HealthView = field(default_factory=HealthView)
+
+
+def decimate_path(points: Sequence[Vec3], max_points: int = PATH_POINTS_MAX) -> tuple[Vec3, ...]:
+    """At most ``max_points`` of ``points``, evenly spaced by index, always keeping the
+    first and the last (the newest): what the app passes as ``UgvView.path_enu_m``."""
+    n = len(points)
+    if n <= max_points:
+        return tuple(points)
+    if max_points < 2:
+        return tuple(points[-max_points:]) if max_points > 0 else ()
+    step = (n - 1) / (max_points - 1)
+    return tuple(points[round(i * step)] for i in range(max_points))
+
+
+def example_view() -> DashboardView:
+    """A fully filled view (a UAV against a building, the UGV on its way to the target):
+    the renderer's test fixture, its benchmark input and an example for the app."""
+    sats = tuple(
+        SatView(
+            sat_id=f"G{prn:02d}",
+            az_deg=(37.0 * i) % 360.0,
+            el_deg=10.0 + (53.0 * i) % 80.0,
+            cn0_dbhz=32.0 + (7 * i) % 17,
+            state=(SAT_USED, SAT_USED, SAT_GATED, SAT_UNUSED)[i % 4],
+            code_test_ratio=(0.05 * (i + 1), 0.3, 2.7, NAN)[i % 4],
+        )
+        for i, prn in enumerate((2, 5, 6, 9, 12, 13, 17, 19, 20, 25, 28, 29))
+    )
+    path = tuple((100.0 - 0.3 * k, -40.0 + 0.6 * k, -30.0) for k in range(0, 100, 2))
+    gnss = tuple(9.0 + 0.03 * k for k in range(HISTORY_LEN))
+    aug = tuple(p * (1.0 - 0.01 * k) for k, p in enumerate(gnss))
+    return DashboardView(
+        t_gps_s=1_400_000_123.0,
+        elapsed_s=123.0,
+        status="running: UGV to the regional target",
+        strategy="regional",
+        keepout_radius_m=70.0,
+        uav=UavView(
+            lat_deg=39.6301234,
+            lon_deg=-79.9554321,
+            h_m=312.45,
+            pos_enu_m=(1.25, -2.5, 30.1),
+            vel_enu_mps=(0.52, -0.31, 0.02),
+            sigma_enu_m=(0.42, 0.37, 1.12),
+            err_enu_m=(0.31, -0.22, 0.95),
+        ),
+        dop=DopView(
+            pdop_gnss=gnss[-1], pdop_aug=aug[-1], pdop_gnss_history=gnss, pdop_aug_history=aug
+        ),
+        sats=sats,
+        uwb=UwbView(
+            range_m=78.31, residual_m=0.034, test_ratio=0.42, used=120, rejected=3, deferred=1
+        ),
+        ugv=UgvView(
+            pos_enu_m=path[-1],
+            target_enu_m=(30.0, 75.0, -30.0),
+            mode="GUIDED",
+            armed=True,
+            keepout_clearance_m=math.hypot(path[-1][0] - 1.25, path[-1][1] + 2.5) - 70.0,
+            path_enu_m=path,
+        ),
+        links=(
+            LinkView("UAV", rate_hz=131.0, last_seen_age_s=0.01, bad=2, lost=0),
+            LinkView("UGV", rate_hz=5.0, last_seen_age_s=0.4, bad=0, lost=1),
+        ),
+        health=HealthView(initialised=True, uwb_active=True),
+    )

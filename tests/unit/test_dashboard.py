@@ -1,0 +1,497 @@
+"""The dashboard: a pure render on a recording Console (rich's own style), and the live runner."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+import threading
+import time
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rich.cells import cell_len
+from rich.console import Console
+
+from coopnav_mav.ui.dashboard import (
+    DASH,
+    GLYPH_TARGET,
+    GLYPH_UAV,
+    GLYPH_UGV,
+    MAP_COLS,
+    MAP_ROWS,
+    MAX_SAT_ROWS,
+    fmt,
+    map_canvas,
+    render,
+    sparkline,
+)
+from coopnav_mav.ui.live import LiveDashboard
+from coopnav_mav.ui.view import (
+    SAT_GATED,
+    SAT_UNUSED,
+    SAT_USED,
+    DashboardView,
+    DopView,
+    HealthView,
+    LinkView,
+    SatView,
+    UavView,
+    UgvView,
+    UwbView,
+    decimate_path,
+    example_view,
+)
+
+TITLES = ("Status", "Map", "UAV estimate", "PDOP", "UWB", "UGV", "Satellites", "Links")
+
+
+def text_of(view: DashboardView, width: int = 100) -> str:
+    console = Console(file=io.StringIO(), width=width, color_system=None)
+    console.print(render(view))
+    return console.file.getvalue()
+
+
+def line_with(text: str, needle: str) -> str:
+    hits = [ln for ln in text.splitlines() if needle in ln]
+    assert hits, f"no line with {needle!r} in\n{text}"
+    return hits[0]
+
+
+def glyph_at(lines: list[str], glyph: str) -> tuple[int, int]:
+    hits = [(i, ln.index(glyph)) for i, ln in enumerate(lines) if glyph in ln]
+    assert len(hits) == 1, f"{glyph!r} found {len(hits)} times in\n" + "\n".join(lines)
+    return hits[0]
+
+
+def is_braille(c: str) -> bool:
+    return 0x2801 <= ord(c) <= 0x28FF
+
+
+def canvas(view: DashboardView) -> tuple[list[str], str]:
+    text, note = map_canvas(view)
+    return text.plain.split("\n"), note
+
+
+def geometry(uav=(0.0, 0.0, 0.0), ugv=None, target=None, radius=math.nan, path=()):
+    return DashboardView(
+        keepout_radius_m=radius,
+        uav=UavView(pos_enu_m=uav),
+        ugv=UgvView(
+            pos_enu_m=ugv if ugv is not None else (math.nan,) * 3,
+            target_enu_m=target,
+            path_enu_m=path,
+        ),
+    )
+
+
+# ------------------------------------------------------------------ the sections
+
+
+def test_every_section_title_is_present():
+    out = text_of(example_view())
+    for title in TITLES:
+        assert f" {title} " in out, title
+
+
+def test_numbers_carry_their_units():
+    v = dataclasses.replace(
+        example_view(),
+        t_gps_s=1_400_000_123.0,
+        keepout_radius_m=70.0,
+        uav=UavView(lat_deg=39.6301234, lon_deg=-79.9554321, h_m=312.45),
+        uwb=UwbView(range_m=78.31, residual_m=0.034, test_ratio=0.42, used=120, rejected=3),
+        ugv=UgvView(
+            pos_enu_m=(70.6, 18.8, -30.0),
+            target_enu_m=(70.6, 48.8, -30.0),
+            mode="GUIDED",
+            armed=True,
+            keepout_clearance_m=2.5,
+        ),
+    )
+    out = text_of(v)
+    for s in (
+        "1400000123.0 s",
+        "39.630123°",
+        "-79.955432°",
+        "h 312.45 m",
+        "range 78.31 m",
+        "residual +0.034 m",
+        "test ratio 0.42",
+        "rejected 3",
+        "E +70.6  N +18.8  U -30.0 m",
+        "to go 30.0 m",
+        "keep-out 70 m",
+        "clearance +2.5 m",
+        "GUIDED",
+        "armed",
+    ):
+        assert s in out, s
+    assert "INSIDE" not in out
+    inside = dataclasses.replace(v, ugv=dataclasses.replace(v.ugv, keepout_clearance_m=-4.0))
+    assert "clearance -4.0 m INSIDE!" in text_of(inside)
+
+
+def test_missing_truth_is_a_dash_beside_the_sigma():
+    uav = UavView(pos_enu_m=(1.0, 2.0, 3.0), sigma_enu_m=(0.42, 0.37, 1.12), err_enu_m=None)
+    out = text_of(DashboardView(uav=uav))
+    err = line_with(out, "err m")
+    assert err.count(DASH) == 3 and not any(c.isdigit() for c in err)
+    assert all(s in line_with(out, "1σ m") for s in ("0.42", "0.37", "1.12"))
+    with_truth = dataclasses.replace(uav, err_enu_m=(0.31, -0.22, 0.95))
+    err = line_with(text_of(DashboardView(uav=with_truth)), "err m")
+    assert all(s in err for s in ("+0.31", "-0.22", "+0.95")) and DASH not in err
+
+
+def test_satellite_rows_with_used_and_gated_marks_highest_first():
+    sats = (
+        SatView(
+            "G05", az_deg=37.0, el_deg=63.0, cn0_dbhz=44.0, state=SAT_USED, code_test_ratio=0.3
+        ),
+        SatView(
+            "E11", az_deg=222.0, el_deg=71.0, cn0_dbhz=39.0, state=SAT_GATED, code_test_ratio=2.7
+        ),
+        SatView("R03", az_deg=10.0, el_deg=12.0, cn0_dbhz=31.0, state=SAT_UNUSED),
+    )
+    out = text_of(DashboardView(sats=sats))
+    g05, e11, r03 = (line_with(out, s) for s in ("G05", "E11", "R03"))
+    assert "✓ used" in g05 and all(s in g05 for s in ("37", "63", "44", "0.30"))
+    assert "✗ gated" in e11 and "2.70" in e11
+    assert "unused" in r03 and DASH in r03
+    rows = out.splitlines()
+    assert rows.index(e11) < rows.index(g05) < rows.index(r03)  # by elevation
+    assert "1 used  1 gated  1 not used" in out
+    assert "C/N0" in out and "dB-Hz" in out
+
+
+def test_satellites_beyond_the_table_are_counted():
+    sats = tuple(SatView(f"G{i:02d}", el_deg=float(80 - i)) for i in range(MAX_SAT_ROWS + 3))
+    out = text_of(DashboardView(sats=sats))
+    assert f"G{MAX_SAT_ROWS - 1:02d}" in out and f"G{MAX_SAT_ROWS:02d}" not in out
+    assert "(+3 lower not shown)" in out
+
+
+def test_links_and_health_flags():
+    links = (
+        LinkView("UAV", rate_hz=131.0, last_seen_age_s=0.01, bad=2, lost=0),
+        LinkView("UGV", rate_hz=0.0, last_seen_age_s=12.0, bad=0, lost=7),
+    )
+    health = HealthView(initialised=True, predict_only=True, uwb_active=False, stale=True)
+    out = text_of(DashboardView(links=links, health=health, status="UGV link lost"))
+    uav, ugv = line_with(out, "UAV   "), line_with(out, "UGV   ")
+    assert "131.0" in uav and "!" not in uav
+    assert "12.0 !" in ugv and ugv.rstrip(" │").endswith("7")
+    assert "initialised yes" in out and "predict-only YES!" in out
+    assert "uwb active NO!" in out and "stale YES!" in out and "few sats no" in out
+    assert "UGV link lost" in out
+
+
+def test_pdop_values_and_sparklines():
+    gnss = tuple(10.0 - 0.0 * k for k in range(20))
+    aug = tuple(10.0 - 0.45 * k for k in range(20))
+    out = text_of(DashboardView(dop=DopView(10.0, aug[-1], gnss, aug)))
+    g, a = line_with(out, "GNSS "), line_with(out, "aug ")
+    assert "10.00" in g and "█" * 20 in g  # constant at the shared maximum
+    assert "1.45" in a and "█▇" in a and a.rstrip(" │").endswith("▁")
+    assert "UWB changes PDOP by -86 %" in out
+    assert sparkline((1.0, math.nan, math.inf, 3.0), 1.0, 3.0) == "▁··█"
+    assert sparkline((), 0, 1) == "" and sparkline((5.0, 5.0), 5.0, 5.0) == "▅▅"
+
+
+def test_fmt_degrades_without_raising():
+    assert fmt(None) == fmt(math.nan) == DASH
+    assert fmt(math.inf, unit="m") == "∞ m" and fmt(-math.inf) == "-∞"
+    assert fmt(1e300, "+.2f", "m") == "1e+300 m"
+    assert fmt(12.0, ".1f", "°") == "12.0°"
+
+
+# ------------------------------------------------------------------ the map
+
+
+def test_map_places_ugv_east_and_target_north_of_the_uav():
+    lines, _ = canvas(geometry(ugv=(60.0, 0.0, -30.0), target=(0.0, 40.0, -30.0)))
+    (ra, ca), (rg, cg), (rt, ct) = (
+        glyph_at(lines, g) for g in (GLYPH_UAV, GLYPH_UGV, GLYPH_TARGET)
+    )
+    assert rg == ra and cg > ca  # due east: same row, to the right
+    assert rt < ra and abs(ct - ca) <= 1  # due north: above, same column
+    # one scale for both axes: a cell is 2 x 4 braille dots, so columns / rows = (60/2) / (40/4)
+    assert (cg - ca) / (ra - rt) == pytest.approx(3.0, abs=0.3)
+
+
+def test_map_south_west_and_scale_note():
+    lines, note = canvas(geometry(uav=(10.0, 10.0, 30.0), ugv=(-90.0, -90.0, 0.0)))
+    (ra, ca), (rg, cg) = glyph_at(lines, GLYPH_UAV), glyph_at(lines, GLYPH_UGV)
+    assert rg > ra and cg < ca
+    assert len(lines) == MAP_ROWS and all(cell_len(ln) == MAP_COLS for ln in lines)
+    assert note.startswith("N up, 108 m across")  # 100 m extent with the 8 % margin
+
+
+def test_keepout_circle_is_drawn_about_the_uav():
+    lines, _ = canvas(geometry(radius=70.0))
+    ra, ca = glyph_at(lines, GLYPH_UAV)
+    row, col = lines[ra], "".join(ln[ca] for ln in lines)
+    assert any(is_braille(c) for c in row[: ca - 10]) and any(is_braille(c) for c in row[ca + 10 :])
+    assert any(is_braille(c) for c in col[: ra - 5]) and any(is_braille(c) for c in col[ra + 5 :])
+    assert not any(is_braille(c) for ln in lines[ra - 4 : ra + 5] for c in ln[ca - 8 : ca + 9])
+    without, _ = canvas(geometry(radius=math.nan))
+    assert not any(is_braille(c) for ln in without for c in ln)
+
+
+def test_ugv_path_is_drawn_where_it_went():
+    path = tuple((float(e), 50.0, 0.0) for e in range(-50, 51, 5))  # west to east, north
+    lines, _ = canvas(geometry(ugv=path[-1], path=path))
+    ra, _ = glyph_at(lines, GLYPH_UAV)
+    rg, cg = glyph_at(lines, GLYPH_UGV)
+    assert rg < ra
+    dotted = [j for j, c in enumerate(lines[rg]) if is_braille(c)]
+    assert len(dotted) > MAP_COLS // 2 and max(dotted) < cg  # the trail leads to the UGV
+    assert not any(is_braille(c) for ln in lines[rg + 2 :] for c in ln)
+
+
+def test_map_without_positions_and_with_absurd_ones():
+    lines, note = canvas(DashboardView())
+    assert note == "no positions yet" and not "".join(lines).strip()
+    lines, note = canvas(geometry(uav=(-1e308, 0.0, 0.0), ugv=(1e308, 0.0, 0.0)))
+    assert note == "positions out of range"
+
+
+def test_full_render_holds_the_map():
+    out = text_of(example_view())
+    lines, note = canvas(example_view())
+    assert note in out and "".join(lines).strip()
+    for ln in lines:
+        assert ln.rstrip() in out
+
+
+# ------------------------------------------------------------------ widths
+
+
+@pytest.mark.parametrize("width", [100, 80, 60])
+def test_fits_the_console_width(width):
+    out = text_of(example_view(), width)
+    assert max(cell_len(ln) for ln in out.splitlines()) <= width
+    for title in TITLES:
+        assert f" {title} " in out, (width, title)
+    assert "range 78.31 m" in out and "G05" in out
+
+
+def test_wide_console_puts_the_map_beside_the_estimate():
+    wide = line_with(text_of(example_view(), 100), " Map ")
+    narrow = line_with(text_of(example_view(), 80), " Map ")
+    assert "UAV estimate" in wide and "UAV estimate" not in narrow
+    assert "Satellites" in narrow  # at 80 columns the satellites take the map's side
+
+
+def test_default_view_renders():
+    out = text_of(DashboardView())
+    for title in TITLES:
+        assert f" {title} " in out
+    assert "starting" in out and "no positions yet" in out and "initialised NO!" in out
+    assert "no satellites" in out and "no links" in out and "target — (holding)" in out
+
+
+def test_view_holds_only_plain_values():
+    def walk(x):
+        if dataclasses.is_dataclass(x):
+            for f in dataclasses.fields(x):
+                walk(getattr(x, f.name))
+        elif isinstance(x, tuple):
+            for y in x:
+                walk(y)
+        else:
+            assert x is None or type(x) in (float, int, str, bool), (type(x), x)
+
+    walk(example_view())
+    walk(DashboardView())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        example_view().uav.h_m = 1.0  # type: ignore[misc]
+
+
+def test_decimate_path_keeps_the_ends():
+    pts = [(float(i), 0.0, 0.0) for i in range(1001)]
+    d = decimate_path(pts, 50)
+    assert len(d) == 50 and d[0] == pts[0] and d[-1] == pts[-1]
+    assert decimate_path(pts[:10], 50) == tuple(pts[:10]) and decimate_path(pts, 0) == ()
+
+
+# ------------------------------------------------------------------ random views
+
+num = st.floats(allow_nan=True, allow_infinity=True)
+vec = st.tuples(num, num, num)
+name = st.text(max_size=60)
+count = st.integers(min_value=0, max_value=10**12)
+sat = st.builds(
+    SatView,
+    sat_id=name,
+    az_deg=num,
+    el_deg=num,
+    cn0_dbhz=num,
+    state=st.sampled_from((SAT_USED, SAT_GATED, SAT_UNUSED)),
+    code_test_ratio=num,
+)
+views = st.builds(
+    DashboardView,
+    t_gps_s=num,
+    elapsed_s=num,
+    status=name,
+    strategy=name,
+    keepout_radius_m=num,
+    uav=st.builds(
+        UavView,
+        lat_deg=num,
+        lon_deg=num,
+        h_m=num,
+        pos_enu_m=vec,
+        vel_enu_mps=vec,
+        sigma_enu_m=vec,
+        err_enu_m=st.none() | vec,
+    ),
+    dop=st.builds(
+        DopView,
+        pdop_gnss=num,
+        pdop_aug=num,
+        pdop_gnss_history=st.lists(num, max_size=80).map(tuple),
+        pdop_aug_history=st.lists(num, max_size=80).map(tuple),
+    ),
+    sats=st.lists(sat, max_size=20).map(tuple),
+    uwb=st.builds(
+        UwbView,
+        range_m=num,
+        residual_m=num,
+        test_ratio=num,
+        used=count,
+        rejected=count,
+        deferred=count,
+    ),
+    ugv=st.builds(
+        UgvView,
+        pos_enu_m=vec,
+        target_enu_m=st.none() | vec,
+        mode=name,
+        armed=st.booleans(),
+        keepout_clearance_m=num,
+        path_enu_m=st.lists(vec, max_size=30).map(tuple),
+    ),
+    links=st.lists(
+        st.builds(LinkView, name=name, rate_hz=num, last_seen_age_s=num, bad=count, lost=count),
+        max_size=4,
+    ).map(tuple),
+    health=st.builds(HealthView),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(view=views, width=st.sampled_from((80, 100, 140)))
+def test_random_views_render(view, width):
+    out = text_of(view, width)
+    assert " Satellites " in out
+    assert max(cell_len(ln) for ln in out.splitlines()) <= width
+
+
+# ------------------------------------------------------------------ the live runner
+
+
+class CountingRender:
+    """``render`` that counts its calls and remembers the last view (the hook the test
+    reads instead of the clock)."""
+
+    def __init__(self):
+        self.calls = 0
+        self.last: DashboardView | None = None
+        self.first = threading.Event()
+
+    def __call__(self, view: DashboardView):
+        self.calls += 1
+        self.last = view
+        self.first.set()
+        return render(view)
+
+
+def terminal() -> Console:
+    return Console(file=io.StringIO(), width=100, color_system=None, force_terminal=True)
+
+
+def test_live_renders_the_last_of_many_updates_a_bounded_number_of_times():
+    console, hook = terminal(), CountingRender()
+    base = example_view()
+    views = [dataclasses.replace(base, status=f"update number {i:04d}") for i in range(1000)]
+    dash = LiveDashboard(console, max_hz=10.0, render_fn=hook)
+    t0 = time.monotonic()
+    dash.start()
+    for v in views:
+        dash.update(v)
+    dash.stop()
+    ticks = (time.monotonic() - t0) * 10.0  # render-thread wake-ups the run allowed
+    assert hook.last is views[-1] and dash.view is views[-1]
+    assert "update number 0999" in console.file.getvalue()
+    assert 1 <= hook.calls == dash.frames <= ticks + 1  # + 1: the final frame in stop()
+    assert hook.calls < 100
+    assert dash.last_error is None
+
+
+def test_live_draws_from_its_own_thread_and_not_twice_for_one_view():
+    console, hook = terminal(), CountingRender()
+    with LiveDashboard(console, max_hz=50.0, render_fn=hook) as dash:
+        dash.update(example_view())
+        assert hook.first.wait(10.0), "the render thread never drew"
+        assert hook.calls == 1
+    assert hook.calls == 1  # stop() found nothing new to draw
+    assert "range 78.31 m" in console.file.getvalue()
+
+
+def test_live_restores_the_terminal_after_an_exception_in_the_producer():
+    console = terminal()
+    dash = LiveDashboard(console)
+    with pytest.raises(RuntimeError, match="producer failed"):
+        with dash:
+            dash.update(dataclasses.replace(example_view(), status="before the crash"))
+            raise RuntimeError("producer failed")
+    out = console.file.getvalue()
+    assert not dash.running
+    assert "coopnav-dashboard" not in {t.name for t in threading.enumerate()}
+    assert "before the crash" in out
+    assert "\x1b[?25l" in out and out.rstrip("\n").endswith("\x1b[?25h")  # cursor back
+
+
+def test_live_start_and_stop_are_idempotent():
+    console = terminal()
+    dash = LiveDashboard(console)
+    dash.stop()  # never started: nothing to do
+    dash.start()
+    dash.start()
+    assert dash.running
+    assert sum(t.name == "coopnav-dashboard" for t in threading.enumerate()) == 1
+    dash.stop()
+    dash.stop()
+    assert not dash.running
+    dash.start()  # and again
+    dash.update(DashboardView(status="second run"))
+    dash.stop()
+    assert "second run" in console.file.getvalue()
+
+
+def test_live_survives_a_render_bug():
+    def broken(view):
+        raise ValueError("boom")
+
+    console = terminal()
+    with LiveDashboard(console, render_fn=broken) as dash:
+        dash.update(example_view())
+    assert dash.last_error == "ValueError: boom"
+    assert "cannot render this view (ValueError: boom)" in console.file.getvalue()
+
+
+def test_live_on_a_plain_file_prints_the_final_view_once():
+    console = Console(file=io.StringIO(), width=100, color_system=None)
+    with LiveDashboard(console) as dash:
+        for i in range(50):
+            dash.update(DashboardView(status=f"plain {i}"))
+    out = console.file.getvalue()
+    assert "plain 49" in out and out.count(" Status ") == 1 and "\x1b" not in out
+
+
+def test_live_refuses_a_bad_rate():
+    with pytest.raises(ValueError, match="max_hz"):
+        LiveDashboard(terminal(), max_hz=0.0)
