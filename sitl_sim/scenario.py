@@ -21,7 +21,7 @@ TOML layout (every key optional; unknown keys are an error)::
     [imu]      preset = "consumer-mems" | "tactical" | "perfect", then any ImuSpec field
     [uav_gnss] preset = "challenged" | "open-sky", then any GnssNoiseSpec field
     [ugv_gnss] (same; "open-sky" by default)     [clock] ClockSpec   [uwb] UwbSpec
-    [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  failsafe_timeout_s = 3 ... (UgvSpec)
+    [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  nav_tau_s = 5  fs_gcs_enable = true ...
     slips = [[120.0, "G05"]]   # (t_rel_s, sat_id) cycle slips injected on the UAV receiver
 """
 
@@ -184,19 +184,35 @@ class UavSpec:
 
 @dataclass(frozen=True, slots=True)
 class UgvSpec:
-    """The UGV: start, motion limit, GUIDED failsafe and obstacles (ENU metres).
+    """The UGV: start, motion, navigation solution, GCS failsafe and obstacles (ENU metres).
 
     ``start_enu_m`` is drawn from the seed when not given (``start_dist_m`` from the UAV,
     on the street for the canyon, on the open side for the building).  ``geofence_enu_m``
     is a tuple of polygons (each a tuple of (east, north) vertices) the UGV cannot enter;
-    ``geofence_buildings`` adds the site's building footprints."""
+    ``geofence_buildings`` adds the site's building footprints.
+
+    Motion (:mod:`sitl_sim.ugv`): at most ``max_step_m`` per GNSS epoch toward the GUIDED
+    target, steered on the UGV's own navigation solution; arrived (and holding) when the
+    target is within ``arrive_tol_m`` of that solution, like Rover's ``WP_RADIUS`` (whose
+    default is 2 m; 0.5 m suits the paper's 1 m steps).  ``nav_tau_s``: the time constant
+    of the navigation solution's low-pass of the GNSS fix error (0: the raw fix).
+
+    Failsafe, as ArduPilot Rover's GCS failsafe (only over MAVLink: an in-process world has
+    no heartbeats): with ``fs_gcs_enable``, once a GCS/companion HEARTBEAT has been seen,
+    no HEARTBEAT for ``fs_gcs_timeout_s`` (Rover's ``FS_GCS_TIMEOUT``, 5 s) raises the
+    failsafe and ``fs_timeout_s`` later (``FS_TIMEOUT``, 1.5 s) the UGV switches to HOLD
+    (``FS_ACTION`` 2).  Rover ships with ``FS_GCS_ENABLE`` 0; it is on here because a
+    companion drives this UGV."""
 
     start_enu_m: tuple[float, float] | None = None
     start_dist_m: tuple[float, float] = (75.0, 120.0)
     antenna_height_m: float = 0.5
     max_step_m: float = 1.0
-    failsafe_timeout_s: float = 3.0
-    arrive_tol_m: float = 0.05
+    arrive_tol_m: float = 0.5
+    nav_tau_s: float = 5.0
+    fs_gcs_enable: bool = True
+    fs_gcs_timeout_s: float = 5.0
+    fs_timeout_s: float = 1.5
     geofence_enu_m: tuple[tuple[tuple[float, float], ...], ...] | None = None
     geofence_buildings: bool = False
     initial_mode: str = "GUIDED"
@@ -385,6 +401,12 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     """Build (and validate) a :class:`Scenario` from a TOML/JSON-shaped dict; no resolution."""
     data = dict(data)
     ugv = data.get("ugv")
+    if isinstance(ugv, dict) and "failsafe_timeout_s" in ugv:
+        raise ScenarioError(
+            "ugv.failsafe_timeout_s was removed: a GUIDED target now stays until reached, and "
+            "the failsafe is a lost GCS heartbeat (ugv.fs_gcs_enable, ugv.fs_gcs_timeout_s, "
+            "ugv.fs_timeout_s)"
+        )
     if isinstance(ugv, dict) and _is_one_polygon(ugv.get("geofence_enu_m")):
         data["ugv"] = {**ugv, "geofence_enu_m": [ugv["geofence_enu_m"]]}
     nested = {k: _nested_spec(k, data.pop(k)) for k in list(data) if k in _NESTED}
@@ -470,8 +492,11 @@ def _validate(sc: Scenario) -> None:
     low = sc.uav.height_agl_m - sc.uav.height_amp_m - sc.uav.sway_m
     if low < 2.0:
         bad(f"uav: the flight comes within {low:.1f} m of the ground (keep >= 2 m)")
-    if sc.ugv.max_step_m < 0 or sc.ugv.failsafe_timeout_s <= 0:
-        bad("ugv: max_step_m must be >= 0 and failsafe_timeout_s > 0")
+    u = sc.ugv
+    if u.max_step_m < 0 or u.arrive_tol_m <= 0 or u.nav_tau_s < 0:
+        bad("ugv: max_step_m and nav_tau_s must be >= 0 and arrive_tol_m > 0")
+    if u.fs_gcs_timeout_s <= 0 or u.fs_timeout_s < 0:
+        bad("ugv: fs_gcs_timeout_s must be > 0 and fs_timeout_s >= 0")
     if sc.ugv.initial_mode not in ("MANUAL", "HOLD", "GUIDED"):
         bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not MANUAL, HOLD or GUIDED")
     for what, spec in (("uav_gnss", sc.uav_gnss), ("ugv_gnss", sc.ugv_gnss)):

@@ -1,5 +1,6 @@
 """The simulated world: one GPS-time clock driving the UAV (trajectory, IMU, GNSS), the UGV
-(open-sky GNSS, GUIDED motion) and the UWB radios, emitting one time-ordered event stream.
+(open-sky GNSS, its own navigation solution, GUIDED motion) and the UWB radios, emitting one
+time-ordered event stream.
 
 Time: tick ``k`` is ``t_gps_s = t_start_gps_s + k / imu_hz``.  Each :meth:`World.step`
 advances one tick and returns the events stamped at the new time, in this order::
@@ -13,7 +14,11 @@ GNSS epoch ``seq`` 0 is at ``t_start + 1/gnss_hz``.  The UAV's trajectory, IMU a
 not depend on the UGV, so they are computed vectorised in blocks of ``CHUNK_S`` seconds;
 the UGV moves per GNSS epoch from the commands given since the previous epoch
 (:meth:`World.command`, applied at the next epoch, so a planner answering epoch ``k`` moves
-the UGV for epoch ``k + 1``).  :func:`generate` is the same computation over the whole run
+the UGV for epoch ``k + 1``), steering on its navigation solution of epoch ``k``
+(:class:`~sitl_sim.ugv.UgvNav`).  The UGV's VehicleState and the UWB beacon's position are
+that solution; its GnssEpoch and StandaloneFix are the raw receiver's.  There is no
+failsafe in the world (an in-process run has no heartbeats; the MAVLink endpoint has
+Rover's GCS failsafe).  :func:`generate` is the same computation over the whole run
 at once (no commands: the UGV holds its start), returning a
 :class:`~sitl_sim.dataset.Dataset`.
 
@@ -102,7 +107,6 @@ class World:
         self.n_ticks = int(round(sc.duration_s * sc.imu_hz))
         self._pending: list[UgvGoto | UgvHold] = []
         self._block: dict | None = None
-        self._last_ugv_fix: tuple[np.ndarray, float, float] | None = None
 
     # --- time ----------------------------------------------------------------------------
     def t_rel(self, tick) -> np.ndarray | float:
@@ -167,9 +171,9 @@ class World:
 
     def _ugv_epoch(self, t: float, seq: int, uav_enu: np.ndarray) -> list[Event]:
         for cmd in self._pending:
-            self.ugv.apply(cmd, t)
+            self.ugv.apply(cmd)
         self._pending.clear()
-        self.ugv.step(t, self.dt_gnss_s)
+        self.ugv.step(self.dt_gnss_s)  # on the estimate of the previous epoch
         rec = ugv_records(self, np.array([t]), np.array([seq]), self.ugv.pos_enu_m[None, :],
                           self.ugv.vel_enu_mps[None, :], np.array([self.ugv.heading_rad]),
                           [self.ugv.mode], [self.ugv.armed],
@@ -263,24 +267,8 @@ def ugv_records(
         "clock_bias_m": ob.clock_m,
         "clock_drift_mps": ob.clock_drift_mps,
     }
-    fix = tab["fix"]
-    # the UGV's own estimate: its fix, else the last good one (NaN before any)
-    est = np.full((E, 3), np.nan)
-    vest = np.full((E, 3), np.nan)
-    hacc = np.full(E, np.inf)
-    vacc = np.full(E, np.inf)
-    last = w._last_ugv_fix
-    for e in range(E):  # a loop over epochs carrying the last good fix forward
-        if fix["fix_type"][e] >= 3:
-            last = (
-                fix["pos_ecef_m"][e],
-                fix["vel_ecef_mps"][e],
-                fix["hacc_m"][e],
-                fix["vacc_m"][e],
-            )
-        if last is not None:
-            est[e], vest[e], hacc[e], vacc[e] = last
-    w._last_ugv_fix = last
+    # the UGV's own navigation solution (sitl_sim.ugv.UgvNav): what it reports everywhere
+    est, vest, hacc, vacc = w.ugv.nav.update(w.dt_gnss_s, pos, vel, tab["fix"])
     tgt = np.full((E, 3), np.nan) if target_enu is None else w.frame.enu2ecef(target_enu)
     state = {
         "pos_ecef_m": est,

@@ -10,14 +10,26 @@ Accepts MAV_CMD_DO_SET_MODE and SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM,
 SET_POSITION_TARGET_GLOBAL_INT and SET_POSITION_TARGET_LOCAL_NED (position setpoints, only
 when armed and in GUIDED; otherwise ignored with a STATUSTEXT), MAV_CMD_DO_REPOSITION as
 COMMAND_INT (switches to GUIDED when its CHANGE_MODE flag is set, as Rover does) and the
-lockstep COOPNAV_EPOCH_ACK (HOLD -> ``UgvHold``).  Mode, arming, targets, the command
-timeout and the 1 m-per-epoch motion live in the world's UGV (``sitl_sim.ugv``); this class
-only translates MAVLink.
+lockstep COOPNAV_EPOCH_ACK (HOLD -> ``UgvHold``).  Mode, arming, targets, the navigation
+solution and the 1 m-per-epoch motion live in the world's UGV (``sitl_sim.ugv``); every
+position it reports (GLOBAL_POSITION_INT, the RANGING_BEACON anchor on the UAV link, the
+origin of LOCAL_OFFSET_NED/BODY targets) is its navigation solution, GPS_RAW_INT its raw
+fix, as on a real Rover.
+
+The GCS failsafe (:class:`GcsFailsafe`) is ArduPilot Rover's: HEARTBEATs from any other
+system keep it quiet; once one has been seen, none for ``FS_GCS_TIMEOUT`` s and then
+``FS_TIMEOUT`` s more -> HOLD (``FS_ACTION`` 2; the target is cleared), STATUSTEXT
+"GCS Failsafe"; when heartbeats return, "GCS Failsafe Cleared" and the mode stays HOLD
+until a GCS commands GUIDED again.  No failsafe while in HOLD.  Liveness is the wall clock
+(``time.monotonic``) in both clocks: a link test, which changes the simulated world only
+when the failsafe fires.  The parameters are live (PARAM_SET FS_GCS_ENABLE 0 disables it).
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import MutableMapping
 
 import numpy as np
 
@@ -33,19 +45,67 @@ _POS_IGNORE = 0b111  # type_mask bits: x, y, z ignored
 _GLOBAL_ABS = (0, 5)  # MAV_FRAME_GLOBAL(_INT): alt AMSL
 _GLOBAL_REL = (3, 6)  # relative to home
 _GLOBAL_TERRAIN = (10, 11)  # above terrain (flat ground here: relative to home)
+FS_ACTION_HOLD = 2.0
+SEVERITY_WARNING = 4
+SEVERITY_INFO = 6
+
+
+class GcsFailsafe:
+    """Rover's GCS failsafe (``Rover::gcs_failsafe_check`` and ``Rover::failsafe_trigger``),
+    polled with the time ``now_s`` (seconds, any monotonic clock).
+
+    ``params`` is read at every check: ``FS_GCS_ENABLE`` (0 off), ``FS_GCS_TIMEOUT`` (the
+    heartbeat gap that raises the failsafe condition) and ``FS_TIMEOUT`` (how long the
+    condition must persist before the action).  Never before a first heartbeat.
+    :meth:`check` returns ``"failsafe"`` when the action is due (the mode is not HOLD),
+    ``"cleared"`` when heartbeats return after one, else None."""
+
+    def __init__(self, params: MutableMapping[str, float]):
+        self.params = params
+        self.last_seen_s: float | None = None
+        self.lost_since_s: float | None = None
+        self.triggered = False
+        self.count = 0
+
+    def heartbeat(self, now_s: float) -> None:
+        self.last_seen_s = now_s
+
+    def check(self, now_s: float, mode: str) -> str | None:
+        p = self.params
+        if not p["FS_GCS_ENABLE"] or self.last_seen_s is None:
+            return None
+        if now_s - self.last_seen_s < p["FS_GCS_TIMEOUT"]:
+            self.lost_since_s = None
+            if self.triggered:
+                self.triggered = False
+                return "cleared"
+            return None
+        if self.lost_since_s is None:
+            self.lost_since_s = now_s
+        if not self.triggered and now_s - self.lost_since_s > p["FS_TIMEOUT"] and mode != "HOLD":
+            self.triggered = True
+            self.count += 1
+            return "failsafe"
+        return None
 
 
 class UgvEndpoint(SimEndpoint):
     mav_type = 10  # MAV_TYPE_GROUND_ROVER
     autopilot = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
-    params = {"SYSID_THISMAV": 2.0, "FRAME_CLASS": 1.0, "WP_SPEED": 1.0, "GUID_TIMEOUT": 3.0}
+    params = {
+        "SYSID_THISMAV": 2.0, "FRAME_CLASS": 1.0, "WP_SPEED": 1.0, "FS_ACTION": FS_ACTION_HOLD,
+        "FS_GCS_ENABLE": 1.0, "FS_GCS_TIMEOUT": 5.0, "FS_TIMEOUT": 1.5,
+    }  # fmt: skip
 
     def __init__(self, link, world, gate: EpochGate | None = None):
         super().__init__(link, world)
         self.params = dict(self.params)
         spec = world.scenario.ugv
-        self.params["GUID_TIMEOUT"] = float(spec.failsafe_timeout_s)
         self.params["WP_SPEED"] = float(spec.max_step_m * world.scenario.gnss_hz)
+        self.params["FS_GCS_ENABLE"] = 1.0 if spec.fs_gcs_enable else 0.0
+        self.params["FS_GCS_TIMEOUT"] = float(spec.fs_gcs_timeout_s)
+        self.params["FS_TIMEOUT"] = float(spec.fs_timeout_s)
+        self.failsafe = GcsFailsafe(self.params)
         self.gate = gate
         ugv = world.ugv
         self.home_ecef_m = world.frame.enu2ecef(np.asarray(ugv.pos_enu_m, dtype=float))
@@ -81,8 +141,23 @@ class UgvEndpoint(SimEndpoint):
     def system_status(self) -> int:
         return self.m.MAV_STATE_ACTIVE if self.ugv.armed else self.m.MAV_STATE_STANDBY
 
+    # ------------------------------------------------------------------ failsafe
+    def check_failsafe(self) -> None:
+        """Poll the GCS failsafe (every tick and before every HEARTBEAT we send)."""
+        what = self.failsafe.check(time.monotonic(), self.ugv.mode)
+        if what == "failsafe":
+            self.world.set_ugv_mode("HOLD", self.ugv.armed)  # FS_ACTION 2; clears the target
+            self.statustext("GCS Failsafe", SEVERITY_WARNING)
+        elif what == "cleared":
+            self.statustext("GCS Failsafe Cleared", SEVERITY_INFO)
+
+    def send_heartbeat(self) -> None:
+        self.check_failsafe()
+        super().send_heartbeat()
+
     # ------------------------------------------------------------------ telemetry
     def publish(self, events) -> None:
+        self.check_failsafe()
         send = self.link.send
         for e in events:
             tp = type(e)
@@ -202,7 +277,10 @@ class UgvEndpoint(SimEndpoint):
         m = self.m
         if f == m.MAV_FRAME_LOCAL_NED:
             return self.home_frame.enu2ecef([y, x, -z])
-        pos = self.world.frame.enu2ecef(np.asarray(self.ugv.pos_enu_m, dtype=float))
+        pos = self.ugv.nav_pos_ecef_m  # offsets are from where the UGV thinks it is
+        if pos is None:
+            self.stats["cmd_no_position"] += 1
+            return None
         here = frames.LocalFrame.at_ecef(pos)
         if f == m.MAV_FRAME_LOCAL_OFFSET_NED:
             return here.enu2ecef([y, x, -z])
@@ -242,7 +320,10 @@ class UgvEndpoint(SimEndpoint):
             return
         t = get_type()
         m = self.m
-        if t == "SET_MODE":
+        if t == "HEARTBEAT":
+            if item.get_srcSystem() != self.sysid:  # a GCS or companion is there
+                self.failsafe.heartbeat(time.monotonic())
+        elif t == "SET_MODE":
             result = self._set_mode(int(item.base_mode), int(item.custom_mode))
             self.ack(item, m.MAVLINK_MSG_ID_SET_MODE, result)  # as ArduPilot acks SET_MODE
         elif t == "SET_POSITION_TARGET_GLOBAL_INT":

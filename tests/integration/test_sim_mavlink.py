@@ -38,6 +38,8 @@ from coopnav_mav.link.tlog import iter_tlog
 from coopnav_mav.link.transports import Link
 from coopnav_mav.link.ugv import PymavlinkUgvClient, UgvCommandError
 
+pytestmark = pytest.mark.integration
+
 REPO = Path(__file__).resolve().parents[2]
 KEY_HEX = "0001f2e3d4c5b6a79800707634320016224200ccff7a0052757374004d4156b3"
 
@@ -157,19 +159,43 @@ def _epochs(c, n: int, timeout_s: float = 10.0) -> None:
     assert c.wait_for(lambda s: _n_truths(s) >= k + n, timeout_s)
 
 
-def test_ugv_modes_arming_targets_and_timeout_like_ardupilot():
+class _Companion(PymavlinkUgvClient):
+    """A companion as a real one behaves: its HEARTBEAT at 1 Hz whenever it reads the link
+    (the UGV, like a Rover with FS_GCS_ENABLE, holds when they stop), unless told not to."""
+
+    heartbeating = True
+    last_heartbeat_s = -1e9
+
+    def poll(self, timeout_s: float = 0.0) -> list:
+        now = time.monotonic()
+        if self.heartbeating and now - self.last_heartbeat_s >= 1.0:
+            self.send_heartbeat()
+            self.last_heartbeat_s = now
+        return super().poll(timeout_s)
+
+
+@contextmanager
+def _rover(seed: int, speed: float):
+    """coopnav-sim listening for its UGV's companion, and that companion (keeping every
+    item it receives in ``other``)."""
     pg = free_port()
     with sim(
         "--uav", f"udpout:127.0.0.1:{free_port()}", "--ugv", f"udpin:127.0.0.1:{pg}",
-        "--scenario", "open-sky", "--seed", "2", "--duration", "300", "--speed", "5", "--quiet",
+        "--scenario", "open-sky", "--seed", str(seed), "--duration", "600",
+        "--speed", str(speed), "--quiet",
     ) as proc:  # fmt: skip
-        c = PymavlinkUgvClient(f"udpout:127.0.0.1:{pg}")
-        c.other = []  # keep everything
+        c = _Companion(f"udpout:127.0.0.1:{pg}")
+        c.other = []
         try:
-            _drive_the_rover(c)
+            yield proc, c
             assert proc.poll() is None
         finally:
             c.close()
+
+
+def test_ugv_modes_arming_targets_and_persistence_like_ardupilot():
+    with _rover(seed=2, speed=5) as (_proc, c):
+        _drive_the_rover(c)
 
 
 def _drive_the_rover(c: PymavlinkUgvClient) -> None:
@@ -200,14 +226,13 @@ def _drive_the_rover(c: PymavlinkUgvClient) -> None:
     assert c._wait_ack(m.MAVLINK_MSG_ID_SET_MODE, 3.0) == m.MAV_RESULT_ACCEPTED
     assert c.wait_for(lambda s: s.mode == "HOLD", 5)
 
-    # armed, DO_REPOSITION from HOLD with CHANGE_MODE: GUIDED and driving, <= 1 m/epoch
+    # armed, DO_REPOSITION from HOLD with CHANGE_MODE: GUIDED and driving, <= 1 m/epoch,
+    # on that one command (a Rover keeps a GUIDED position target until it is reached)
     c.arm(True)
     assert c.reposition(target) == m.MAV_RESULT_ACCEPTED
     assert c.wait_for(lambda s: s.mode == "GUIDED", 5)
     n0 = _n_truths(c)
-    for _ in range(6):  # keep the target fresh (the UGV holds after GUID_TIMEOUT)
-        c.goto(UgvGoto(0.0, target))
-        _epochs(c, 1)
+    _epochs(c, 6)
     steps = np.linalg.norm(np.diff(np.array(_truths(c)[n0:]), axis=0), axis=1)
     assert steps.max() <= 1.0 + 1e-6 and steps.max() > 0.99
     d0 = np.linalg.norm(_truths(c)[n0] - target)
@@ -215,8 +240,13 @@ def _drive_the_rover(c: PymavlinkUgvClient) -> None:
     tgt_rep = c.state.target_pos_ecef_m  # POSITION_TARGET_GLOBAL_INT
     assert tgt_rep is not None and np.linalg.norm(tgt_rep - target) < 0.05
 
-    # no more commands: after the command timeout (3 s) it holds
-    _epochs(c, 6)
+    # no more commands: it arrives within the tolerance in its own (reported) frame, holds
+    def arrived(s) -> bool:
+        d = here.ecef2enu(s.state.pos_ecef_m)[:2] - here.ecef2enu(target)[:2]
+        return bool(np.linalg.norm(d) <= 0.5 + 0.02)  # arrive_tol_m + the wire's rounding
+
+    assert c.wait_for(arrived, 10)
+    _epochs(c, 4)
     last = np.array(_truths(c)[-3:])
     assert np.linalg.norm(last[-1] - last[0]) < 1e-6
     assert c.mode == "GUIDED"
@@ -240,6 +270,45 @@ def _drive_the_rover(c: PymavlinkUgvClient) -> None:
     assert c.wait_for(lambda s: {"PARAM_VALUE", "MISSION_COUNT"} <= {_kind(i) for i in s.other}, 5)
     count = next(i for i in c.other if _kind(i) == "MISSION_COUNT")
     assert count.count == 0
+
+
+def test_ugv_gcs_failsafe_like_ardupilot():
+    """The companion's heartbeats stop: FS_GCS_TIMEOUT + FS_TIMEOUT (5 + 1.5 s of wall
+    clock) after the last one the UGV is in HOLD with STATUSTEXT "GCS Failsafe" and its
+    target cleared; heartbeats back: "GCS Failsafe Cleared", still HOLD; GUIDED again: it
+    stays until it is given a new target."""
+    with _rover(seed=3, speed=2) as (_proc, c):
+        assert c.wait_heartbeat(10)
+        assert c.wait_for(lambda s: s.state is not None and _n_truths(s) >= 1, 10)
+        assert c.mode == "GUIDED" and c.armed
+        here = frames.LocalFrame.at_ecef(c.state.pos_ecef_m)
+        c.goto(UgvGoto(0.0, here.enu2ecef([0.0, 300.0, 0.0])))  # far: still driving
+        _epochs(c, 3)
+        assert np.linalg.norm(_truths(c)[-1] - _truths(c)[-2]) > 0.99
+
+        c.heartbeating = False
+        last_hb = c.last_heartbeat_s
+        assert c.wait_for(lambda s: "GCS Failsafe" in s.statustexts, 5 + 1.5 + 3.0)
+        fired_after_s = time.monotonic() - last_hb
+        assert 5 + 1.5 <= fired_after_s <= 5 + 1.5 + 2.0  # not before, nor much after
+        assert c.wait_for(lambda s: s.mode == "HOLD", 2)
+        _epochs(c, 3)
+        still = np.array(_truths(c)[-3:])
+        assert np.linalg.norm(still[-1] - still[0]) < 1e-6
+
+        c.heartbeating = True  # the link is back; a Rover stays in HOLD
+        assert c.wait_for(lambda s: "GCS Failsafe Cleared" in s.statustexts, 5)
+        _epochs(c, 3)
+        assert c.mode == "HOLD"
+        c.set_mode("GUIDED")  # re-commanded: GUIDED, but the target was cleared
+        assert c.wait_for(lambda s: s.mode == "GUIDED", 3)
+        n0 = _n_truths(c)
+        _epochs(c, 3)
+        assert np.linalg.norm(_truths(c)[-1] - _truths(c)[n0 - 1]) < 1e-6
+        c.goto(UgvGoto(0.0, here.enu2ecef([0.0, 300.0, 0.0])))
+        _epochs(c, 3)
+        assert np.linalg.norm(_truths(c)[-1] - _truths(c)[-2]) > 0.99
+        assert list(c.statustexts).count("GCS Failsafe") == 1
 
 
 # ------------------------------------------------------------------ lockstep

@@ -1,4 +1,7 @@
-"""The world: determinism, World == Dataset, event order, UGV commands, UWB, Fig. 2 PDOP."""
+"""The world: determinism, World == Dataset, event order, UGV commands and navigation solution,
+UWB, Fig. 2 PDOP."""
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,10 +90,8 @@ def test_npz_round_trip(tmp_path):
         Dataset({"imu.t_gps_s": np.zeros(1)})
 
 
-def test_ugv_guided_commands_step_limit_and_failsafe():
-    sc = load_scenario(
-        "open-sky", seed=5, ugv__start_enu_m=[100.0, 0.0], ugv__failsafe_timeout_s=3.0
-    )
+def test_ugv_guided_commands_step_limit_and_target_persistence():
+    sc = load_scenario("open-sky", seed=5, ugv__start_enu_m=[100.0, 0.0])
     w = World(sc)
     fr = w.frame
     states = []
@@ -108,20 +109,22 @@ def test_ugv_guided_commands_step_limit_and_failsafe():
     run_epochs(1)
     w.command(UgvGoto(w.t_gps_s, tgt))
     run_epochs(1)  # applied at this epoch: moves 1 m
-    assert states[-1][1] - states[-2][1] == pytest.approx(1.0, abs=1e-9)
+    assert np.linalg.norm(states[-1][:2] - states[-2][:2]) == pytest.approx(1.0, abs=1e-9)
     run_epochs(5, cmd=lambda t: UgvGoto(t, tgt))
     steps = np.linalg.norm(np.diff(np.array(states)[:, :2], axis=0), axis=1)
     assert np.all(steps <= 1.0 + 1e-9)
     y_before = states[-1][1]
-    run_epochs(6)  # commands stop: failsafe after 3 s
-    assert w.ugv.failsafes == 1 and w.ugv.target_enu_m is None
-    assert states[-1][1] - y_before == pytest.approx(3.0, abs=1e-9)
-    # HOLD rejects goto; hold command clears the target
+    run_epochs(6)  # commands stop: the target stays (no command timeout), 1 m an epoch
+    assert w.ugv.target_enu_m is not None
+    assert states[-1][1] - y_before == pytest.approx(6.0, abs=0.05)
+    # HOLD rejects goto (and cleared the target); a hold command clears the target
     w.set_ugv_mode("HOLD", True)
     w.command(UgvGoto(w.t_gps_s, tgt))
     run_epochs(2)
     assert w.ugv.rejected == 1 and states[-1][1] == states[-3][1]
     w.set_ugv_mode("GUIDED", True)
+    run_epochs(1)
+    assert w.ugv.target_enu_m is None and states[-1][1] == states[-2][1]
     w.command(UgvGoto(w.t_gps_s, tgt))
     w.command(UgvHold(w.t_gps_s))
     run_epochs(1)
@@ -130,23 +133,53 @@ def test_ugv_guided_commands_step_limit_and_failsafe():
         w.command("go")
 
 
-def test_ugv_arrives_and_holds_and_state_reports_target():
+def test_ugv_arrives_in_its_own_frame_and_holds_and_state_reports_target():
     sc = load_scenario("open-sky", seed=6, ugv__start_enu_m=[80.0, 0.0])
     w = World(sc)
-    tgt = w.frame.enu2ecef(np.array([82.5, 0.0, 0.0]))
-    vs = []
-    for _ in range(6):
-        w.command(UgvGoto(w.t_gps_s, tgt))
+    vs, truth = [], []
+    for k in range(30):
+        if k == 1:  # one command, answered from the first reported position
+            w.command(UgvGoto(w.t_gps_s, w.frame.enu2ecef(np.array([95.0, 4.0, 0.0]))))
         for _ in range(w.per):
-            vs += [e for e in w.step() if isinstance(e, VehicleState)]
-    assert w.ugv.pos_enu_m[0] == pytest.approx(82.5)
+            for e in w.step():
+                if isinstance(e, VehicleState):
+                    vs.append(e)
+                elif isinstance(e, Truth) and e.vehicle == "ugv":
+                    truth.append(w.frame.ecef2enu(e.pos_ecef_m))
+    est = w.frame.ecef2enu(vs[-1].pos_ecef_m)
+    assert np.linalg.norm(est[:2] - [95.0, 4.0]) <= sc.ugv.arrive_tol_m
+    assert w.ugv.arrived and np.all(np.array(truth[-5:]) == truth[-1])  # holds
     assert vs[-1].mode == "GUIDED" and vs[-1].armed
     np.testing.assert_allclose(
-        w.frame.ecef2enu(vs[-1].target_pos_ecef_m)[:2], [82.5, 0.0], atol=1e-6
+        w.frame.ecef2enu(vs[-1].target_pos_ecef_m)[:2], [95.0, 4.0], atol=1e-6
     )
-    # the reported position is the UGV's own fix, metres from the truth
+    # the reported position is the UGV's own navigation solution, metres from the truth
     err = np.linalg.norm(vs[-1].pos_ecef_m - w.frame.enu2ecef(w.ugv.pos_enu_m))
     assert 0.0 < err < 15.0
+
+
+def test_ugv_reported_position_is_its_navigation_solution():
+    """nav_tau_s > 0: smoother than the fix, the low-passed error (here checked as a smaller
+    epoch-to-epoch jitter); nav_tau_s = 0: exactly the raw fix, as before."""
+    sc = load_scenario("open-sky", seed=9, ugv__start_enu_m=[60.0, 10.0])
+    for tau in (0.0, 5.0):
+        d = generate(replace(sc, ugv=replace(sc.ugv, nav_tau_s=tau)), 9, 120.0)
+        st, fx = d["ugv_state.pos_ecef_m"], d["fix.ugv.pos_ecef_m"]
+        tr = d["truth.ugv.pos_ecef_m"]
+        ok = d["fix.ugv.fix_type"] >= 3
+        assert ok.all()
+        if tau == 0.0:
+            np.testing.assert_array_equal(st, fx)
+            np.testing.assert_array_equal(d["ugv_state.vel_ecef_mps"], d["fix.ugv.vel_ecef_mps"])
+        else:
+            jitter_est = np.std(np.diff(st - tr, axis=0))
+            jitter_fix = np.std(np.diff(fx - tr, axis=0))
+            assert jitter_est < 0.5 * jitter_fix
+            np.testing.assert_allclose(st[0], fx[0], rtol=0, atol=1e-9)  # starts at the fix
+        # the beacon's position is the same solution; its accuracy the fix's
+        seq = d["uwb.seq"]
+        np.testing.assert_array_equal(d["uwb.anchor_pos_ecef_m"], st[seq])
+        np.testing.assert_array_equal(d["uwb.anchor_hacc_m"], d["fix.ugv.hacc_m"][seq])
 
 
 def test_uwb_statistics_los_and_nlos():
@@ -167,8 +200,8 @@ def test_uwb_statistics_los_and_nlos():
     err = d["uwb.range_m"] - d["uwb.range_true_m"]
     assert np.mean(err) == pytest.approx(0.061, abs=0.006)  # P410 NLOS bias
     assert np.std(err) == pytest.approx(0.028, rel=0.15)
-    # each range carries the UGV's own fix and its accuracy
-    np.testing.assert_array_equal(d["uwb.anchor_pos_ecef_m"], d["fix.ugv.pos_ecef_m"])
+    # each range carries the UGV's own navigation solution and its fix's accuracy
+    np.testing.assert_array_equal(d["uwb.anchor_pos_ecef_m"], d["ugv_state.pos_ecef_m"])
     np.testing.assert_array_equal(d["uwb.anchor_hacc_m"], d["fix.ugv.hacc_m"])
     assert np.all(d["uwb.range_sigma_m"] == sc.uwb.filter_sigma_m)
 
