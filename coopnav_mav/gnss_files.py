@@ -1,5 +1,5 @@
-"""Reading GNSS orbit files from disk (the I/O shell around the pure parsers in
-:mod:`coopnav_mav.core.orbits`).
+"""Reading GNSS orbit and observation files from disk (the I/O shell around the pure parsers
+in :mod:`coopnav_mav.core.orbits` and :mod:`coopnav_mav.core.rinex_obs`).
 
 Every loader raises ``ValueError("<path>: <one-line reason>")`` for unreadable or unknown
 content and lets ``FileNotFoundError`` through unchanged, so a CLI can print either as is.
@@ -23,8 +23,9 @@ from coopnav_mav.core.orbits import (
     parse_sp3,
     parse_yuma,
 )
+from coopnav_mav.core.rinex_obs import RinexObs, parse_rinex_obs
 
-_MAX_BYTES = 200 * 1024 * 1024  # a day of 30 s multi-GNSS SP3 is ~20 MB; more is not orbits
+_MAX_BYTES = 200 * 1024 * 1024  # a day of 30 s multi-GNSS SP3 ~20 MB, of 30 s RINEX obs ~30 MB
 
 
 def read_text(path: str | Path) -> str:
@@ -44,9 +45,11 @@ def read_text(path: str | Path) -> str:
         else:
             data = f.read(_MAX_BYTES + 1)
     if len(data) > _MAX_BYTES:
-        raise ValueError(f"{p}: larger than {_MAX_BYTES // 2**20} MB; not an orbit file")
+        raise ValueError(
+            f"{p}: larger than {_MAX_BYTES // 2**20} MB; not a GNSS orbit or observation file"
+        )
     if b"\x00" in data[:4096]:
-        raise ValueError(f"{p}: binary data, not a text orbit file")
+        raise ValueError(f"{p}: binary data, not a GNSS text file")
     return data.decode("ascii", errors="replace")
 
 
@@ -63,6 +66,15 @@ def load_nav(
         return parse_rinex_nav(
             text, exclude_unhealthy=exclude_unhealthy, apply_group_delay=apply_group_delay
         )
+    except ValueError as exc:
+        raise ValueError(f"{path}: {_one_line(exc)}") from exc
+
+
+def load_obs(path: str | Path) -> RinexObs:
+    """Observations from a RINEX 2.10/2.11 or 3.0x observation file (``.gz`` too)."""
+    text = read_text(path)
+    try:
+        return parse_rinex_obs(text)
     except ValueError as exc:
         raise ValueError(f"{path}: {_one_line(exc)}") from exc
 

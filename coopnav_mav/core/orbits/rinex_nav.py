@@ -22,6 +22,12 @@ GPS ``fit/2`` from the record (4 h when 0/blank, so +-2 h); Galileo and BeiDou +
 wins, healthy before unhealthy, and Galileo I/NAV before F/NAV.  With
 ``exclude_unhealthy=True`` (the default) an unhealthy record is never used: a receiver must
 not range on a satellite flagged unhealthy.
+
+Header: the GPS broadcast ionosphere (Klobuchar) coefficients are kept when present --
+RINEX 2 ``ION ALPHA`` / ``ION BETA`` (``2X,4D12.4``), RINEX 3 ``IONOSPHERIC CORR`` lines
+``GPSA`` / ``GPSB`` (``A4,1X,4D12.4``) -- as ``BroadcastEphemeris.klobuchar`` (alpha in
+s, s/semicircle, ...; beta in s, s/semicircle, ...), for
+:func:`coopnav_mav.core.atmosphere.klobuchar_m`; so is ``LEAP SECONDS``.
 """
 
 from __future__ import annotations
@@ -114,6 +120,40 @@ def _split_header(lines: list[str]) -> tuple[float, str, str, int]:
         if "END OF HEADER" in line[60:]:
             return version, ftype, sysl, k + 1
     raise ValueError("RINEX header has no END OF HEADER line")
+
+
+def _header_iono(lines: list[str], body: int) -> tuple[tuple | None, int | None]:
+    """((alpha, beta) Klobuchar coefficients or None, leap seconds or None) from the header."""
+    alpha: tuple[float, ...] | None = None
+    beta: tuple[float, ...] | None = None
+    leap: int | None = None
+    for k in range(body):
+        line = lines[k]
+        label = line[60:80].strip()
+        where = f"line {k + 1}"
+        if label in ("ION ALPHA", "ION BETA"):
+            vals = tuple(_num(line[2 + 12 * j : 14 + 12 * j], where) for j in range(4))
+            if label == "ION ALPHA":
+                alpha = vals
+            else:
+                beta = vals
+        elif label == "IONOSPHERIC CORR" and line[:4] in ("GPSA", "GPSB"):
+            vals = tuple(_num(line[5 + 12 * j : 17 + 12 * j], where) for j in range(4))
+            if line[:4] == "GPSA":
+                alpha = vals
+            else:
+                beta = vals
+        elif label == "LEAP SECONDS" and line[:6].strip():
+            try:
+                leap = int(line[:6])
+            except ValueError as exc:
+                raise ValueError(f"{where}: bad LEAP SECONDS {line[:6]!r}") from exc
+    if alpha is None or beta is None:
+        return None, leap
+    # blank trailing fields (some writers) are zero coefficients
+    alpha = tuple(0.0 if not np.isfinite(a) else a for a in alpha)
+    beta = tuple(0.0 if not np.isfinite(b) else b for b in beta)
+    return (alpha, beta), leap
 
 
 def _records_v3(lines: list[str], body: int) -> list[_RawRecord]:
@@ -376,6 +416,8 @@ class BroadcastEphemeris(PerRowStates):
     rejected: int = 0
     exclude_unhealthy: bool = True
     apply_group_delay: bool = False
+    klobuchar: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # (alpha, beta)
+    leap_seconds: int | None = None
     sat_ids: tuple[str, ...] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -510,6 +552,7 @@ def parse_rinex_nav(
     if np.any(odd):
         kep = kep.take(np.flatnonzero(~odd))
     glo, rej_g = _glonass_columns(glos)
+    klobuchar, leap = _header_iono(lines, body)
     return BroadcastEphemeris(
         kepler=kep,
         glonass=glo,
@@ -518,4 +561,6 @@ def parse_rinex_nav(
         rejected=rej_k + rej_g + int(np.sum(odd)),
         exclude_unhealthy=exclude_unhealthy,
         apply_group_delay=apply_group_delay,
+        klobuchar=klobuchar,
+        leap_seconds=leap,
     )
