@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coopnav_mav.core.enums import RECEIVERS
 from coopnav_mav.core.spp import SppBatch
 from coopnav_mav.core.types import (
     Event,
@@ -50,7 +51,6 @@ from sitl_sim.receiver import ObsBatch
 from sitl_sim.scenario import Scenario, scenario_from_dict
 
 VERSION = 1
-RECEIVERS = ("uav", "ugv")
 _PER_OBS = (
     "pseudorange_m", "carrier_cycles", "doppler_hz", "cn0_dbhz", "lock", "slip",
     "sat_pos_ecef_m", "sat_vel_ecef_mps", "sat_clock_m", "range_m", "tropo_m", "iono_m",

@@ -36,6 +36,7 @@ from collections import deque
 from pathlib import Path
 
 from coopnav_mav.cliutil import OneLineParser, UserError
+from coopnav_mav.core.enums import SIM_CLOCKS
 
 EXIT_OK = 0
 EXIT_RUNTIME = 1
@@ -59,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime")
     p.add_argument("--speed", type=float, default=1.0, metavar="X", help="realtime factor")
     p.add_argument("--signing-key", default=None, metavar="HEX|FILE")
     p.add_argument("--tlog", default=None, metavar="FILE", help="record every frame in and out")

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from coopnav_mav.core import masks
+from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.orbits import nominal_for
 from coopnav_mav.core.sensor_specs import (
@@ -472,8 +473,8 @@ def _validate(sc: Scenario) -> None:
         bad(f"uav: the flight comes within {low:.1f} m of the ground (keep >= 2 m)")
     if sc.ugv.max_step_m < 0 or sc.ugv.failsafe_timeout_s <= 0:
         bad("ugv: max_step_m must be >= 0 and failsafe_timeout_s > 0")
-    if sc.ugv.initial_mode not in ("MANUAL", "HOLD", "GUIDED"):
-        bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not MANUAL, HOLD or GUIDED")
+    if sc.ugv.initial_mode not in UGV_MODES:
+        bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not one of {', '.join(UGV_MODES)}")
     for what, spec in (("uav_gnss", sc.uav_gnss), ("ugv_gnss", sc.ugv_gnss)):
         if spec.mp_tau_s <= 0 or spec.mp_sigma_m < 0 or spec.code_sigma_m < 0:
             bad(f"{what}: sigmas must be >= 0 and mp_tau_s > 0")

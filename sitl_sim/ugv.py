@@ -18,11 +18,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.types import UgvGoto, UgvHold
 from sitl_sim.scenario import ScenarioError, UgvSpec
 
-MODES = ("MANUAL", "HOLD", "GUIDED")
 FENCE_MARGIN_M = 1e-3
 
 
@@ -87,8 +87,8 @@ class Ugv:
         return None if self.target_enu_m is None else self.frame.enu2ecef(self.target_enu_m)
 
     def set_mode(self, mode: str, armed: bool) -> None:
-        if mode not in MODES:
-            raise ValueError(f"unknown UGV mode {mode!r} (choose from {', '.join(MODES)})")
+        if mode not in UGV_MODES:
+            raise ValueError(f"unknown UGV mode {mode!r} (choose from {', '.join(UGV_MODES)})")
         self.mode = mode
         self.armed = bool(armed)
         if mode != "GUIDED" or not armed:

@@ -6,6 +6,7 @@ epoch 1980-01-06T00:00:00 (no leap seconds).  Conversions to the other scales:
 * GPS week / time of week:  ``t_gps_s = week * 604800 + tow_s``.
 * UTC:      ``t_utc = t_gps - leap_s`` with ``leap_s`` from the IERS table below
   (18 s since 2017-01-01).
+* UNIX:     ``t_unix = t_utc + GPS_EPOCH_UNIX_S`` (MAVLink's ``time_usec`` fields).
 * BeiDou (BDT): ``t_bdt = t_gps - 14 s``; BDT week 0 starts 2006-01-01 (GPS week 1356).
 * Galileo (GST) is aligned with GPS time (GST week = GPS week - 1024).
 * GLONASS: ``t_glo = t_utc + 3 h`` (Moscow time).
@@ -16,6 +17,7 @@ dependency-light and fast.
 
 from __future__ import annotations
 
+import bisect
 import datetime as _dt
 
 import numpy as np
@@ -26,6 +28,8 @@ GPS_EPOCH = _dt.datetime(1980, 1, 6, tzinfo=_dt.UTC)
 BDT_MINUS_GPS_S = -14.0
 BDT_WEEK0_IN_GPS_WEEKS = 1356
 GLONASS_MINUS_UTC_S = 3 * 3600.0
+GPS_EPOCH_UNIX_S = 315964800.0
+"""1980-01-06T00:00:00 UTC in UNIX seconds."""
 
 # (UTC instant the new offset takes effect, GPS - UTC in seconds)
 _LEAP_TABLE: tuple[tuple[_dt.datetime, int], ...] = tuple(
@@ -63,15 +67,17 @@ def leap_seconds_at_utc(utc: _dt.datetime) -> int:
     return n
 
 
+# the table as GPS instants (a UTC start occurs `value` seconds later in GPS time), for a
+# bisection: the codec converts every IMU sample's time, so this must be cheap
+_LEAP_START_GPS_S = tuple((start - GPS_EPOCH).total_seconds() + n for start, n in _LEAP_TABLE)
+_LEAP_VALUES = (0, *(n for _, n in _LEAP_TABLE))
+
+
 def leap_seconds_at_gps(t_gps_s: float) -> int:
     """GPS - UTC in whole seconds at a GPS instant."""
-    naive = GPS_EPOCH + _dt.timedelta(seconds=float(t_gps_s))
-    n = 0
-    for start, value in _LEAP_TABLE:
-        # the table's start is a UTC instant; in GPS time it occurs `value` seconds later
-        if naive >= start + _dt.timedelta(seconds=value):
-            n = value
-    return n
+    if t_gps_s >= _LEAP_START_GPS_S[-1]:  # now: the common case
+        return _LEAP_VALUES[-1]
+    return _LEAP_VALUES[bisect.bisect_right(_LEAP_START_GPS_S, t_gps_s)]
 
 
 def _as_utc(d: _dt.datetime) -> _dt.datetime:

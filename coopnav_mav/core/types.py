@@ -22,12 +22,12 @@ Dataclasses that hold arrays use ``eq=False`` (array equality is ambiguous); com
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-SYSTEMS = ("G", "R", "E", "C")
-"""GNSS system letters: GPS, GLONASS, Galileo, BeiDou."""
+from coopnav_mav.core.enums import NavHealth
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -163,6 +163,46 @@ class UgvHold:
 
 
 Command = UgvGoto | UgvHold
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class NavSolution:
+    """The companion's UAV solution at one GNSS epoch (what COOPNAV_NAV_SOLUTION carries).
+
+    ``pos_cov_enu_m2`` is the 3x3 position covariance in the local ENU frame at the
+    solution (the navigator's ``NavSnapshot.pos_cov_enu_m2``); ``num_sats_*`` count the
+    satellites fused and gated this epoch; ``uwb_*`` and ``pdop_aug`` are NaN when no range
+    was fused or tested this epoch."""
+
+    t_gps_s: float
+    epoch_seq: int
+    pos_ecef_m: np.ndarray  # (3,)
+    vel_ecef_mps: np.ndarray  # (3,)
+    pos_cov_enu_m2: np.ndarray  # (3, 3)
+    clock_bias_m: float = 0.0
+    pdop_gnss: float = math.nan
+    pdop_aug: float = math.nan
+    num_sats_used: int = 0
+    num_sats_gated: int = 0
+    uwb_residual_m: float = math.nan
+    uwb_test_ratio: float = math.nan
+    health: NavHealth = NavHealth(0)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlannerStatus:
+    """The planner's decision at one epoch (what COOPNAV_PLANNER_STATUS carries).
+
+    ``strategy`` is one of :data:`coopnav_mav.core.enums.STRATEGIES`;
+    ``target_pos_ecef_m`` is None when the planner gave no target."""
+
+    t_gps_s: float
+    epoch_seq: int
+    strategy: str
+    target_pos_ecef_m: np.ndarray | None  # (3,)
+    keepout_radius_m: float
+    predicted_pdop: float = math.nan
+    keepout_active: bool = False
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -4,8 +4,11 @@
   keyed by its hash and loaded by path (``load()``);
 * :mod:`~coopnav_mav.link.framing` -- MAVLink 2 frames: per-datagram parsing with counted
   rejections, building with sequence numbers and signing;
-* :mod:`~coopnav_mav.link.codec` -- MAVLink <-> the core's dataclasses (and
-  :mod:`~coopnav_mav.link.messages`), validated;
+* :mod:`~coopnav_mav.link.codec` -- MAVLink <-> the core's dataclasses (and the link-only
+  :mod:`~coopnav_mav.link.messages`), validated: a facade over
+  :mod:`~coopnav_mav.link.layouts` (the message table), :mod:`~coopnav_mav.link.convert`
+  (stateless conversions and checks), :mod:`~coopnav_mav.link.encode`,
+  :mod:`~coopnav_mav.link.decode` and :mod:`~coopnav_mav.link.session` (receive state);
 * :mod:`~coopnav_mav.link.transports` -- :class:`Link` over mavutil connection strings;
 * :mod:`~coopnav_mav.link.signing`, :mod:`~coopnav_mav.link.tlog`,
   :mod:`~coopnav_mav.link.lockstep`, :mod:`~coopnav_mav.link.ugv` (UGV clients).
@@ -19,6 +22,8 @@ import importlib
 
 _EXPORTS = {
     "Codec": "codec",
+    "ReceiveSession": "session",
+    "Layouts": "layouts",
     "Frame": "framing",
     "FrameBuilder": "framing",
     "FrameParser": "framing",
@@ -34,8 +39,6 @@ _EXPORTS = {
     "EpochGate": "lockstep",
     "NullCompanion": "lockstep",
     "answer_epoch": "lockstep",
-    "NavSolution": "messages",
-    "PlannerStatus": "messages",
     "EpochAck": "messages",
     "SimStatus": "messages",
     "PymavlinkUgvClient": "ugv",

@@ -20,8 +20,9 @@ COOPNAV_SIM_STATUS(state=FINISHED).
 
 from __future__ import annotations
 
-from coopnav_mav.core.types import UgvGoto, UgvHold
-from coopnav_mav.link.messages import EpochAck, NavSolution
+from coopnav_mav.core.enums import NavHealth
+from coopnav_mav.core.types import NavSolution, UgvGoto, UgvHold
+from coopnav_mav.link.messages import EpochAck
 
 DEFAULT_TIMEOUT_S = 10.0
 """How long the simulator waits for the companion's answer to one epoch."""
@@ -138,16 +139,27 @@ class NullCompanion:
         st = self.ugv.state
         if k > self.answered and (self.fix is not None or st is not None):
             t = self._t_waiting
-            if self.fix is not None:  # health 1: "initialised" from a fix
+            if self.fix is not None:  # "initialised" from a fix
                 f = self.fix
                 h, v = np.nan_to_num([f.hacc_m, f.vacc_m], nan=100.0, posinf=100.0)
-                pos, vel, health = f.pos_ecef_m, np.nan_to_num(f.vel_ecef_mps), 1
+                pos, vel, health = (
+                    f.pos_ecef_m,
+                    np.nan_to_num(f.vel_ecef_mps),
+                    NavHealth.INITIALISED,
+                )
                 clk, pdop, n = float(np.nan_to_num(f.clock_bias_m)), f.pdop, f.num_sats
             else:  # no UAV fix yet: report the UGV's position, uninitialised
                 h = v = 1000.0
-                pos, vel, health, clk, pdop, n = st.pos_ecef_m, np.zeros(3), 0, 0.0, np.nan, 0
+                pos, vel, health, clk, pdop, n = (
+                    st.pos_ecef_m,
+                    np.zeros(3),
+                    NavHealth(0),
+                    0.0,
+                    np.nan,
+                    0,
+                )
             nav = NavSolution(t, k, pos, vel, np.diag([h * h, h * h, v * v]), clk, pdop,
-                              sats_used=n, health=health)  # fmt: skip
+                              num_sats_used=n, health=health)  # fmt: skip
             cmd = UgvHold(t, k) if self.policy is None else self.policy(k, t, self.ugv.state)
             self.ugv.lockstep = True
             answer_epoch(self.uav_link, self.ugv.link, nav, cmd)

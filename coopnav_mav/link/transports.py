@@ -11,7 +11,6 @@ counters (and the codec's) are in :attr:`Link.counters`.
 
 from __future__ import annotations
 
-import os
 import re
 import select
 import socket
@@ -21,14 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MAVLINK20", "1")  # before mavutil is imported anywhere through us
+from pymavlink import mavutil
 
-from pymavlink import mavutil  # noqa: E402
-
-from coopnav_mav.link.codec import Codec  # noqa: E402
-from coopnav_mav.link.framing import Frame, FrameBuilder, FrameParser  # noqa: E402
-from coopnav_mav.link.signing import DEFAULT_ALLOW_UNSIGNED, Signer, Verifier  # noqa: E402
-from coopnav_mav.link.tlog import TlogWriter  # noqa: E402
+from coopnav_mav.link.codec import Codec
+from coopnav_mav.link.framing import Frame, FrameBuilder, FrameParser
+from coopnav_mav.link.signing import DEFAULT_ALLOW_UNSIGNED, Signer, Verifier
+from coopnav_mav.link.tlog import TlogWriter
 
 UDP_RCVBUF_BYTES = 4 * 1024 * 1024  # bursts of ~100 datagrams per GNSS epoch in lockstep
 DEFAULT_BAUD = 57600
@@ -131,6 +128,13 @@ class Link:
             raise LinkError(f"cannot open {url}: {exc}") from None
         except Exception as exc:  # serial errors are not OSError subclasses
             raise LinkError(f"cannot open {url}: {exc}") from None
+        # mavutil gives its port a MAVLink object of the dialect it picked from the
+        # environment at its import (MAVLink 1 unless MAVLINK20 was set).  Framing is ours,
+        # but anything using the port's own helpers gets our MAVLink 2 dialect, explicitly.
+        self.conn.mav = self.codec.m.MAVLink(self.conn, srcSystem=sysid, srcComponent=compid)
+        self.conn.mav.robust_parsing = True
+        self.conn.WIRE_PROTOCOL_VERSION = self.codec.m.WIRE_PROTOCOL_VERSION
+        self.conn.first_byte = False  # no version auto-switching (it sets MAVLINK20 itself)
         port = getattr(self.conn, "port", None)
         if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
             try:

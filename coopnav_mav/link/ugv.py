@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from coopnav_mav.core import frames
+from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.types import UgvGoto, UgvHold, VehicleState
-from coopnav_mav.link.codec import ROVER_MODES
+from coopnav_mav.link.convert import geodetic, lla_e7, rover_mode
 from coopnav_mav.link.messages import EpochAck
 from coopnav_mav.link.transports import Link
 
@@ -88,10 +89,7 @@ class PymavlinkUgvClient:
             self.other.append(it)
         elif t == "HEARTBEAT":
             self.heartbeats += 1
-            self.mode = {v: k for k, v in ROVER_MODES.items()}.get(
-                it.custom_mode, str(it.custom_mode)
-            )
-            self.armed = bool(it.base_mode & self.m.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode, self.armed = rover_mode(it.custom_mode, it.base_mode)
         elif t == "STATUSTEXT":
             text = it.text if isinstance(it.text, str) else it.text.decode(errors="replace")
             self.statustexts.append(text)
@@ -179,11 +177,11 @@ class PymavlinkUgvClient:
 
     def set_mode(self, mode: str, timeout_s: float = COMMAND_TIMEOUT_S) -> None:
         """MANUAL | HOLD | GUIDED via MAV_CMD_DO_SET_MODE with ArduPilot's custom modes."""
-        if mode not in ROVER_MODES:
-            raise ValueError(f"unknown Rover mode {mode!r} (choose from {', '.join(ROVER_MODES)})")
+        if mode not in UGV_MODES:
+            raise ValueError(f"unknown Rover mode {mode!r} (choose from {', '.join(UGV_MODES)})")
         m = self.m
         r = self.command_long(
-            m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES[mode],
+            m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, UGV_MODES[mode],
             timeout_s=timeout_s,
         )  # fmt: skip
         if r != MAV_RESULT_ACCEPTED:
@@ -198,13 +196,11 @@ class PymavlinkUgvClient:
 
     def reposition(self, target_pos_ecef_m) -> int:
         """MAV_CMD_DO_REPOSITION (COMMAND_INT, CHANGE_MODE flag), as MAVSDK's goto does."""
-        lat, lon, h = frames.ecef2lla(np.asarray(target_pos_ecef_m, dtype=float))
+        lat_e7, lon_e7, h = lla_e7(np.asarray(target_pos_ecef_m, dtype=float))
         m = self.m
         return self.command_int(
             m.MAV_CMD_DO_REPOSITION, m.MAV_FRAME_GLOBAL, -1.0,
-            m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, math.nan,
-            x=round(math.degrees(float(lat)) * 1e7), y=round(math.degrees(float(lon)) * 1e7),
-            z=float(h),
+            m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, math.nan, x=lat_e7, y=lon_e7, z=h,
         )  # fmt: skip
 
     def goto(self, cmd: UgvGoto) -> None:
@@ -259,10 +255,8 @@ class MavsdkUgvClient:
         (self.action.arm if armed else self.action.disarm)()
 
     def goto(self, cmd: UgvGoto) -> None:
-        lat, lon, h = frames.ecef2lla(np.asarray(cmd.target_pos_ecef_m, dtype=float))
-        self.action.goto_location(
-            math.degrees(float(lat)), math.degrees(float(lon)), float(h), math.nan
-        )
+        lat, lon, h = geodetic(np.asarray(cmd.target_pos_ecef_m, dtype=float))
+        self.action.goto_location(math.degrees(lat), math.degrees(lon), h, math.nan)
 
     def hold(self, cmd: UgvHold) -> None:
         self.action.hold()

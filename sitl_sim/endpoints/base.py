@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from coopnav_mav.link.codec import unix_us_from_gps
+from coopnav_mav.link.convert import unix_us_from_gps
 from coopnav_mav.link.transports import Link
 
 RATE_LIMIT_STATUSTEXT_S = 1.0  # per distinct text (MAVSDK's offboard streams at 20 Hz)

@@ -8,9 +8,8 @@ truth, for scoring).  It consumes the companion's COOPNAV_NAV_SOLUTION (lockstep
 
 from __future__ import annotations
 
-from coopnav_mav.core.types import GnssEpoch, ImuSample, StandaloneFix, Truth, UwbRange
+from coopnav_mav.core.types import GnssEpoch, ImuSample, NavSolution, StandaloneFix, Truth, UwbRange
 from coopnav_mav.link.lockstep import EpochGate
-from coopnav_mav.link.messages import NavSolution
 from sitl_sim.endpoints.base import SimEndpoint
 
 

@@ -22,8 +22,9 @@ import math
 import numpy as np
 
 from coopnav_mav.core import frames
+from coopnav_mav.core.enums import UGV_MODE_NAMES, UGV_MODES
 from coopnav_mav.core.types import GnssEpoch, StandaloneFix, Truth, UgvGoto, UgvHold, VehicleState
-from coopnav_mav.link.codec import ROVER_MODE_NAMES, ROVER_MODES, unix_us_from_gps
+from coopnav_mav.link.convert import alt_ok, e7, ecef_from_e7, lat_lon_e7_ok, unix_us_from_gps
 from coopnav_mav.link.lockstep import EpochGate
 from coopnav_mav.link.messages import EpochAck
 from sitl_sim.endpoints.base import SimEndpoint
@@ -76,7 +77,7 @@ class UgvEndpoint(SimEndpoint):
         return bm
 
     def custom_mode(self) -> int:
-        return ROVER_MODES.get(self.ugv.mode, 4)
+        return UGV_MODES.get(self.ugv.mode, UGV_MODES["HOLD"])
 
     def system_status(self) -> int:
         return self.m.MAV_STATE_ACTIVE if self.ugv.armed else self.m.MAV_STATE_STANDBY
@@ -104,7 +105,7 @@ class UgvEndpoint(SimEndpoint):
 
     def _lla_int(self) -> tuple[int, int, int]:
         lat, lon, h = self.home_lla
-        return round(math.degrees(lat) * 1e7), round(math.degrees(lon) * 1e7), round(h * 1000)
+        return e7(lat), e7(lon), round(h * 1000)
 
     def send_home(self) -> None:
         la, lo, al = self._lla_int()
@@ -138,10 +139,10 @@ class UgvEndpoint(SimEndpoint):
 
     def _set_mode(self, base_mode: int, custom: int) -> int:
         m = self.m
-        if not base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or custom not in ROVER_MODE_NAMES:
+        if not base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or custom not in UGV_MODE_NAMES:
             self.statustext(f"Mode change to {custom} failed: unsupported")
             return m.MAV_RESULT_FAILED
-        self.world.set_ugv_mode(ROVER_MODE_NAMES[custom], self.ugv.armed)
+        self.world.set_ugv_mode(UGV_MODE_NAMES[custom], self.ugv.armed)
         return m.MAV_RESULT_ACCEPTED
 
     def _reposition(self, msg) -> int:
@@ -168,11 +169,7 @@ class UgvEndpoint(SimEndpoint):
         """ECEF of a global setpoint, or None (counted) if it is unusable.  A rover ignores
         the altitude; it is only used to convert.  NaN is 'current altitude' for
         DO_REPOSITION (``nan_alt_ok``) and invalid in a position target."""
-        if (
-            abs(lat_e7) > 900_000_000
-            or abs(lon_e7) > 1_800_000_000
-            or (lat_e7 == 0 and lon_e7 == 0)
-        ):
+        if not lat_lon_e7_ok(lat_e7, lon_e7) or (lat_e7 == 0 and lon_e7 == 0):
             self.stats["cmd_out_of_range"] += 1
             return None
         if math.isinf(alt) or (math.isnan(alt) and not nan_alt_ok):
@@ -188,10 +185,10 @@ class UgvEndpoint(SimEndpoint):
         else:
             self.stats["cmd_bad_frame"] += 1
             return None
-        if not -1e4 < h < 1e5:
+        if not alt_ok(h):
             self.stats["cmd_out_of_range"] += 1
             return None
-        return frames.lla2ecef(math.radians(lat_e7 * 1e-7), math.radians(lon_e7 * 1e-7), h)
+        return ecef_from_e7(lat_e7, lon_e7, h)
 
     def _local_target(self, msg):
         x, y, z = msg.x, msg.y, msg.z

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import importlib.util
+import re
 import shutil
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
+from coopnav_mav.core import enums
+from coopnav_mav.core.planner import STRATEGIES as PLANNER_STRATEGIES
 from coopnav_mav.link import dialect
+from coopnav_mav.link.convert import ObsFlags, PlannerFlags
 
 
 def _shipped_xmls() -> list[Path]:
@@ -93,3 +98,68 @@ def test_bad_xml_is_a_clear_error(tmp_path, monkeypatch):
     )
     with pytest.raises(dialect.DialectError):
         dialect.load(bad)
+
+
+# ------------------------------------------------------------------ shared enumerations
+def _xml_enums(path: Path) -> dict[str, dict[str, int]]:
+    """``{enum name: {entry name: value}}`` of one XML file."""
+    root = ET.parse(path).getroot()
+    return {
+        e.get("name"): {x.get("name"): int(x.get("value")) for x in e.iter("entry")}
+        for e in root.iter("enum")
+    }
+
+
+def _indexed(prefix: str, names: tuple[str, ...]) -> dict[str, int]:
+    return {f"{prefix}_{n.upper()}": i for i, n in enumerate(names)}
+
+
+def _flags(prefix: str, flag) -> dict[str, int]:
+    return {f"{prefix}_{f.name}": int(f.value) for f in flag}
+
+
+PYTHON_ENUMS = {
+    "COOPNAV_RECEIVER": _indexed("COOPNAV_RECEIVER", enums.RECEIVERS),
+    "COOPNAV_PLANNER_STRATEGY": _indexed("COOPNAV_PLANNER_STRATEGY", enums.STRATEGIES),
+    "COOPNAV_EPOCH_ACTION": _indexed("COOPNAV_EPOCH_ACTION", enums.EPOCH_ACTIONS),
+    "COOPNAV_SIM_CLOCK": _indexed("COOPNAV_SIM_CLOCK", enums.SIM_CLOCKS),
+    "COOPNAV_SIM_STATE": _indexed("COOPNAV_SIM_STATE", enums.SIM_STATES),
+    "COOPNAV_NAV_HEALTH": _flags("COOPNAV_NAV_HEALTH", enums.NavHealth),
+    "COOPNAV_OBS_FLAGS": _flags("COOPNAV_OBS_FLAGS", ObsFlags),
+    "COOPNAV_PLANNER_FLAGS": _flags("COOPNAV_PLANNER_FLAGS", PlannerFlags),
+}
+"""Each COOPNAV_* enum of the dialect and the one Python list or flag type it mirrors."""
+
+
+@pytest.mark.parametrize("name", sorted(PYTHON_ENUMS))
+def test_dialect_enum_matches_its_python_list(name):
+    assert _xml_enums(dialect.XML_PATH)[name] == PYTHON_ENUMS[name]
+
+
+def test_every_dialect_enum_has_its_python_list():
+    # COOPNAV_GNSS_SYSTEM is checked by its RINEX letters below
+    assert set(_xml_enums(dialect.XML_PATH)) == set(PYTHON_ENUMS) | {"COOPNAV_GNSS_SYSTEM"}
+
+
+def test_gnss_system_values_follow_the_core_letters():
+    """Each entry's description names its RINEX letter, "GPS (G)."."""
+    root = ET.parse(dialect.XML_PATH).getroot()
+    (enum,) = [e for e in root.iter("enum") if e.get("name") == "COOPNAV_GNSS_SYSTEM"]
+    letters = {}
+    for x in enum.iter("entry"):
+        m = re.search(r"\((\w)\)", x.find("description").text)
+        letters[m[1]] = int(x.get("value"))
+    assert letters == {c: i for i, c in enumerate(enums.SYSTEMS)}
+
+
+def test_ugv_modes_are_ardupilot_rover_modes():
+    rover = _xml_enums(dialect.pymavlink_xml_dir() / "ardupilotmega.xml")["ROVER_MODE"]
+    assert {f"ROVER_MODE_{k}": v for k, v in enums.UGV_MODES.items()}.items() <= rover.items()
+    assert dict(enums.UGV_MODE_NAMES) == {v: k for k, v in enums.UGV_MODES.items()}
+
+
+def test_one_strategy_list_for_planner_codec_and_dialect():
+    m = dialect.load()
+    assert PLANNER_STRATEGIES is enums.STRATEGIES
+    assert enums.STRATEGIES == ("none", "greedy", "regional", "feasible")  # wire order
+    assert m.COOPNAV_PLANNER_STRATEGY_FEASIBLE == 3

@@ -13,9 +13,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coopnav_mav.core import frames
+from coopnav_mav.core.enums import STRATEGIES, NavHealth
 from coopnav_mav.core.types import (
     GnssEpoch,
     ImuSample,
+    NavSolution,
+    PlannerStatus,
     StandaloneFix,
     Truth,
     UgvGoto,
@@ -25,7 +28,7 @@ from coopnav_mav.core.types import (
 )
 from coopnav_mav.link.codec import Codec, gps_from_unix_us, unix_us_from_gps
 from coopnav_mav.link.framing import FrameBuilder, FrameParser
-from coopnav_mav.link.messages import EpochAck, NavSolution, PlannerStatus, SimStatus
+from coopnav_mav.link.messages import EpochAck, SimStatus
 from coopnav_mav.link.tlog import iter_tlog
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mavlink"
@@ -232,8 +235,8 @@ def test_truth_nav_planner_ack_status_roundtrip():
     nav = NavSolution(T0, 42, pos, np.zeros(3), cov, 10.0, 7.5, 2.1, 6, 2, math.nan, math.nan, 3)
     (ns,), _ = roundtrip(nav)
     np.testing.assert_array_equal(ns.pos_ecef_m, pos)
-    np.testing.assert_allclose(ns.cov_pos_enu_m2, cov, rtol=1e-7)
-    assert (ns.epoch_seq, ns.sats_used, ns.sats_gated, ns.health) == (42, 6, 2, 3)
+    np.testing.assert_allclose(ns.pos_cov_enu_m2, cov, rtol=1e-7)
+    assert (ns.epoch_seq, ns.num_sats_used, ns.num_sats_gated, ns.health) == (42, 6, 2, 3)
     assert math.isnan(ns.uwb_residual_m) and ns.pdop_aug == pytest.approx(2.1)
     ps = PlannerStatus(T0, 42, "regional", pos, 70.0, 1.5, True)
     (ps2,), _ = roundtrip(ps)
@@ -245,6 +248,20 @@ def test_truth_nav_planner_ack_status_roundtrip():
     assert hold == EpochAck(T0, 43, "hold", 2, 1)
     (ss,), _ = roundtrip(SimStatus(T0, 42, "lockstep", "waiting", 10.0))
     assert ss == SimStatus(T0, 42, "lockstep", "waiting", 10.0)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_planner_status_roundtrips_every_strategy(strategy):
+    pos = ORIGIN.enu2ecef([1.0, 2.0, 0.5])
+    (ps,), _ = roundtrip(PlannerStatus(T0, 7, strategy, None if strategy == "none" else pos, 70.0))
+    assert ps.strategy == strategy and (ps.target_pos_ecef_m is None) == (strategy == "none")
+
+
+def test_nav_health_decodes_as_the_core_flag_type():
+    pos = ORIGIN.enu2ecef([1.0, 2.0, 30.0])
+    health = NavHealth.INITIALISED | NavHealth.UWB_USED
+    (ns,), _ = roundtrip(NavSolution(T0, 1, pos, np.zeros(3), np.eye(3), health=health))
+    assert isinstance(ns.health, NavHealth) and ns.health == health
 
 
 def test_goto_is_a_position_only_set_position_target_global_int():

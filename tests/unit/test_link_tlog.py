@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -44,7 +43,6 @@ def test_records_are_big_endian_microseconds_plus_frame(tmp_path):
 
 
 def test_pymavlink_reads_our_tlog(tmp_path):
-    os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
     frames = _frames(5)

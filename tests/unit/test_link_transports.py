@@ -118,3 +118,24 @@ def test_cannot_open_is_a_link_error():
         s.bind(("127.0.0.1", port))  # bound, not listening: connection refused
         with pytest.raises(LinkError):
             Link(f"tcp:127.0.0.1:{port}", sysid=1, retries=0)
+
+
+def test_mavlink2_without_the_environment_variable():
+    """Importing the link sets no MAVLINK20 (global state at import); a Link's port still
+    speaks MAVLink 2 through its own dialect object."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+    code = (
+        "import os, coopnav_mav.link.transports as t; "
+        f"lk = t.Link('udpout:127.0.0.1:{free_udp_port()}', sysid=7); "
+        "hb = lk.conn.mav.heartbeat_encode(6, 8, 0, 0, 4); "
+        "print('MAVLINK20' in os.environ, hb.pack(lk.conn.mav)[0]); lk.close()"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", str(0xFD)]  # no env change; a MAVLink 2 frame

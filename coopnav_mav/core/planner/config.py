@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopnav_mav.core.enums import STRATEGIES
 from coopnav_mav.core.sensor_specs import GnssNoiseSpec, UwbSpec
 
-STRATEGIES = ("greedy", "regional", "feasible", "none")
 OBJECTIVES = ("pdop", "weighted-pdop", "covariance")
 
 _GNSS = GnssNoiseSpec()

@@ -73,6 +73,9 @@
       <entry value="2" name="COOPNAV_PLANNER_STRATEGY_REGIONAL">
         <description>Regional: best cell of a grid centred on the UAV.</description>
       </entry>
+      <entry value="3" name="COOPNAV_PLANNER_STRATEGY_FEASIBLE">
+        <description>Feasible: the best position the UGV can reach within a horizon, inside the geofence and outside the keep-out zone.</description>
+      </entry>
     </enum>
     <enum name="COOPNAV_PLANNER_FLAGS" bitmask="true">
       <description>Planner status flags.</description>

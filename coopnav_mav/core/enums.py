@@ -1,0 +1,50 @@
+"""The enumerations the core shares with the wire, each defined once.
+
+A tuple's index is the value on the wire: the coopnav dialect's enum of the same meaning
+(``coopnav_mav/link/dialect/coopnav.xml``, named beside each below).  The planner, the
+simulator, the codec and the dialect all use these; ``tests/unit/test_dialect.py`` parses
+the XML and fails when an entry's name or value differs, so a new value is added here and
+in the XML together, at the end (the wire order of existing values never changes).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from types import MappingProxyType
+
+STRATEGIES = ("none", "greedy", "regional", "feasible")
+"""How the UGV's next position is chosen (COOPNAV_PLANNER_STRATEGY): ``none`` holds,
+``greedy`` is the paper's 3.3.1, ``regional`` its 3.3.2, ``feasible`` ours."""
+
+RECEIVERS = ("uav", "ugv")
+"""Which vehicle a GNSS receiver or a truth record belongs to (COOPNAV_RECEIVER)."""
+
+SYSTEMS = ("G", "R", "E", "C")
+"""GNSS system letters, RINEX-style: GPS, GLONASS, Galileo, BeiDou (COOPNAV_GNSS_SYSTEM)."""
+
+EPOCH_ACTIONS = ("hold", "goto")
+"""What the companion decided for the UGV at one GNSS epoch (COOPNAV_EPOCH_ACTION)."""
+
+SIM_CLOCKS = ("realtime", "lockstep")
+"""How the simulator advances time (COOPNAV_SIM_CLOCK)."""
+
+SIM_STATES = ("running", "waiting", "finished")
+"""State of the simulator's clock (COOPNAV_SIM_STATE)."""
+
+UGV_MODES: Mapping[str, int] = MappingProxyType({"MANUAL": 0, "HOLD": 4, "GUIDED": 15})
+"""The UGV's modes by name, with ArduPilot Rover's ``custom_mode`` number of each
+(Rover/mode.h; ardupilotmega.xml's ROVER_MODE).  ``VehicleState.mode`` is one of the names."""
+
+UGV_MODE_NAMES: Mapping[int, str] = MappingProxyType({v: k for k, v in UGV_MODES.items()})
+"""``custom_mode`` number -> mode name (the inverse of :data:`UGV_MODES`)."""
+
+
+class NavHealth(enum.IntFlag):
+    """Health of the companion's navigation solution (COOPNAV_NAV_HEALTH bits)."""
+
+    INITIALISED = 1  # the filter is initialised
+    GNSS_OK = 2  # enough satellites passed the innovation gates this epoch
+    UWB_USED = 4  # a UWB range was fused this epoch
+    UWB_REJECTED = 8  # a UWB range arrived and failed its innovation gate
+    DEGRADED = 16  # coasting, or the covariance exceeds the configured limit

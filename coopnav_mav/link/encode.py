@@ -1,0 +1,274 @@
+"""The core's dataclasses (and the link's own messages) -> MAVLink payloads.
+
+Mapping (precision is what the wire keeps):
+
+===================  ==========================================================  ===========
+item                 MAVLink                                                     precision
+===================  ==========================================================  ===========
+ImuSample            HIL_SENSOR (accel m/s^2, gyro rad/s, body FRD)              1 us, f32
+GnssEpoch            COOPNAV_GNSS_EPOCH header + ``count`` x COOPNAV_GNSS_OBS     exact (f64)
+StandaloneFix        GPS_RAW_INT (lat/lon degE7, alt_ellipsoid mm, eph/epv =     ~1 cm
+                     HDOP/VDOP x100, h_acc/v_acc mm, ground speed + course)
+UwbRange             RANGING_BEACON (range mm; beacon = anchor lat/lon/alt       1 mm, ~1 cm
+                     WGS-84; hacc/vacc/range_accuracy mm; NLOS -> SIGNAL_POOR)
+VehicleState         GLOBAL_POSITION_INT (+ POSITION_TARGET_GLOBAL_INT target)   ~1 cm, 1 ms
+Truth                COOPNAV_TRUTH                                               f64 / f32
+UgvGoto              SET_POSITION_TARGET_GLOBAL_INT (position only)              ~1 cm
+UgvHold, EpochAck    COOPNAV_EPOCH_ACK
+NavSolution          COOPNAV_NAV_SOLUTION
+PlannerStatus        COOPNAV_PLANNER_STATUS
+SimStatus            COOPNAV_SIM_STATUS
+===================  ==========================================================  ===========
+
+The decoder (:mod:`~coopnav_mav.link.decode`) is the inverse; a VehicleState's mode and
+arming travel in the sender's HEARTBEAT, its time through SYSTEM_TIME.  An item that
+cannot be sent (no position yet, a non-finite range) is counted ``tx_invalid`` and skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from coopnav_mav.core import frames
+from coopnav_mav.core import types as ct
+from coopnav_mav.core.enums import EPOCH_ACTIONS, RECEIVERS, SIM_CLOCKS, SIM_STATES, STRATEGIES
+from coopnav_mav.link import convert as cv
+from coopnav_mav.link.layouts import Layouts
+from coopnav_mav.link.messages import EpochAck, SimStatus
+
+Part = tuple[int, int, bytes]
+"""``(msgid, crc_extra, payload)`` of one message, what ``FrameBuilder.build`` takes."""
+
+MAX_OBS_PER_EPOCH = 255  # COOPNAV_GNSS_EPOCH.count is a uint8
+
+
+class Encoder:
+    """Items -> payloads for one link.  ``sysids`` maps vehicle names to system ids (the
+    UGV's is the target of commands); ``boot_t_gps_s`` is the GPS time at which this side's
+    ``time_boot_ms`` is zero; ``home_h_m`` the reference of GLOBAL_POSITION_INT's
+    ``relative_alt``."""
+
+    def __init__(
+        self,
+        module: ModuleType,
+        layouts: Layouts,
+        sysids: dict[str, int],
+        counters: Counter,
+        boot_t_gps_s: float = 0.0,
+    ):
+        self.lay = layouts
+        self.sysids = sysids
+        self.counters = counters
+        self.boot_t_gps_s = float(boot_t_gps_s)
+        self.home_h_m: float | None = None
+        self._pmav = module.MAVLink(None)  # generic encoding (payload extraction)
+        self._rb_seq = 0  # RANGING_BEACON.sequence
+        self._encoders: dict[type, Callable[[Any], list[Part]]] = {
+            ct.ImuSample: self._imu,
+            ct.GnssEpoch: self._epoch,
+            ct.StandaloneFix: self._fix,
+            ct.UwbRange: self._uwb,
+            ct.VehicleState: self._vehicle,
+            ct.Truth: self._truth,
+            ct.UgvGoto: self._goto,
+            ct.UgvHold: self._hold,
+            ct.NavSolution: self._nav,
+            ct.PlannerStatus: self._planner,
+            EpochAck: self._ack,
+            SimStatus: self._sim_status,
+        }
+
+    def encode(self, item: Any) -> list[Part]:
+        """The parts of one event, command or link message."""
+        return self._encoders[type(item)](item)
+
+    def encode_message(self, msg) -> Part:
+        """The part of a pymavlink message object (any message of the dialect)."""
+        buf = msg.pack(self._pmav)
+        return msg.get_msgId(), msg.crc_extra, bytes(buf[10 : 10 + buf[1]])
+
+    def boot_ms(self, t_gps_s: float) -> int:
+        return cv.boot_ms(t_gps_s, self.boot_t_gps_s)
+
+    def _skip(self) -> list[Part]:
+        self.counters["tx_invalid"] += 1
+        return []
+
+    # ------------------------------------------------------------------ sensors
+    def _imu(self, e: ct.ImuSample) -> list[Part]:
+        f = e.f_b_mps2
+        w = e.w_ib_b_rps
+        vals = (cv.unix_us_from_gps(e.t_gps_s), float(f[0]), float(f[1]), float(f[2]))
+        vals += (float(w[0]), float(w[1]), float(w[2]), cv.HIL_SENSOR_ACCEL_GYRO)
+        return [self.lay.HIL_SENSOR.write(vals)]
+
+    def _epoch(self, e: ct.GnssEpoch) -> list[Part]:
+        rx = RECEIVERS.index(e.receiver)
+        n = e.n
+        if n > MAX_OBS_PER_EPOCH:
+            raise ValueError(f"a GNSS epoch holds at most {MAX_OBS_PER_EPOCH} observations")
+        seq = int(e.seq) & cv.U32_MAX
+        out = [self.lay.COOPNAV_GNSS_EPOCH.write((e.t_gps_s, seq, rx, n))]
+        if n == 0:
+            return out
+        lock, slip = int(cv.ObsFlags.LOCK), int(cv.ObsFlags.SLIP)
+        flags = np.where(e.lock, lock, 0) | np.where(e.slip, slip, 0)
+        cols = np.column_stack(
+            (
+                e.pseudorange_m,
+                e.carrier_cycles,
+                e.doppler_hz,
+                e.cn0_dbhz,
+                e.wavelength_m,
+                e.sat_pos_ecef_m,
+                e.sat_vel_ecef_mps,
+                e.sat_clock_m,
+            )
+        ).tolist()
+        write = self.lay.COOPNAV_GNSS_OBS.write
+        head = (e.t_gps_s, seq, rx)
+        for i, (sat, fl, row) in enumerate(zip(e.sat_ids, flags.tolist(), cols, strict=True)):
+            g, sv = cv.sat_fields(sat)
+            out.append(write(head + (i, n, g, sv, fl, *row)))
+        return out
+
+    def _fix(self, e: ct.StandaloneFix) -> list[Part]:
+        fix_type = int(e.fix_type)
+        if np.all(np.isfinite(e.pos_ecef_m)):
+            lat, lon, h = cv.geodetic(e.pos_ecef_m)
+            lat_e7, lon_e7 = cv.e7(lat), cv.e7(lon)
+            v = e.vel_ecef_mps if np.all(np.isfinite(e.vel_ecef_mps)) else np.zeros(3)
+            ve, vn, _vu = (v @ frames.R_enu2ecef(lat, lon)).tolist()
+        else:  # no position: zeros, as ArduPilot sends before its first fix
+            lat_e7 = lon_e7 = 0
+            h = ve = vn = 0.0
+            fix_type = min(fix_type, 1)
+        vals = (
+            cv.unix_us_from_gps(e.t_gps_s),
+            fix_type,
+            lat_e7,
+            lon_e7,
+            round(h * 1000),
+            cv.u16(e.hdop * 100),
+            cv.u16(e.vdop * 100),
+            cv.u16(math.hypot(ve, vn) * 100),
+            cv.course_cdeg(ve, vn),
+            min(e.num_sats, cv.U8_MAX - 1),
+            round(h * 1000),
+            cv.u32(e.hacc_m * 1000),
+            cv.u32(e.vacc_m * 1000),
+            0,
+        )
+        return [self.lay.GPS_RAW_INT.write(vals)]
+
+    def _uwb(self, e: ct.UwbRange) -> list[Part]:
+        if not np.all(np.isfinite(e.anchor_pos_ecef_m)) or not math.isfinite(e.range_m):
+            return self._skip()
+        lat_e7, lon_e7, h = cv.lla_e7(e.anchor_pos_ecef_m)
+        self._rb_seq = (self._rb_seq + 1) & cv.U8_MAX
+        vals = (
+            cv.unix_us_from_gps(e.t_gps_s),
+            int(e.anchor_id) & cv.U16_MAX,
+            cv.u32(e.range_m * 1000),
+            lat_e7,
+            lon_e7,
+            h,
+            cv.RANGING_BEACON_ALT_TYPE_WGS84,
+            cv.u32(e.anchor_hacc_m * 1000),
+            cv.u32(e.anchor_vacc_m * 1000),
+            cv.UWB_CARRIER_MHZ,
+            cv.u32(e.range_sigma_m * 1000),
+            self._rb_seq,
+            cv.RANGING_BEACON_STATUS_SIGNAL_POOR if e.los is False else 0,
+        )
+        return [self.lay.RANGING_BEACON.write(vals)]
+
+    def _vehicle(self, e: ct.VehicleState) -> list[Part]:
+        if not np.all(np.isfinite(e.pos_ecef_m)):
+            return self._skip()  # no fix yet: nothing to report
+        lat, lon, h = cv.geodetic(e.pos_ecef_m)
+        v = np.asarray(e.vel_ecef_mps) if np.all(np.isfinite(e.vel_ecef_mps)) else np.zeros(3)
+        vn, ve, vd = (frames.R_ned2ecef(lat, lon).T @ v).tolist()
+        boot = self.boot_ms(e.t_gps_s)
+        vals = (
+            boot,
+            cv.e7(lat),
+            cv.e7(lon),
+            round(h * 1000),
+            round((h - (self.home_h_m or 0.0)) * 1000),
+            cv.i16(vn * 100),
+            cv.i16(ve * 100),
+            cv.i16(vd * 100),
+            cv.course_cdeg(ve, vn),
+        )
+        out = [self.lay.GLOBAL_POSITION_INT.write(vals)]
+        tgt = e.target_pos_ecef_m
+        if tgt is not None and np.all(np.isfinite(tgt)):
+            t_vals = (boot, cv.MAV_FRAME_GLOBAL_INT, cv.TYPE_MASK_POSITION_ONLY, *cv.lla_e7(tgt))
+            out.append(self.lay.POSITION_TARGET_GLOBAL_INT.write(t_vals))
+        return out
+
+    def _truth(self, e: ct.Truth) -> list[Part]:
+        p = e.pos_ecef_m
+        v = e.vel_ecef_mps
+        q = e.q_b2e_wxyz
+        vals = (e.t_gps_s, RECEIVERS.index(e.vehicle), float(p[0]), float(p[1]), float(p[2]))
+        vals += (float(v[0]), float(v[1]), float(v[2]), float(q[0]), float(q[1]))
+        vals += (float(q[2]), float(q[3]), float(e.clock_bias_m), float(e.clock_drift_mps))
+        return [self.lay.COOPNAV_TRUTH.write(vals)]
+
+    # ------------------------------------------------------------------ commands
+    def _goto(self, e: ct.UgvGoto) -> list[Part]:
+        if not np.all(np.isfinite(e.target_pos_ecef_m)):
+            raise ValueError(f"UgvGoto target is not finite: {e.target_pos_ecef_m}")
+        vals = (self.boot_ms(e.t_gps_s), self.sysids.get("ugv", 2), 1, cv.MAV_FRAME_GLOBAL_INT)
+        vals += (cv.TYPE_MASK_POSITION_ONLY, *cv.lla_e7(e.target_pos_ecef_m))
+        return [self.lay.SET_POSITION_TARGET_GLOBAL_INT.write(vals)]
+
+    def _hold(self, e: ct.UgvHold) -> list[Part]:
+        return self._ack(EpochAck(e.t_gps_s, e.epoch_seq, "hold", self.sysids.get("ugv", 2)))
+
+    def _ack(self, e: EpochAck) -> list[Part]:
+        vals = (e.t_gps_s, int(e.epoch_seq) & cv.U32_MAX, e.target_system, e.target_component)
+        vals += (EPOCH_ACTIONS.index(e.action),)
+        return [self.lay.COOPNAV_EPOCH_ACK.write(vals)]
+
+    # ------------------------------------------------------------------ companion outputs
+    def _nav(self, e: ct.NavSolution) -> list[Part]:
+        p = e.pos_ecef_m
+        v = e.vel_ecef_mps
+        c = np.asarray(e.pos_cov_enu_m2)
+        vals = (e.t_gps_s, int(e.epoch_seq) & cv.U32_MAX, float(p[0]), float(p[1]), float(p[2]))
+        vals += (float(v[0]), float(v[1]), float(v[2]))
+        vals += tuple(c[np.triu_indices(3)].tolist())
+        vals += (float(e.clock_bias_m), e.pdop_gnss, e.pdop_aug, e.uwb_residual_m)
+        vals += (
+            e.uwb_test_ratio,
+            min(e.num_sats_used, cv.U8_MAX),
+            min(e.num_sats_gated, cv.U8_MAX),
+        )
+        vals += (int(e.health) & cv.U8_MAX,)
+        return [self.lay.COOPNAV_NAV_SOLUTION.write(vals)]
+
+    def _planner(self, e: ct.PlannerStatus) -> list[Part]:
+        tgt = e.target_pos_ecef_m
+        flags = cv.PlannerFlags(0)
+        if tgt is not None:
+            flags |= cv.PlannerFlags.TARGET_VALID
+        if e.keepout_active:
+            flags |= cv.PlannerFlags.KEEPOUT_ACTIVE
+        tx, ty, tz = (0.0, 0.0, 0.0) if tgt is None else (float(x) for x in tgt)
+        vals = (e.t_gps_s, int(e.epoch_seq) & cv.U32_MAX, STRATEGIES.index(e.strategy), int(flags))
+        vals += (tx, ty, tz, float(e.keepout_radius_m), float(e.predicted_pdop))
+        return [self.lay.COOPNAV_PLANNER_STATUS.write(vals)]
+
+    def _sim_status(self, e: SimStatus) -> list[Part]:
+        vals = (e.t_gps_s, int(e.epoch_seq) & cv.U32_MAX, float(e.timeout_s))
+        vals += (SIM_CLOCKS.index(e.clock), SIM_STATES.index(e.state))
+        return [self.lay.COOPNAV_SIM_STATUS.write(vals)]
