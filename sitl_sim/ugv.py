@@ -30,11 +30,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.types import UgvGoto, UgvHold
 from sitl_sim.scenario import ScenarioError, UgvSpec
 
-MODES = ("MANUAL", "HOLD", "GUIDED")
 FENCE_MARGIN_M = 1e-3
 MIN_FIX_TYPE_3D = 3
 
@@ -181,8 +181,8 @@ class Ugv:
         return None if p is None else self.frame.ecef2enu(p)
 
     def set_mode(self, mode: str, armed: bool) -> None:
-        if mode not in MODES:
-            raise ValueError(f"unknown UGV mode {mode!r} (choose from {', '.join(MODES)})")
+        if mode not in UGV_MODES:
+            raise ValueError(f"unknown UGV mode {mode!r} (choose from {', '.join(UGV_MODES)})")
         self.mode = mode
         self.armed = bool(armed)
         if mode != "GUIDED" or not armed:
