@@ -50,8 +50,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from coopnav_mav.core.gnss_time import BDT_MINUS_GPS_S, GPS_EPOCH, leap_seconds_at_utc
 from coopnav_mav.core.enums import SYSTEMS
+from coopnav_mav.core.gnss_time import BDT_MINUS_GPS_S, GPS_EPOCH, leap_seconds_at_utc
 
 FIELD_WIDTH = 16
 """Characters per observation: F14.3 value, LLI digit, signal-strength digit."""
