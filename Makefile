@@ -1,4 +1,5 @@
-# Two commands for a fresh machine: `make demo` and `make test`.
+# Two commands for a fresh machine: `make demo` and `make test` (`make test-fast` for the
+# inner loop: no integration or slow tests).
 # Both create .venv when it is missing and (re)install the project whenever pyproject.toml
 # is newer than the last install.
 
@@ -7,26 +8,34 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test test-fast style lint format bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
+# The filter drops one notice only: setuptools' "Editable installation." InformationOnly,
+# printed by every editable install that maps a package folder (tools/ -> coopnav_tools); it
+# warns of folders named like a package shadowing it, which cannot happen here.
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	PYTHONWARNINGS="ignore:Editable installation." $(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/coopnav sky
 
-test: $(STAMP)
-	$(PY) -m ruff check .
-	$(PY) -m ruff format --check .
+test: style
 	MPLBACKEND=Agg $(PY) -m pytest -q
 
+test-fast: style
+	MPLBACKEND=Agg $(PY) -m pytest -q -m "not slow and not integration"
+
+style: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
 bench: $(STAMP)
-	$(PY) -m tools.bench --json bench.json
+	$(PY) -m coopnav_tools.bench --json bench.json
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -15,7 +15,7 @@ class OneLineParser(argparse.ArgumentParser):
     """argparse, but a usage error prints ``prog: error: message`` on one line (exit 2).
 
     The one parser class of every coopnav command line (``coopnav``, ``coopnav-sim``,
-    ``python -m tools.experiment``).  ``strict=True`` makes a subcommand reject unknown
+    ``python -m coopnav_tools.experiment``).  ``strict=True`` makes a subcommand reject unknown
     flags itself, so the message names the subcommand rather than the top-level program."""
 
     def __init__(self, *args, strict: bool = False, **kwargs):

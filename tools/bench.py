@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m tools.bench [--case NAME ...] [--repeats N] --json FILE``.
+"""Benchmarks: ``python -m coopnav_tools.bench [--case NAME ...] [--repeats N] --json FILE``.
 
 Runs each named case (all by default) with a warm-up and then ``n`` timed repeats, and
 writes ``{"machine": {...}, "cases": {NAME: {"median_s", "min_s", "max_s", "n"}}}``; a case
@@ -21,7 +21,7 @@ import sys
 import time
 from collections.abc import Callable
 
-import tools.benchcases as _pkg
+import coopnav_tools.benchcases as _pkg
 
 Setup = Callable[[], Callable[[], object]]
 
@@ -92,7 +92,9 @@ def time_case(fn: Callable[[], object], repeats: int, min_time_s: float = 0.02) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m coopnav_tools.bench", description=__doc__.splitlines()[0]
+    )
     ap.add_argument(
         "--case", action="append", default=[], metavar="NAME", help="case to run (repeatable)"
     )

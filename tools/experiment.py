@@ -437,7 +437,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m tools.experiment NAME ...`` (the same as ``coopnav experiment NAME ...``)."""
+    """``python -m coopnav_tools.experiment NAME ...`` (the same as ``coopnav experiment NAME ...``)."""
     ap = OneLineParser(prog="coopnav")
     register(ap.add_subparsers(dest="command", parser_class=OneLineParser))
     args = ap.parse_args(["experiment", *(sys.argv[1:] if argv is None else argv)])

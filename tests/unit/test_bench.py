@@ -2,7 +2,7 @@
 
 import json
 
-from tools import bench
+from coopnav_tools import bench
 
 
 def test_cases_are_discovered():

@@ -11,7 +11,7 @@ from coopnav_mav.core.ekf import (
     joseph_update,
     scalar_update,
 )
-from tools.benchcases.filter import update_inputs
+from coopnav_tools.benchcases.filter import update_inputs
 
 
 def _spd(rng, n):

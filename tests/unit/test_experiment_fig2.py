@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from coopnav_mav.cliutil import OneLineParser
+from coopnav_mav import cli
 from coopnav_mav.core import dop, frames
-from tools import experiment
-from tools.experiment import pdop_reduction_sample, run_pdop_reduction
+from coopnav_tools import experiment
+from coopnav_tools.experiment import pdop_reduction_sample, run_pdop_reduction
 
 
 @pytest.fixture(scope="module")
@@ -89,14 +89,12 @@ def test_progress_bar_runs(capsys):
 
 
 # ----------------------------------------------------------------------------------------
-# command line, through a tiny argparse as the app's cli will wire it
+# command line: `coopnav experiment ...` through the application's own entry point, which
+# imports the tool only when the subcommand is invoked
 
 
 def _cli(argv: list[str]) -> int:
-    ap = OneLineParser(prog="coopnav")
-    experiment.register(ap.add_subparsers(dest="command", parser_class=OneLineParser))
-    args = ap.parse_args(argv)
-    return args.func(args)
+    return cli.main(argv)
 
 
 def test_command_writes_json_and_plot(tmp_path, capsys):
@@ -152,3 +150,20 @@ def test_bad_flags_give_one_line_and_exit_2(flags, capsys):
 def test_missing_experiment_name_is_an_error(capsys):
     assert _cli(["experiment"]) == 2
     assert "pdop-reduction" in capsys.readouterr().err
+
+
+def test_help_lists_the_tool_and_the_tool_has_its_own_help(capsys):
+    for argv in (["--help"], ["experiment", "pdop-reduction", "--help"]):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(argv)
+        assert exc.value.code == 0
+    top, tool = capsys.readouterr().out.split("usage: coopnav experiment pdop-reduction")
+    assert "experiment" in top and "--runs" in tool
+
+
+def test_module_entry_point_is_the_same_command(capsys):
+    """``python -m coopnav_tools.experiment NAME ...`` equals ``coopnav experiment NAME ...``."""
+    with pytest.raises(SystemExit) as exc:
+        experiment.main(["pdop-reduction", "--runs", "0"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.startswith("coopnav experiment pdop-reduction: error:")
