@@ -9,10 +9,12 @@ direction, and it is far enough for the range to be linear over the UAV's uncert
 import numpy as np
 import pytest
 
-from coopnav_mav.core.navigator import NavConfig, Navigator
+from coopnav_mav.core.navigator import Navigator
 from coopnav_mav.core.types import GnssEpoch, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
+
+from testkit import nav_config
 
 PLACED = {"site.wall_az_deg": 0.0, "ugv.start_enu_m": [0.0, -300.0]}
 DURATION_S = 300.0
@@ -20,9 +22,7 @@ SEEDS = (0, 2, 3, 4)
 
 
 def errors(sc, evs, use_uwb: bool) -> np.ndarray:
-    cfg = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=use_uwb)  # fmt: skip
-    nav = Navigator(cfg)
+    nav = Navigator(nav_config(sc, use_uwb=use_uwb))
     truth, out = None, []
     for ev in evs:
         if isinstance(ev, Truth) and ev.vehicle == "uav":

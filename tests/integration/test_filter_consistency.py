@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from coopnav_mav.core.navigator import NavConfig, Navigator
+from coopnav_mav.core.navigator import Navigator
 from coopnav_mav.core.types import GnssEpoch, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
+
+from testkit import nav_config
 
 N_RUNS = 20
 DURATION_S = 150.0
@@ -22,8 +24,7 @@ MAX_SEEDS = 40
 
 def nees_run(name: str, seed: int) -> np.ndarray | None:
     sc = load_scenario(name, seed=seed, duration_s=DURATION_S)
-    cfg = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
-    nav = Navigator(cfg)
+    nav = Navigator(nav_config(sc))
     out = np.full(int(DURATION_S), np.nan)
     truth = None
     for ev in generate(sc, seed, DURATION_S).events():

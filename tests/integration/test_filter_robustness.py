@@ -6,22 +6,20 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from coopnav_mav.core.navigator import NavConfig, Navigator
+from coopnav_mav.core.navigator import Navigator
 from coopnav_mav.core.types import GnssEpoch, Truth, UwbRange
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
+
+from testkit import nav_config
 
 DURATION_S = 150.0
 NEES_3SIGMA = chi2.ppf(0.9973, 3)
 
 
-def config(sc):
-    return NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
-
-
 def run(sc, evs, edit=lambda ev: ev):
     """Feed (edited) events; per UAV epoch the error, covariance and diagnostics."""
-    nav = Navigator(config(sc))
+    nav = Navigator(nav_config(sc))
     truth, rows, uwb = None, [], []
     for ev in evs:
         if isinstance(ev, Truth) and ev.vehicle == "uav":

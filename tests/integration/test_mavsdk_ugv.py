@@ -5,11 +5,8 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -23,14 +20,9 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 from coopnav_mav.core.types import UgvGoto  # noqa: E402
 from coopnav_mav.link.ugv import MavsdkUgvClient  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[2]
+from testkit import free_udp_port, sim_child  # noqa: E402
+
 M_PER_DEG = 111_320.0
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _until(pred, timeout_s: float) -> bool:
@@ -56,24 +48,14 @@ def _north_east_m(p0, p1) -> tuple[float, float]:
 @pytest.fixture
 def sim_ugv(tmp_path):
     """coopnav-sim sending its UGV to a MAVSDK listening port (udpout -> udpin://)."""
-    port = free_port()
+    port = free_udp_port()
     stats = tmp_path / "stats.json"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl_sim", "--uav", f"udpout:127.0.0.1:{free_port()}",
-         "--ugv", f"udpout:127.0.0.1:{port}", "--scenario", "open-sky", "--seed", "6",
-         "--duration", "300", "--speed", "4", "--stats", str(stats), "--quiet"],
-        cwd=REPO, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    try:
+    with sim_child(
+        "--uav", f"udpout:127.0.0.1:{free_udp_port()}", "--ugv", f"udpout:127.0.0.1:{port}",
+        "--scenario", "open-sky", "--seed", "6", "--duration", "300", "--speed", "4",
+        "--stats", str(stats), "--quiet", stderr=subprocess.PIPE,
+    ) as proc:  # fmt: skip
         yield port, proc, stats
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        proc.stderr.close()
 
 
 def test_mavsdk_discovers_arms_and_drives_the_sim_ugv(sim_ugv):

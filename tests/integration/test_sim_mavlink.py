@@ -12,8 +12,6 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,38 +36,14 @@ from coopnav_mav.link.tlog import iter_tlog
 from coopnav_mav.link.transports import Link
 from coopnav_mav.link.ugv import PymavlinkUgvClient, UgvCommandError
 
-REPO = Path(__file__).resolve().parents[2]
+from testkit import REPO, free_udp_port, sim_child
+
 KEY_HEX = "0001f2e3d4c5b6a79800707634320016224200ccff7a0052757374004d4156b3"
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextmanager
 def sim(*args: str):
-    """coopnav-sim as a child; always stopped (SIGTERM, then SIGKILL) on the way out."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl_sim", *args],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+    """coopnav-sim as a child with captured text output; always stopped on the way out."""
+    return sim_child(*args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _kind(item) -> str:
@@ -87,7 +61,7 @@ def _collect(links: dict, until, timeout_s: float) -> dict[str, list]:
 
 # ------------------------------------------------------------------ both systems, realtime
 def test_realtime_serves_uav_and_ugv_with_everything_listed(tmp_path):
-    pu, pg = free_port(), free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     tlog, stats = tmp_path / "run.tlog", tmp_path / "stats.json"
     with Link(f"udpin:127.0.0.1:{pu}", sysid=250, compid=191) as ua, Link(
         f"udpin:127.0.0.1:{pg}", sysid=250, compid=191
@@ -110,13 +84,23 @@ def test_realtime_serves_uav_and_ugv_with_everything_listed(tmp_path):
         assert proc.wait(timeout=20) == 0
     uav = Counter(_kind(i) for i in got["uav"])
     ugv = Counter(_kind(i) for i in got["ugv"])
-    assert uav["ImuSample"] == 300  # 100 Hz for 3 s, none lost on loopback
+    # What the simulator sends does not depend on pacing: its tlog holds every frame out, one
+    # HIL_SENSOR per 10 ms IMU tick of the 3 s run.  What arrives depends on the machine's
+    # load (UDP may drop under a busy CPU): each received sample is one of those ticks, in
+    # order, none twice, and nearly all of them arrive.
+    c = Codec()
+    parser = FrameParser(c.crc_extra, counters=c.counters)
+    out = Counter((fr.sysid, fr.msgid) for _, f in iter_tlog(tlog) for fr in parser.feed(f))
+    assert out[(1, 107)] == 300  # HIL_SENSOR from the UAV: 100 Hz for 3 s
+    assert 0.9 * 300 <= uav["ImuSample"] <= 300
     for kind in ("HEARTBEAT", "SYSTEM_TIME", "GnssEpoch", "StandaloneFix", "Truth", "UwbRange"):
         assert uav[kind] >= 3, kind
     for kind in ("HEARTBEAT", "SYSTEM_TIME", "GnssEpoch", "StandaloneFix", "Truth", "VehicleState"):
         assert ugv[kind] >= 3, kind
-    imu = [i for i in got["uav"] if isinstance(i, ImuSample)]
-    assert np.allclose(np.diff([i.t_gps_s for i in imu]), 0.01, atol=2e-6)
+    t_imu = np.array([i.t_gps_s for i in got["uav"] if isinstance(i, ImuSample)])
+    ticks = (t_imu - t_imu[0]) / 0.01
+    np.testing.assert_allclose(ticks, np.round(ticks), rtol=0, atol=2e-4)  # on the 10 ms grid
+    assert np.all(np.diff(np.round(ticks)) >= 1) and np.round(ticks[-1]) < 300
     hb_uav = next(i for i in got["uav"] if _kind(i) == "HEARTBEAT")
     hb_ugv = next(i for i in got["ugv"] if _kind(i) == "HEARTBEAT")
     assert (hb_uav.get_srcSystem(), hb_uav.type) == (1, 2)
@@ -157,10 +141,11 @@ def _epochs(c, n: int, timeout_s: float = 10.0) -> None:
     assert c.wait_for(lambda s: _n_truths(s) >= k + n, timeout_s)
 
 
+@pytest.mark.slow  # about 6 s
 def test_ugv_modes_arming_targets_and_timeout_like_ardupilot():
-    pg = free_port()
+    pg = free_udp_port()
     with sim(
-        "--uav", f"udpout:127.0.0.1:{free_port()}", "--ugv", f"udpin:127.0.0.1:{pg}",
+        "--uav", f"udpout:127.0.0.1:{free_udp_port()}", "--ugv", f"udpin:127.0.0.1:{pg}",
         "--scenario", "open-sky", "--seed", "2", "--duration", "300", "--speed", "5", "--quiet",
     ) as proc:  # fmt: skip
         c = PymavlinkUgvClient(f"udpout:127.0.0.1:{pg}")
@@ -244,7 +229,7 @@ def _drive_the_rover(c: PymavlinkUgvClient) -> None:
 
 # ------------------------------------------------------------------ lockstep
 def _lockstep_run(seed: int, duration_s: float, policy, tmp_path, timeout="10", answer_until=None):
-    pu, pg = free_port(), free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     ua = Link(f"udpin:127.0.0.1:{pu}", sysid=250, compid=191)
     ug = Link(f"udpin:127.0.0.1:{pg}", sysid=250, compid=191)
     comp = NullCompanion(ua, ug, policy)
@@ -358,7 +343,7 @@ def test_lockstep_companion_vanishing_is_one_line_and_exit_3(tmp_path):
 
 def test_lockstep_without_companion_exits_3():
     with sim(
-        "--uav", f"udpout:127.0.0.1:{free_port()}", "--ugv", f"udpout:127.0.0.1:{free_port()}",
+        "--uav", f"udpout:127.0.0.1:{free_udp_port()}", "--ugv", f"udpout:127.0.0.1:{free_udp_port()}",
         "--clock", "lockstep", "--startup-timeout", "1", "--quiet",
     ) as proc:  # fmt: skip
         assert proc.wait(timeout=30) == 3
@@ -397,7 +382,7 @@ def _bad_datagrams(c: Codec, rng) -> list[bytes]:
 
 
 def test_garbage_truncated_flipped_unknown_and_bad_values_are_dropped(tmp_path):
-    pu, pg = free_port(), free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     stats = tmp_path / "stats.json"
     rng = np.random.default_rng(9)
     with sim(
@@ -438,14 +423,15 @@ def test_garbage_truncated_flipped_unknown_and_bad_values_are_dropped(tmp_path):
 
 
 # ------------------------------------------------------------------ signing
+@pytest.mark.slow  # about 6 s
 def test_signing_is_enforced_when_a_key_is_set(tmp_path):
-    pg = free_port()
+    pg = free_udp_port()
     stats = tmp_path / "stats.json"
     key = bytes.fromhex(KEY_HEX)
     keyfile = tmp_path / "key.hex"
     keyfile.write_text(KEY_HEX)
     with sim(
-        "--uav", f"udpout:127.0.0.1:{free_port()}", "--ugv", f"udpin:127.0.0.1:{pg}",
+        "--uav", f"udpout:127.0.0.1:{free_udp_port()}", "--ugv", f"udpin:127.0.0.1:{pg}",
         "--scenario", "open-sky", "--duration", "60", "--speed", "4",
         "--signing-key", str(keyfile), "--stats", str(stats), "--quiet",
     ) as proc:  # fmt: skip
@@ -543,10 +529,10 @@ def test_port_in_use_is_exit_2():
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signals_stop_cleanly_with_the_tlog_flushed(sig, tmp_path):
-    pu = free_port()
+    pu = free_udp_port()
     tlog = tmp_path / "t.tlog"
     with Link(f"udpin:127.0.0.1:{pu}", sysid=250) as ua, sim(
-        "--uav", f"udpout:127.0.0.1:{pu}", "--ugv", f"udpout:127.0.0.1:{free_port()}",
+        "--uav", f"udpout:127.0.0.1:{pu}", "--ugv", f"udpout:127.0.0.1:{free_udp_port()}",
         "--scenario", "open-sky", "--duration", "600", "--tlog", str(tlog),
     ) as proc:  # fmt: skip
         got = _collect({"uav": ua}, lambda g: len(g["uav"]) >= 150, 30)

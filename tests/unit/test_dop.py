@@ -103,7 +103,11 @@ def test_batched_closed_form_equals_direct_inverse(seed, n, ratio):
             for r in rows
         ]
     )
-    np.testing.assert_allclose(fast, direct, rtol=1e-9, atol=1e-9)
+    # The fast path updates (G^T G)^-1, so it inherits that matrix's conditioning: with four
+    # nearly coplanar satellites cond(G^T G) reaches ~3e9 (seed 2496854940, n=4) and the
+    # two differ by 1.7e-9 relative.  Allow float64 round-off times that condition number.
+    rtol = max(1e-9, 1e-16 * np.linalg.cond(G.T @ G))
+    np.testing.assert_allclose(fast, direct, rtol=rtol, atol=1e-9)
 
 
 @settings(max_examples=50, deadline=None)
@@ -146,5 +150,7 @@ def test_candidate_on_top_of_uav_is_inf():
 def test_ground_grid_shape():
     g = dop.ground_grid(50.0, 1.0, center_en_m=(3.0, -2.0), up_m=-30.0)
     assert g.shape == (2601, 3)
-    assert g[:, 0].min() == pytest.approx(-22.0) and g[:, 1].max() == pytest.approx(23.0)
+    assert g[:, 0].min() == pytest.approx(-22.0, abs=1e-9) and g[:, 1].max() == pytest.approx(
+        23.0, abs=1e-9
+    )
     assert np.all(g[:, 2] == -30.0)

@@ -22,19 +22,19 @@ def test_lla_ecef_round_trip(lat, lon, h):
 
 def test_equator_reference_values():
     p = frames.lla2ecef(0.0, 0.0, 0.0)
-    np.testing.assert_allclose(p, [6378137.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(p, [6378137.0, 0.0, 0.0], rtol=0, atol=1e-6)
     p = frames.lla2ecef(np.pi / 2, 0.0, 0.0)
-    np.testing.assert_allclose(p, [0.0, 0.0, 6356752.314245], atol=1e-5)
+    np.testing.assert_allclose(p, [0.0, 0.0, 6356752.314245], rtol=0, atol=1e-5)
 
 
 @given(lat_s, lon_s, h_s, st.lists(st.floats(-5e4, 5e4), min_size=3, max_size=3))
 def test_enu_round_trip_and_local_frame_agree(lat, lon, h, enu):
     enu = np.array(enu)
     x = frames.enu2ecef(enu, lat, lon, h)
-    np.testing.assert_allclose(frames.ecef2enu(x, lat, lon, h), enu, atol=1e-5)
+    np.testing.assert_allclose(frames.ecef2enu(x, lat, lon, h), enu, rtol=0, atol=1e-5)
     lf = frames.LocalFrame(lat, lon, h)
-    np.testing.assert_allclose(lf.enu2ecef(enu), x, atol=1e-5)
-    np.testing.assert_allclose(lf.ecef2enu(x), enu, atol=1e-5)
+    np.testing.assert_allclose(lf.enu2ecef(enu), x, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(lf.ecef2enu(x), enu, rtol=0, atol=1e-5)
 
 
 def test_rotations_orthonormal_and_ned():
@@ -44,7 +44,7 @@ def test_rotations_orthonormal_and_ned():
     Rn = frames.R_ned2ecef(0.7, -2.1)
     v = np.array([1.0, 2.0, 3.0])
     np.testing.assert_allclose(Rn @ frames.enu2ned(v), R @ v, atol=1e-14)
-    np.testing.assert_allclose(frames.ned2enu(frames.enu2ned(v)), v)
+    np.testing.assert_array_equal(frames.ned2enu(frames.enu2ned(v)), v)
 
 
 def test_azel_against_google_gsdc():
@@ -60,7 +60,7 @@ def test_azel_against_google_gsdc():
     a, e, r = pymap3d.ecef2aer(*sats.T, *frames.ecef2lla(rx), deg=False)
     np.testing.assert_allclose(az, a, atol=1e-9)
     np.testing.assert_allclose(el, e, atol=1e-9)
-    np.testing.assert_allclose(rng, r, rtol=1e-12)
+    np.testing.assert_allclose(rng, r, rtol=0, atol=1e-6)
 
 
 @given(st.floats(0, 2 * np.pi - 1e-6), st.floats(-1.5, 1.5))

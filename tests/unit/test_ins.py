@@ -169,8 +169,8 @@ def test_transition_matches_perturbed_mechanization():
     err[12:15] = dx[12:15]
     # second-order residue of errors this size: ~1e-6 rad, ~1e-3 m/s, ~1e-3 m
     np.testing.assert_allclose(pred[0:3], err[0:3], atol=2e-6)
-    np.testing.assert_allclose(pred[3:6], err[3:6], atol=3e-3)
-    np.testing.assert_allclose(pred[6:9], err[6:9], atol=3e-3)
+    np.testing.assert_allclose(pred[3:6], err[3:6], rtol=0, atol=3e-3)
+    np.testing.assert_allclose(pred[6:9], err[6:9], rtol=0, atol=3e-3)
     # and the growth itself is large compared with those tolerances
     assert np.linalg.norm(err[3:6] - dx[3:6]) > 10 * 3e-3
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,7 +27,9 @@ from coopnav_mav.link.framing import FrameBuilder, FrameParser
 from coopnav_mav.link.messages import EpochAck, NavSolution, PlannerStatus, SimStatus
 from coopnav_mav.link.tlog import iter_tlog
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mavlink"
+from testkit import DATA_DIR
+
+MAVLINK_DATA = DATA_DIR / "mavlink"
 T0 = 2200 * 604800.0 + 123456.25  # a GPS time in 2022
 ORIGIN = frames.LocalFrame(np.radians(39.63), np.radians(-79.95), 300.0)
 
@@ -182,7 +183,7 @@ def test_uwb_roundtrip_and_los_flag():
     (out,), c = roundtrip(e)
     assert out.t_gps_s == pytest.approx(T0, abs=1e-6)
     assert out.range_m == pytest.approx(81.2346, abs=5e-4)
-    assert out.range_sigma_m == pytest.approx(0.05) and out.anchor_id == 2
+    assert out.range_sigma_m == pytest.approx(0.05, abs=1e-8) and out.anchor_id == 2
     assert np.linalg.norm(out.anchor_pos_ecef_m - anchor) < 0.02  # 1e-7 deg grid
     assert (out.anchor_hacc_m, out.anchor_vacc_m, out.los) == (0.8, 1.5, False)
 
@@ -380,7 +381,7 @@ def _parse_tlog(name):
     p = FrameParser(c.crc_extra, counters=c.counters)
     types: Counter = Counter()
     fixes = []
-    for _ts, frame in iter_tlog(DATA / name):
+    for _ts, frame in iter_tlog(MAVLINK_DATA / name):
         for fr in p.feed(frame):
             for item in c.decode(fr):
                 types[

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +16,9 @@ from coopnav_mav.link.framing import FrameBuilder
 from coopnav_mav.link.messages import EpochAck
 from coopnav_mav.link.tlog import TlogWriter, iter_tlog
 
-REPO = Path(__file__).resolve().parents[2]
-DATA = REPO.parent / "shared" / "data" / "mavlink"
+from testkit import DATA_DIR, child
+
+MAVLINK_DATA = DATA_DIR / "mavlink"
 T0 = 2200 * 604800.0
 
 
@@ -59,7 +58,7 @@ def test_pymavlink_reads_our_tlog(tmp_path):
 
 
 def test_real_tlog_records_iterate_completely():
-    recs = list(iter_tlog(DATA / "uavlogviewer_vtol_sitl.tlog"))
+    recs = list(iter_tlog(MAVLINK_DATA / "uavlogviewer_vtol_sitl.tlog"))
     assert len(recs) == 23894
     ts = np.array([t for t, _ in recs])
     assert np.all(np.diff(ts) >= 0)
@@ -92,21 +91,17 @@ while True:
 """
 
 
+@pytest.mark.integration
 def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
     path = tmp_path / "killed.tlog"
-    child = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], cwd=REPO)
-    try:
+    with child([sys.executable, "-c", _WRITER, str(path)]) as writer:
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             if path.exists() and path.stat().st_size > 2000:
                 break
             time.sleep(0.05)
-        child.send_signal(signal.SIGKILL)
-        child.wait(timeout=10)
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
+        writer.send_signal(signal.SIGKILL)
+        writer.wait(timeout=10)
     c = Codec()
     from coopnav_mav.link.framing import FrameParser
 

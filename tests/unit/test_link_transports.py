@@ -1,4 +1,4 @@
-"""Links over real UDP on 127.0.0.1: connection strings, exchange, signing, garbage."""
+"""Links over real UDP on 127.0.0.1 (those tests are marked integration): connection strings, exchange, signing, garbage."""
 
 from __future__ import annotations
 
@@ -11,14 +11,10 @@ from coopnav_mav.core.types import ImuSample
 from coopnav_mav.link.messages import EpochAck
 from coopnav_mav.link.transports import Link, LinkError, parse_url
 
+from testkit import free_udp_port
+
 KEY = bytes(range(32))
 T0 = 2200 * 604800.0
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _drain(link, want, timeout_s=5.0):
@@ -60,6 +56,7 @@ def test_parse_url_rejects_bad_strings(url):
         parse_url(url)
 
 
+@pytest.mark.integration
 def test_udpin_udpout_exchange_both_ways():
     port = free_udp_port()
     with (
@@ -77,6 +74,7 @@ def test_udpin_udpout_exchange_both_ways():
         assert server.counters["tx_frames"] == 20 and client.counters["rx_frames"] == 20
 
 
+@pytest.mark.integration
 def test_signed_link_rejects_unsigned_and_foreign_keys():
     port = free_udp_port()
     with (
@@ -94,6 +92,7 @@ def test_signed_link_rejects_unsigned_and_foreign_keys():
         assert server.counters["unsigned"] == 1 and server.counters["bad_signature"] == 1
 
 
+@pytest.mark.integration
 def test_garbage_datagrams_are_counted_and_the_link_keeps_working():
     port = free_udp_port()
     rng = np.random.default_rng(5)
@@ -112,6 +111,7 @@ def test_garbage_datagrams_are_counted_and_the_link_keeps_working():
         assert bad >= 50
 
 
+@pytest.mark.integration
 def test_cannot_open_is_a_link_error():
     port = free_udp_port()
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

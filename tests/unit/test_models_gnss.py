@@ -77,12 +77,14 @@ def test_carrier_jacobian_matches_finite_differences(sats):
 
 def test_geometry_agrees_with_orbits_and_frames(sats):
     geom = pseudorange.geometry(sats, RX)
-    np.testing.assert_allclose(geom.range_m, geometric_range_m(sats, RX), atol=1e-4)
+    np.testing.assert_allclose(geom.range_m, geometric_range_m(sats, RX), rtol=0, atol=1e-4)
     az, el, _ = frames.azel(sats, RX)  # no Sagnac there: directions agree to ~1e-6 rad
     np.testing.assert_allclose(geom.el_rad, el, atol=1e-5)
     np.testing.assert_allclose(np.cos(geom.az_rad - az), 1.0, atol=1e-9)
     lat, lon, h = frames.ecef2lla(RX)
-    np.testing.assert_allclose(geom.tropo_model_m, tropo_slant_m(lat, h, geom.el_rad), rtol=1e-12)
+    np.testing.assert_allclose(
+        geom.tropo_model_m, tropo_slant_m(lat, h, geom.el_rad), rtol=0, atol=1e-12
+    )
 
 
 def test_code_and_phase_differ_by_the_ambiguity(sats):
@@ -91,9 +93,12 @@ def test_code_and_phase_differ_by_the_ambiguity(sats):
     amb = np.arange(n) * 0.19
     code = pseudorange.predict(geom, np.zeros(n), 10.0, 0.02, 0.0)
     phase = carrier.predict(geom, np.zeros(n), 10.0, 0.02, amb)
-    np.testing.assert_allclose(phase - code, amb, atol=1e-9)
+    # 1e-8 m: a few float64 steps of a 2e7 m range (one step is 3.7e-9 m)
+    np.testing.assert_allclose(phase - code, amb, rtol=0, atol=1e-8)
     # code-minus-carrier recovers it, less the code's own bias
-    np.testing.assert_allclose(carrier.ambiguity_init(phase, code + 3.0, 3.0), amb, atol=1e-9)
+    np.testing.assert_allclose(
+        carrier.ambiguity_init(phase, code + 3.0, 3.0), amb, rtol=0, atol=1e-8
+    )
 
 
 def test_noise_models():

@@ -41,7 +41,7 @@ def test_jacobian_matches_finite_differences():
 
 def test_predict_is_the_distance_plus_bias():
     rng_m, _ = uwb_range.predict(UAV, ANCHOR, bias_m=0.061)
-    assert rng_m == pytest.approx(np.linalg.norm(UAV - ANCHOR) + 0.061)
+    assert rng_m == pytest.approx(np.linalg.norm(UAV - ANCHOR) + 0.061, abs=1e-9)
 
 
 def test_curvature_terms_match_monte_carlo():
@@ -66,7 +66,7 @@ def test_radio_bias_and_noise():
     assert uwb_range.bias(spec, True) == (spec.los_bias_m, 0.0)
     assert uwb_range.bias(spec, False) == (spec.nlos_bias_m, 0.0)
     b, v = uwb_range.bias(spec, None)
-    assert b == pytest.approx(0.0305) and v == pytest.approx(0.0305**2)
+    assert b == pytest.approx(0.0305, abs=1e-12) and v == pytest.approx(0.0305**2)
     assert uwb_range.noise(spec, 0.01, True) == pytest.approx(0.05**2)  # the filter's 5 cm
     assert uwb_range.noise(spec, 0.2, True) == pytest.approx(0.04)  # or the radio's, if worse
     var_enu = uwb_range.anchor_var_enu(2.0, 3.0)

@@ -11,16 +11,12 @@ from coopnav_mav.core.types import GnssEpoch, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
+from testkit import nav_config
+
 
 def events(name="open-sky", seed=1, duration_s=40.0, **ov):
     sc = load_scenario(name, seed=seed, duration_s=duration_s, **ov)
     return sc, list(generate(sc, seed, duration_s).events())
-
-
-def config(sc, **kw):
-    return NavConfig(
-        imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss, **kw
-    )
 
 
 def keep_sats(e: GnssEpoch, keep) -> GnssEpoch:
@@ -41,7 +37,7 @@ def open_sky():
 
 def test_startup_snapshot_and_geometry(open_sky):
     sc, evs = open_sky
-    nav = Navigator(config(sc))
+    nav = Navigator(nav_config(sc))
     s0 = nav.snapshot()
     assert (
         isinstance(s0, NavSnapshot) and not s0.health["initialised"] and s0.health["predict_only"]
@@ -60,7 +56,9 @@ def test_startup_snapshot_and_geometry(open_sky):
     assert np.all(np.linalg.eigvalsh(s.pos_cov_enu_m2) > 0)
     e_enu = sc.frame.vec_ecef2enu(truth.pos_ecef_m - s.pos_ecef_m)
     assert np.all(np.abs(e_enu) < 4 * s.pos_sigma_enu_m)
-    np.testing.assert_allclose(nav.pos_enu(sc.frame), sc.frame.ecef2enu(s.pos_ecef_m))
+    np.testing.assert_allclose(
+        nav.pos_enu(sc.frame), sc.frame.ecef2enu(s.pos_ecef_m), rtol=0, atol=1e-6
+    )
     G = nav.geometry_enu()
     assert G.shape == (len(s.sats_used), 4)
     np.testing.assert_allclose(np.linalg.norm(G[:, :3], axis=1), 1.0)
@@ -75,7 +73,7 @@ def test_reading_snapshots_does_not_change_the_run(open_sky):
     sc, evs = open_sky
     out = []
     for read in (False, True):
-        nav = Navigator(config(sc))
+        nav = Navigator(nav_config(sc))
         for ev in evs:
             nav.on_event(ev)
             if read and isinstance(ev, GnssEpoch):
@@ -87,7 +85,7 @@ def test_reading_snapshots_does_not_change_the_run(open_sky):
 
 def test_fewer_than_four_satellites_predicts_only_then_recovers(open_sky):
     sc, evs = open_sky
-    nav = Navigator(config(sc, use_uwb=False))
+    nav = Navigator(nav_config(sc, use_uwb=False))
     seen, sig = [], []
     for ev in evs:
         if (
@@ -115,7 +113,7 @@ def test_no_fix_no_start():
         "urban-canyon", seed=3, duration_s=5.0, site__height_right_m=60.0, site__height_left_m=60.0
     )
     assert max(e.n for e in evs if isinstance(e, GnssEpoch) and e.receiver == "uav") < 4
-    nav = Navigator(config(sc))
+    nav = Navigator(nav_config(sc))
     for ev in evs:
         nav.on_event(ev)
     s = nav.snapshot()

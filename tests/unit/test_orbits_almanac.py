@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as dt
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +11,9 @@ import pytest
 from coopnav_mav.core.gnss_time import gps_s_from_datetime
 from coopnav_mav.core.orbits import AlmanacOrbit, parse_sem, parse_yuma
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-ALM = SHARED / "almanac"
-needs_data = pytest.mark.skipif(not ALM.exists(), reason="shared/data not present")
+from testkit import DATA_DIR
+
+ALM = DATA_DIR / "almanac"
 
 NOV_2006 = gps_s_from_datetime(dt.datetime(2006, 11, 20))
 JAN_2007 = gps_s_from_datetime(dt.datetime(2007, 1, 15))
@@ -45,7 +44,6 @@ def _gpstk_dump() -> dict[int, dict[str, float]]:
     return out
 
 
-@needs_data
 def test_yuma_fields_match_gpstk_dump():
     alm = parse_yuma((ALM / "test_input_yuma377.txt").read_text())  # week as written
     ref = _gpstk_dump()
@@ -65,7 +63,6 @@ def test_yuma_fields_match_gpstk_dump():
         assert rec.toe_gps_s[i] == 377 * 604800 + 319488  # no hint: literal, as GPSTk
 
 
-@needs_data
 def test_week_rollover_resolution():
     assert _yuma().week == 1401
     sem = parse_sem((ALM / "test_input_sem387.txt").read_text(), week_hint=JAN_2007)
@@ -86,7 +83,6 @@ def test_week_rollover_resolution():
     )
 
 
-@needs_data
 def test_sem_parse_and_units():
     sem = parse_sem((ALM / "test_input_sem387.txt").read_text(), week_hint=JAN_2007)
     # the SEM file holds 30 records (its header count is 30; README's "32" is PRN 1's SVN)
@@ -99,7 +95,6 @@ def test_sem_parse_and_units():
     assert sem.records.health[sem.records.sat_ids.index("G04")] == 63
 
 
-@needs_data
 @pytest.mark.parametrize(
     ("fname", "parser", "hint", "n"),
     [("test_input_yuma377.txt", parse_yuma, NOV_2006, 30),
@@ -122,10 +117,9 @@ def test_almanac_positions(fname, parser, hint, n):
     assert np.all(np.isfinite(st.clk_bias_s[st.valid]))
     h = 0.5
     d = (alm.states(toa + h).pos_ecef_m - alm.states(toa - h).pos_ecef_m) / (2 * h)
-    np.testing.assert_allclose(alm.states(toa).vel_ecef_mps, d, atol=1e-3)
+    np.testing.assert_allclose(alm.states(toa).vel_ecef_mps, d, rtol=0, atol=1e-3)
 
 
-@needs_data
 def test_coverage_and_unhealthy():
     alm = _yuma()
     lo, hi = alm.coverage()

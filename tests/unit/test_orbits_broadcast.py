@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 
 import numpy as np
 import pymap3d
@@ -22,9 +21,9 @@ from coopnav_mav.core.orbits import (
 )
 from coopnav_mav.core.orbits.kepler import KeplerRecords, kepler_states
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-GNSS = SHARED / "gnss"
-needs_data = pytest.mark.skipif(not GNSS.exists(), reason="shared/data not present")
+from testkit import DATA_DIR
+
+GNSS = DATA_DIR / "gnss"
 
 
 def _text(rel: str) -> str:
@@ -57,12 +56,12 @@ def test_kepler_textbook_case():
     }  # fmt: skip
     rec = KeplerRecords.from_columns(["G01"], {k: [v] for k, v in elems.items()})
     pos, vel, _, _ = kepler_states(rec, np.array([week * 604800 + 403272.93]))
-    np.testing.assert_allclose(pos[0], [-5678411.01, -24923962.9, 7056518.87], atol=1.0)
+    np.testing.assert_allclose(pos[0], [-5678411.01, -24923962.9, 7056518.87], rtol=0, atol=1.0)
     # the analytic velocity is the derivative of the position model
     h = 0.5
     p2, *_ = kepler_states(rec, np.array([week * 604800 + 403272.93 + h]))
     p1, *_ = kepler_states(rec, np.array([week * 604800 + 403272.93 - h]))
-    np.testing.assert_allclose(vel[0], (p2[0] - p1[0]) / (2 * h), atol=1e-3)
+    np.testing.assert_allclose(vel[0], (p2[0] - p1[0]) / (2 * h), rtol=0, atol=1e-3)
 
 
 def _gsdc_gps_l1() -> list[dict[str, str]]:
@@ -74,7 +73,6 @@ def _xyz(row: dict[str, str], fmt: str) -> np.ndarray:
     return np.array([float(row[fmt.format(a)]) for a in "XYZ"])
 
 
-@needs_data
 def test_gsdc_positions_clock_azel():
     """Google's SV states are at the transmit time (sat-clock corrected), ECEF of that
     instant; their SvClockBiasMeters includes the L1 TGD."""
@@ -105,7 +103,6 @@ def test_gsdc_positions_clock_azel():
     assert worst[3] < 0.1 and worst[4] < 0.1, worst
 
 
-@needs_data
 def test_gsdc_reference_table_and_transmit_states():
     """README table (first epoch) via transmit_states from Google's WLS position."""
     eph = _nav("gnss_lib_py/brdc1190.21n", apply_group_delay=True)
@@ -121,7 +118,7 @@ def test_gsdc_reference_table_and_transmit_states():
            "G25": (-14950837.638, -5654566.812, 20991149.041, 38371.295)}  # fmt: skip
     for sid, (x, y, z, clk_m) in ref.items():
         i = ids.index(sid)
-        np.testing.assert_allclose(st.pos_ecef_m[i], [x, y, z], atol=0.05)
+        np.testing.assert_allclose(st.pos_ecef_m[i], [x, y, z], rtol=0, atol=0.05)
         assert abs(C_MPS * st.clk_bias_s[i] - clk_m) < 0.01
     # c tau = corrected pseudorange up to the common receiver clock (Google's iono/tropo)
     pr = np.array([float(r["RawPseudorangeMeters"]) for r in rows])
@@ -131,7 +128,6 @@ def test_gsdc_reference_table_and_transmit_states():
     assert np.ptp(resid) < 20.0  # phone code noise and multipath: ~10 m measured
 
 
-@needs_data
 def test_broadcast_vs_igs_final_orbit_whole_day():
     eph = _nav("rtklib/brdc1820.10n")
     sp3 = parse_sp3(_text("rtklib/igs15904.sp3"))
@@ -154,7 +150,6 @@ def test_broadcast_vs_igs_final_orbit_whole_day():
     assert np.sqrt(np.mean((dclk - np.mean(dclk)) ** 2)) < 3.0  # measured 1.1 m
 
 
-@needs_data
 @pytest.mark.parametrize(
     ("rel", "iso"),
     [("georinex/ELKO00USA_R_20182100000_01D_MN.rnx", "2018-07-29T12:00:00"),
@@ -174,7 +169,6 @@ def test_mixed_rinex3_all_systems(rel, iso):
         assert np.all((r > 25.0e6) & (r < 42.5e6)), (sysl, r)
 
 
-@needs_data
 def test_elko_counts_and_galileo_inav_preference():
     eph = _nav("georinex/ELKO00USA_R_20182100000_01D_MN.rnx")
     assert eph.version == pytest.approx(3.03)
@@ -192,7 +186,6 @@ def test_elko_counts_and_galileo_inav_preference():
     assert not any(is_bds_geo(s) for s in eph.sat_ids)  # no GEO in this file
 
 
-@needs_data
 def test_brdm_vs_code_rapid_orbit():
     eph = _nav("gnss_lib_py/BRDM00DLR_S_20230730000_01D_MN.rnx")
     assert eph.skipped == {"J": 6, "I": 6, "S": 6}
@@ -210,7 +203,6 @@ def test_brdm_vs_code_rapid_orbit():
     assert np.all(worst[4:] < 10.0), worst
 
 
-@needs_data
 def test_brdm_galileo_records_with_blank_fields_parse():
     """georinex returned NaN for these (blank trailing fields); fixed columns do not."""
     eph = _nav("gnss_lib_py/BRDM00DLR_S_20230730000_01D_MN.rnx")
@@ -220,7 +212,6 @@ def test_brdm_galileo_records_with_blank_fields_parse():
     np.testing.assert_allclose(eph.kepler.tgd_s[e[0]], 2.328306436539e-10)
 
 
-@needs_data
 def test_beidou_geo_model():
     """C01/C02 are GEOs: the tilted-frame transform must put them on the equator at
     geostationary radius, hovering near their slots (C01 ~140E, C02 ~80E)."""
@@ -231,21 +222,20 @@ def test_beidou_geo_model():
     lat, lon, _ = pymap3d.ecef2geodetic(*st.pos_ecef_m.T)
     assert np.all(np.abs(lat) < 2.0)
     assert abs(lon[0] - 140.0) < 6.0 and abs(lon[1] - 80.0) < 6.0
-    np.testing.assert_allclose(np.linalg.norm(st.pos_ecef_m, axis=1), 42.16e6, rtol=2e-3)
+    np.testing.assert_allclose(np.linalg.norm(st.pos_ecef_m, axis=1), 42.16e6, rtol=0, atol=85e3)
     assert np.all(np.linalg.norm(st.vel_ecef_mps, axis=1) < 200.0)  # nearly fixed in ECEF
     h = 0.5
     d = (eph.states(t + h, ["C01"]).pos_ecef_m - eph.states(t - h, ["C01"]).pos_ecef_m) / (2 * h)
-    np.testing.assert_allclose(st.vel_ecef_mps[0], d[0], atol=1e-4)
+    np.testing.assert_allclose(st.vel_ecef_mps[0], d[0], rtol=0, atol=1e-4)
 
 
-@needs_data
 def test_glonass_velocity_and_clock():
     eph = _nav("gnss_lib_py/BRDM00DLR_S_20230730000_01D_MN.rnx")
     t = gps_s_from_iso("2023-03-14T00:20:00", "gps")  # 5 min after R01's tb = 00:15 UTC
     st = eph.states(t, ["R01"])
     h = 0.5
     d = (eph.states(t + h, ["R01"]).pos_ecef_m - eph.states(t - h, ["R01"]).pos_ecef_m) / (2 * h)
-    np.testing.assert_allclose(st.vel_ecef_mps[0], d[0], atol=1e-4)
+    np.testing.assert_allclose(st.vel_ecef_mps[0], d[0], rtol=0, atol=1e-4)
     assert st.clk_bias_s[0] == pytest.approx(2.470612525940e-05, abs=1e-12)  # GammaN = 0
     assert eph.glonass_channel["R02"] == -4
 
@@ -270,14 +260,14 @@ def test_glued_fields_and_fixed_columns():
     eph = parse_rinex_nav(_R3_G + rec)
     assert eph.sat_ids == ("G01",)
     assert eph.kepler.af1_sps[0] == pytest.approx(-3.865352482535e-12)
-    assert eph.kepler.crs_m[0] == pytest.approx(-79.40625)
+    assert eph.kepler.crs_m[0] == pytest.approx(-79.40625, abs=1e-12)
     assert eph.kepler.omega0_rad[0] == pytest.approx(-2.637111594763)
     t = gps_s_from_iso("2023-03-14T00:30:00", "gps")
     assert eph.states(t).valid[0]
     # fit interval 4 h -> usable 2 h either side of toe, no further
     assert not eph.states(t + 2 * 3600).valid[0]
     lo, hi = eph.coverage()
-    assert hi - lo == pytest.approx(4 * 3600)
+    assert hi - lo == pytest.approx(4 * 3600, abs=1e-6)
 
 
 def test_rinex2_glonass_nav_matches_rinex3():
@@ -298,9 +288,11 @@ def test_rinex2_glonass_nav_matches_rinex3():
     a, b = parse_rinex_nav(_R3_G + r3), parse_rinex_nav(r2)
     assert a.sat_ids == b.sat_ids == ("R01",)
     t = gps_s_from_iso("2023-03-14T00:25:00", "gps")
-    np.testing.assert_allclose(a.states(t).pos_ecef_m, b.states(t).pos_ecef_m, atol=1e-3)
+    np.testing.assert_allclose(a.states(t).pos_ecef_m, b.states(t).pos_ecef_m, rtol=0, atol=1e-3)
     # tb is UTC: 00:15 UTC is 00:15:18 GPS in 2023
-    assert b.glonass.tb_gps_s[0] == pytest.approx(gps_s_from_iso("2023-03-14T00:15:18", "gps"))
+    assert b.glonass.tb_gps_s[0] == pytest.approx(
+        gps_s_from_iso("2023-03-14T00:15:18", "gps"), abs=1e-6
+    )
 
 
 def test_unsupported_systems_are_counted_not_fatal():
@@ -334,7 +326,6 @@ def test_bad_input_is_one_line_value_error(text, match):
     assert "\n" not in str(exc.value)
 
 
-@needs_data
 def test_outside_coverage_is_invalid():
     eph = _nav("gnss_lib_py/brdc1190.21n")
     lo, hi = eph.coverage()
@@ -345,7 +336,6 @@ def test_outside_coverage_is_invalid():
     assert not st.valid.any() and np.isnan(tau).all()
 
 
-@needs_data
 def test_unhealthy_excluded_by_default():
     text = _text("rtklib/brdc1820.10n")
     t = gps_s_from_iso("2010-07-01T12:00:00", "gps")
@@ -354,7 +344,6 @@ def test_unhealthy_excluded_by_default():
     assert st.valid[0]
 
 
-@needs_data
 def test_mislabelled_record_is_rejected_not_used():
     """brdc1820.10n's healthy "G01" at 06:00 is another satellite's orbit.  Including the
     (genuinely unhealthy) G01 records, G01 must follow the IGS orbit through 06:00."""

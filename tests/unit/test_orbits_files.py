@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as dt
 import gzip
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,15 +17,14 @@ from coopnav_mav.core.orbits import (
     PreciseOrbit,
 )
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-needs_data = pytest.mark.skipif(not SHARED.exists(), reason="shared/data not present")
-NAV = SHARED / "gnss" / "gnss_lib_py" / "brdc1190.21n"
-SP3 = SHARED / "gnss" / "gnss_lib_py" / "COD0OPSRAP_20230730000_01D_05M_ORB.SP3"
-YUMA = SHARED / "almanac" / "test_input_yuma377.txt"
-SEM = SHARED / "almanac" / "test_input_sem387.txt"
+from testkit import DATA_DIR
+
+NAV = DATA_DIR / "gnss" / "gnss_lib_py" / "brdc1190.21n"
+SP3 = DATA_DIR / "gnss" / "gnss_lib_py" / "COD0OPSRAP_20230730000_01D_05M_ORB.SP3"
+YUMA = DATA_DIR / "almanac" / "test_input_yuma377.txt"
+SEM = DATA_DIR / "almanac" / "test_input_sem387.txt"
 
 
-@needs_data
 def test_loaders_and_autodetect():
     assert isinstance(gnss_files.load_nav(NAV), BroadcastEphemeris)
     assert isinstance(gnss_files.load_sp3(SP3), PreciseOrbit)
@@ -40,7 +38,6 @@ def test_loaders_and_autodetect():
     assert isinstance(src, NominalConstellation) and len(src.sat_ids) == 96
 
 
-@needs_data
 def test_gzip_is_transparent(tmp_path):
     gz = tmp_path / "brdc1190.21n.gz"
     gz.write_bytes(gzip.compress(NAV.read_bytes()))

@@ -38,7 +38,7 @@ def test_radius_inclination_count(system, radius_m, incl_deg):
     assert src.coverage() == (-np.inf, np.inf)
     st = src.states(T0)
     assert st.valid.all() and st.sat_ids == src.sat_ids
-    np.testing.assert_allclose(np.linalg.norm(st.pos_ecef_m, axis=1), radius_m, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(st.pos_ecef_m, axis=1), radius_m, rtol=0, atol=1e-6)
     np.testing.assert_allclose(_inclination_deg(st.pos_ecef_m, st.vel_ecef_mps), incl_deg,
                                atol=1e-9)  # fmt: skip
     np.testing.assert_array_equal(st.clk_bias_s, 0.0)
@@ -49,7 +49,7 @@ def test_velocity_is_derivative_of_position():
     assert len(src.sat_ids) == 96
     h = 0.5
     d = (src.states(T0 + h).pos_ecef_m - src.states(T0 - h).pos_ecef_m) / (2 * h)
-    np.testing.assert_allclose(src.states(T0).vel_ecef_mps, d, atol=2e-3)
+    np.testing.assert_allclose(src.states(T0).vel_ecef_mps, d, rtol=0, atol=2e-3)
 
 
 def test_gps_slot_table_epoch_geometry():
@@ -108,10 +108,12 @@ def test_sagnac_rotation():
     p = np.array([[26_000_000.0, 0.0, 0.0], [0.0, 20_000_000.0, 10_000_000.0]])
     tau = np.array([0.07, 0.08])
     q = sagnac_rotate(p, tau)
-    np.testing.assert_allclose(np.linalg.norm(q, axis=1), np.linalg.norm(p, axis=1))
+    np.testing.assert_allclose(
+        np.linalg.norm(q, axis=1), np.linalg.norm(p, axis=1), rtol=0, atol=1e-8
+    )
     # a point on the x axis appears at negative y: the Earth turned east under it
     assert q[0, 1] < 0 and abs(q[0, 1] + 26e6 * OMEGA_E_WGS84_RPS * 0.07) < 1e-3
-    np.testing.assert_allclose(sagnac_rotate(p[0], 0.07), q[0])
+    np.testing.assert_allclose(sagnac_rotate(p[0], 0.07), q[0], rtol=0, atol=1e-8)
 
 
 def test_light_time_equation_and_sagnac_magnitude():
@@ -123,20 +125,20 @@ def test_light_time_equation_and_sagnac_magnitude():
     # each row is the satellite at its own transmit time
     for i in (0, 40, 95):
         one = src.states(T0 - tau[i], [st.sat_ids[i]])
-        np.testing.assert_allclose(st.pos_ecef_m[i], one.pos_ecef_m[0], atol=1e-6)
+        np.testing.assert_allclose(st.pos_ecef_m[i], one.pos_ecef_m[0], rtol=0, atol=1e-6)
     rho = np.linalg.norm(sagnac_rotate(st.pos_ecef_m, tau) - rx, axis=1)
     assert np.max(np.abs(rho - C_MPS * tau)) < 1e-3
-    np.testing.assert_allclose(geometric_range_m(st.pos_ecef_m, rx), rho, atol=1e-3)
-    np.testing.assert_allclose(geometric_range_m(st.pos_ecef_m, rx, tau), rho, atol=1e-9)
+    np.testing.assert_allclose(geometric_range_m(st.pos_ecef_m, rx), rho, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(geometric_range_m(st.pos_ecef_m, rx, tau), rho, rtol=0, atol=1e-8)
     # Sagnac term: (omega/c) (x_s y_r - y_s x_r), tens of metres at most
     sagnac = rho - np.linalg.norm(st.pos_ecef_m - rx, axis=1)
     expect = OMEGA_E_WGS84_RPS / C_MPS * (st.pos_ecef_m[:, 0] * rx[1] - st.pos_ecef_m[:, 1] * rx[0])
-    np.testing.assert_allclose(sagnac, expect, atol=1e-3)
+    np.testing.assert_allclose(sagnac, expect, rtol=0, atol=1e-3)
     assert 1.0 < np.max(np.abs(sagnac)) < 60.0
     # receiver clock: the reception instant moves, the geometry follows
     st2, tau2 = transmit_states(src, rx, T0 + 1e-3, rx_clock_s=1e-3)
     assert st2.t_gps_s == pytest.approx(T0, abs=1e-9)
-    np.testing.assert_allclose(tau2, tau, atol=1e-12)
+    np.testing.assert_allclose(tau2, tau, rtol=0, atol=1e-12)
 
 
 class _Foreign:
@@ -158,5 +160,5 @@ def test_transmit_states_generic_source():
     a, tau_a = transmit_states(NominalConstellation(), rx, T0)
     b, tau_b = transmit_states(_Foreign(), rx, T0, sat_ids=("G01", "G07", "X01"))
     assert b.valid.tolist() == [True, True, False] and np.isnan(tau_b[2])
-    np.testing.assert_allclose(tau_b[:2], tau_a[[0, 6]], atol=1e-12)
-    np.testing.assert_allclose(b.pos_ecef_m[:2], a.pos_ecef_m[[0, 6]], atol=1e-3)
+    np.testing.assert_allclose(tau_b[:2], tau_a[[0, 6]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.pos_ecef_m[:2], a.pos_ecef_m[[0, 6]], rtol=0, atol=1e-3)

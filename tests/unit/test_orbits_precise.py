@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from coopnav_mav.core.orbits import C_MPS, PreciseOrbit, parse_sp3
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-GNSS = SHARED / "gnss"
-needs_data = pytest.mark.skipif(not GNSS.exists(), reason="shared/data not present")
+from testkit import DATA_DIR
+
+GNSS = DATA_DIR / "gnss"
 
 _cache: dict[str, PreciseOrbit] = {}
 
@@ -22,7 +20,6 @@ def _sp3(rel: str) -> PreciseOrbit:
     return _cache[rel]
 
 
-@needs_data
 def test_igs_header_and_node_values():
     sp3 = _sp3("rtklib/igs15904.sp3")
     assert sp3.version == "c" and sp3.time_system == "GPS" and sp3.agency == "IGS"
@@ -31,7 +28,7 @@ def test_igs_header_and_node_values():
     assert t0 == 1590 * 604800 + 345600 and t1 - t0 == 95 * 900
     st = sp3.states(t0, ["G02"])
     np.testing.assert_allclose(
-        st.pos_ecef_m[0], [-14889160.729, -5131952.946, -21416801.336], atol=1e-6
+        st.pos_ecef_m[0], [-14889160.729, -5131952.946, -21416801.336], rtol=0, atol=1e-6
     )
     rel = -2 * st.pos_ecef_m[0] @ st.vel_ecef_mps[0] / C_MPS**2  # added relativistic term
     assert st.clk_bias_s[0] == pytest.approx(269.108429e-6 + rel, abs=1e-15)
@@ -40,7 +37,6 @@ def test_igs_header_and_node_values():
     assert g1.valid[0] and np.isnan(g1.clk_bias_s[0])
 
 
-@needs_data
 def test_interpolation_leave_out_epochs():
     """Decimate the NGA 5-min table to the IGS 15-min spacing and interpolate at the dropped
     epochs: order-9 Lagrange is good to millimetres there (the truncation error grows as
@@ -59,7 +55,6 @@ def test_interpolation_leave_out_epochs():
     assert np.max(errs) < 0.2, np.max(errs)  # table ends, where the window is one-sided
 
 
-@needs_data
 def test_velocity_matches_sp3a_velocity_records():
     """The NGA SP3-a file carries V records (dm/s): the interpolant's derivative must
     agree with them."""
@@ -74,15 +69,14 @@ def test_velocity_matches_sp3a_velocity_records():
         if ln.startswith("V"):
             ref[f"G{int(ln[1:4]):02d}"] = [float(ln[c : c + 14]) * 0.1 for c in (4, 18, 32)]
     st = sp3.states(t, list(ref))
-    np.testing.assert_allclose(st.vel_ecef_mps, np.array(list(ref.values())), atol=2e-3)
+    np.testing.assert_allclose(st.vel_ecef_mps, np.array(list(ref.values())), rtol=0, atol=2e-3)
     # and between nodes the derivative is that of the positions
     h = 1.0
     tm = t + 137.0
     d = (sp3.states(tm + h).pos_ecef_m - sp3.states(tm - h).pos_ecef_m) / (2 * h)
-    np.testing.assert_allclose(sp3.states(tm).vel_ecef_mps, d, atol=1e-4)
+    np.testing.assert_allclose(sp3.states(tm).vel_ecef_mps, d, rtol=0, atol=1e-4)
 
 
-@needs_data
 def test_short_table_and_multi_gnss():
     sp3 = _sp3("gnss_lib_py/COD0OPSRAP_20230730000_01D_05M_ORB.SP3")
     assert len(sp3.epochs_gps_s) == 3  # header says 289: a subset, fewer nodes are used
@@ -90,14 +84,13 @@ def test_short_table_and_multi_gnss():
     st = sp3.states(sp3.epochs_gps_s[1], ["G01", "E01", "R01"])
     assert st.valid.all()
     np.testing.assert_allclose(
-        st.pos_ecef_m[0], sp3.pos_ecef_m[1, sp3.sat_ids.index("G01")], atol=1e-6
+        st.pos_ecef_m[0], sp3.pos_ecef_m[1, sp3.sat_ids.index("G01")], rtol=0, atol=1e-6
     )
     mid = sp3.states(sp3.epochs_gps_s[0] + 150.0)
     r = np.linalg.norm(mid.pos_ecef_m[mid.valid], axis=1)
     assert np.all((r > 25e6) & (r < 30e6))
 
 
-@needs_data
 def test_outside_coverage_and_unknown_ids():
     sp3 = _sp3("rtklib/igs15904.sp3")
     t0, t1 = sp3.coverage()

@@ -30,10 +30,10 @@ def test_path_length_around_the_disc_closed_form():
     """From (2R, 0) to (-2R, 0): two tangents of sqrt(3) R and an arc of pi/3 R."""
     R = 10.0
     L = path_length_around(np.array([20.0, 0.0]), np.array([[-20.0, 0.0]]), np.zeros(2), R)
-    assert L[0] == pytest.approx(2 * np.sqrt(3) * R + np.pi / 3 * R, rel=1e-12)
+    assert L[0] == pytest.approx(2 * np.sqrt(3) * R + np.pi / 3 * R, abs=1e-9)
     # A clear segment is straight.
     L2 = path_length_around(np.array([20.0, 0.0]), np.array([[20.0, 30.0]]), np.zeros(2), R)
-    assert L2[0] == pytest.approx(30.0)
+    assert L2[0] == pytest.approx(30.0, abs=1e-9)
 
 
 def test_path_length_is_straight_exactly_when_the_segment_clears_the_disc():
@@ -46,7 +46,7 @@ def test_path_length_is_straight_exactly_when_the_segment_clears_the_disc():
     straight = np.hypot(*(X - p).T)
     t = np.clip(((c - p) @ (X - p).T) / straight**2, 0.0, 1.0)
     clear = np.hypot(*(p + t[:, None] * (X - p) - c).T) >= R
-    np.testing.assert_allclose(L[clear], straight[clear], rtol=1e-12)
+    np.testing.assert_allclose(L[clear], straight[clear], rtol=0, atol=1e-9)
     assert np.all(L[~clear] > straight[~clear])
 
 
@@ -65,7 +65,7 @@ def test_walking_the_heading_covers_the_path_length():
             pos = pos * (R / r)
         walked += step
         assert walked < 2 * L
-    assert walked + np.linalg.norm(x - pos) == pytest.approx(L, rel=2e-3)
+    assert walked + np.linalg.norm(x - pos) == pytest.approx(L, abs=0.1)
 
 
 def test_candidates_are_legal_and_reachable():

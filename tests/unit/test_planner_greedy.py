@@ -42,8 +42,8 @@ def test_headings_are_n_distinct_on_0_2pi_and_candidates_d_away():
     np.testing.assert_allclose(psi, 2 * np.pi * np.arange(10) / 10, atol=1e-12)
     ugv = np.array([12.0, -7.0, 1.5])
     c = greedy_candidates(ugv, 2.5, 10)
-    np.testing.assert_allclose(np.linalg.norm(c[:, :2] - ugv[:2], axis=1), 2.5)
-    np.testing.assert_allclose(c[:, 2], 1.5)
+    np.testing.assert_allclose(np.linalg.norm(c[:, :2] - ugv[:2], axis=1), 2.5, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(c[:, 2], 1.5, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("bearing_deg", [0.0, 37.0, 100.0, 181.0, 250.0, 300.0])
@@ -57,8 +57,8 @@ def test_vertical_weakness_picks_the_candidate_nearest_the_uav(bearing_deg):
     r = plan_step(cfg, G, uav, ugv)
     cands = greedy_candidates(ugv, 1.0, 10)
     expect = int(np.argmin(np.linalg.norm(cands[:, :2] - uav[:2], axis=1)))
-    np.testing.assert_allclose(r.target_enu_m, cands[expect])
-    np.testing.assert_allclose(r.next_pos_ugv_enu_m, cands[expect])
+    np.testing.assert_allclose(r.target_enu_m, cands[expect], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.next_pos_ugv_enu_m, cands[expect], rtol=0, atol=1e-9)
     assert r.objective_value == pytest.approx(r.candidate_values.min())
     assert r.objective_next == pytest.approx(r.objective_value)
 
@@ -72,7 +72,9 @@ def test_east_weakness_picks_the_most_east_aligned_line_of_sight(ugv_en):
     cands = greedy_candidates(ugv, 1.0, 10)
     dv = uav - cands
     x_east = dv[:, 0] ** 2 / np.einsum("ij,ij->i", dv, dv)
-    np.testing.assert_allclose(r.next_pos_ugv_enu_m, cands[int(np.argmax(x_east))])
+    np.testing.assert_allclose(
+        r.next_pos_ugv_enu_m, cands[int(np.argmax(x_east))], rtol=0, atol=1e-9
+    )
 
 
 def test_greedy_always_moves_d_and_respects_the_keepout_zone():

@@ -26,7 +26,7 @@ def test_on_the_axis_the_printed_formula_and_ours_agree():
     """Where Eq. 16-17 are well posed (UAV at the origin, UGV on the east axis, m = 0) they
     put the UGV at (R, 0); so do we."""
     x, why = resolve_keepout(np.array([70.5, 0.0]), np.array([69.5, 0.0]), np.zeros(2), 70, 1)
-    np.testing.assert_allclose(x, [70.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(x, [70.0, 0.0], rtol=0, atol=1e-12)
     assert "keep-out" in why
 
 
@@ -38,7 +38,7 @@ def test_radial_projection_in_every_quadrant(quadrant):
     p = c + 70.4 * np.array([sx * 0.6, sy * 0.8])
     g = p + 1.0 * (c - p) / np.linalg.norm(c - p)
     x, _ = resolve_keepout(p, g, c, 70.0, 1.0)
-    np.testing.assert_allclose(x, c + 70.0 * np.array([sx * 0.6, sy * 0.8]), atol=1e-9)
+    np.testing.assert_allclose(x, c + 70.0 * np.array([sx * 0.6, sy * 0.8]), rtol=0, atol=1e-9)
 
 
 def test_far_goal_inside_slides_a_full_step_along_the_circle():
@@ -51,7 +51,7 @@ def test_far_goal_inside_slides_a_full_step_along_the_circle():
     assert x[1] > 0  # toward the goal's side
     # ... and stops at the boundary point nearest the goal.
     y, _ = resolve_keepout(np.array([0.3, 70.0 - 1e-4]) * [1, 1], goal, c, R, 1.0)
-    np.testing.assert_allclose(y, [0.0, 70.0], atol=1e-6)
+    np.testing.assert_allclose(y, [0.0, 70.0], rtol=0, atol=1e-6)
 
 
 def test_start_deep_inside_backs_straight_out():
@@ -59,10 +59,10 @@ def test_start_deep_inside_backs_straight_out():
     p = np.array([-10.0, 25.0])
     x, why = resolve_keepout(p, p + [0.5, -0.5], c, 70.0, 2.0)
     out = (p - c) / np.linalg.norm(p - c)
-    np.testing.assert_allclose(x, p + 2.0 * out, atol=1e-12)
+    np.testing.assert_allclose(x, p + 2.0 * out, rtol=0, atol=1e-12)
     assert "inside" in why
     x0, _ = resolve_keepout(c, c + [0.0, -0.5], c, 70.0, 2.0)  # on top of the UAV
-    np.testing.assert_allclose(x0, c + [0.0, -2.0], atol=1e-12)
+    np.testing.assert_allclose(x0, c + [0.0, -2.0], rtol=0, atol=1e-12)
 
 
 @settings(max_examples=2000, deadline=None, derandomize=True)
@@ -99,6 +99,8 @@ def test_polygon_helpers_agree_with_matplotlib():
     np.testing.assert_allclose(
         distance_to_boundary(np.array([[7.0, 7.0], [2.0, 11.0], [5.0, 11.0]]), poly),
         [3.0, 1.0, 2**0.5],
+        rtol=0,
+        atol=1e-12,
     )
     # Both ends inside the L but the segment cuts the notch.
     assert segments_cross_boundary(np.array([8.0, 2.0]), np.array([[2.0, 8.0]]), poly)[0]

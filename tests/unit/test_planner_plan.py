@@ -91,10 +91,10 @@ def test_result_fields_are_consistent(strategy):
 def test_none_holds_but_still_leaves_the_zone():
     cfg = PlannerConfig(strategy="none")
     r = plan_step(cfg, _G(), UAV, [90.0, 0.0, 0.0])
-    np.testing.assert_allclose(r.next_pos_ugv_enu_m, [90.0, 0.0, 0.0])
+    np.testing.assert_allclose(r.next_pos_ugv_enu_m, [90.0, 0.0, 0.0], rtol=0, atol=1e-9)
     assert r.candidates_enu_m.shape == (0, 3) and r.reason == ""
     inside = plan_step(cfg, _G(), UAV, [0.0, 40.0, 0.0])
-    np.testing.assert_allclose(inside.next_pos_ugv_enu_m, [0.0, 41.0, 0.0])
+    np.testing.assert_allclose(inside.next_pos_ugv_enu_m, [0.0, 41.0, 0.0], rtol=0, atol=1e-9)
 
 
 def test_three_satellites_are_repaired_by_the_range_two_are_not():
@@ -104,7 +104,7 @@ def test_three_satellites_are_repaired_by_the_range_two_are_not():
     assert np.isfinite(r3.objective_value) and np.linalg.norm(r3.next_pos_ugv_enu_m[:2]) > 0
     assert np.isinf(dop.dops(_G(3)).pdop)
     r2 = plan_step(PlannerConfig(strategy="regional"), _G(2), UAV, [90.0, 0.0, 0.0])
-    np.testing.assert_allclose(r2.next_pos_ugv_enu_m, [90.0, 0.0, 0.0])
+    np.testing.assert_allclose(r2.next_pos_ugv_enu_m, [90.0, 0.0, 0.0], rtol=0, atol=1e-9)
     assert "no finite objective" in r2.reason
     empty = plan_step(PlannerConfig(strategy="greedy"), np.zeros((0, 4)), UAV, [90.0, 0, 0])
     assert "holding" in empty.reason
@@ -116,5 +116,5 @@ def test_covariance_objective_uses_the_filter_covariance():
     cfg = PlannerConfig(strategy="regional", objective="covariance", keepout_radius_m=0.0)
     r = plan_step(cfg, _G(), UAV, [90.0, 0.0, 0.0], P_pos_enu_m2=P, sigma_uwb_m=0.05)
     dE, dN = r.target_enu_m[:2] - UAV[:2]
-    assert abs(dN) == pytest.approx(25.0) and abs(dE) < 1e-9
+    assert abs(dN) == pytest.approx(25.0, abs=1e-9) and abs(dE) < 1e-9
     assert r.objective_value < np.trace(P)

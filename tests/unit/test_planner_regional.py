@@ -41,15 +41,15 @@ def test_grid_is_2601_cells_centred_under_the_uav():
     uav = np.array([13.0, -7.0, 30.0])
     g = regional_candidates(uav, -1.0, 50.0, 1.0)
     assert g.shape == (2601, 3)
-    np.testing.assert_allclose(g[:, :2].mean(axis=0), uav[:2], atol=1e-9)
-    np.testing.assert_allclose(g[:, :2].min(axis=0), uav[:2] - 25.0)
-    np.testing.assert_allclose(g[:, 2], -1.0)
+    np.testing.assert_allclose(g[:, :2].mean(axis=0), uav[:2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(g[:, :2].min(axis=0), uav[:2] - 25.0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(g[:, 2], -1.0, rtol=0, atol=1e-9)
 
 
 def test_vertical_weakness_targets_the_cell_under_the_uav():
     uav = np.array([13.0, -7.0, 30.0])
     r = plan_step(NO_ZONE, G_with_variances(1.0, 1.0, 25.0), uav, np.array([60.0, 40.0, 0.0]))
-    np.testing.assert_allclose(r.target_enu_m, [13.0, -7.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(r.target_enu_m, [13.0, -7.0, 0.0], rtol=0, atol=1e-9)
 
 
 def test_east_weakness_targets_the_grid_edge_due_east_or_west():
@@ -57,7 +57,7 @@ def test_east_weakness_targets_the_grid_edge_due_east_or_west():
     uav = np.array([0.0, 0.0, 30.0])
     r = plan_step(NO_ZONE, G_with_variances(30.0, 1.0, 1.0), uav, np.array([60.0, 40.0, 0.0]))
     dE, dN = r.target_enu_m[:2] - uav[:2]
-    assert abs(dN) < 1e-9 and abs(dE) == pytest.approx(25.0)
+    assert abs(dN) < 1e-9 and abs(dE) == pytest.approx(25.0, abs=1e-9)
 
 
 def test_paper_sign_steps_away_ours_toward():
@@ -67,10 +67,12 @@ def test_paper_sign_steps_away_ours_toward():
     psi = np.arctan2(dN, dE)
     printed = p + np.array([np.cos(psi), np.sin(psi)])
     d0 = np.linalg.norm(p - t)
-    assert np.linalg.norm(ours - t) == pytest.approx(d0 - 1.0)
-    assert np.linalg.norm(printed - t) == pytest.approx(d0 + 1.0)
+    assert np.linalg.norm(ours - t) == pytest.approx(d0 - 1.0, abs=1e-9)
+    assert np.linalg.norm(printed - t) == pytest.approx(d0 + 1.0, abs=1e-9)
     # Closer than a step: stop on the target rather than overshoot it.
-    np.testing.assert_allclose(step_toward(p, p + [0.3, -0.2], 1.0), p + [0.3, -0.2])
+    np.testing.assert_allclose(
+        step_toward(p, p + [0.3, -0.2], 1.0), p + [0.3, -0.2], rtol=0, atol=1e-12
+    )
 
 
 @settings(max_examples=150, deadline=None, derandomize=True)
@@ -118,6 +120,6 @@ def test_paper_configuration_drives_to_the_boundary_then_slides_along_it():
         if on_circle_from is None and abs(rho[-1] - 70.0) < 1e-6:
             on_circle_from = k
     assert on_circle_from is not None and on_circle_from < 60
-    np.testing.assert_allclose(rho[on_circle_from:], 70.0, atol=1e-6)
+    np.testing.assert_allclose(rho[on_circle_from:], 70.0, rtol=0, atol=1e-6)
     goal = 70.0 * target[:2] / np.hypot(*target[:2])
     assert np.linalg.norm(pos[:2] - goal) <= 1.0

@@ -64,16 +64,18 @@ def test_orbit_error_rms_and_rate():
     t = 1.33e9 + np.arange(0.0, 86164.0, 60.0)
     e, de = m.rac(t, np.zeros(len(t), dtype=int))
     rms = np.sqrt(np.mean(e * e, axis=0))
-    np.testing.assert_allclose(rms, 1.5, rtol=0.05)
+    np.testing.assert_allclose(rms, 1.5, rtol=0, atol=0.075)
     h = 1.0  # periods are >= 6 h; t ~ 1e9 s leaves too few digits for a smaller step
     e1, _ = m.rac(t[:50] + h, np.zeros(50, dtype=int))
     e0, _ = m.rac(t[:50] - h, np.zeros(50, dtype=int))
-    np.testing.assert_allclose((e1 - e0) / (2 * h), de[:50], atol=1e-8)
+    np.testing.assert_allclose((e1 - e0) / (2 * h), de[:50], rtol=0, atol=1e-8)
     # ECEF rotation preserves the magnitude
     pos = np.tile([2.0e7, 1.0e7, 1.2e7], (len(t), 1))
     vel = np.tile([-1000.0, 2500.0, 800.0], (len(t), 1))
     pe, _ = m.ecef(t, np.zeros(len(t), dtype=int), pos, vel)
-    np.testing.assert_allclose(np.linalg.norm(pe, axis=1), np.linalg.norm(e, axis=1), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(pe, axis=1), np.linalg.norm(e, axis=1), rtol=0, atol=1e-12
+    )
 
 
 def test_streams_are_independent_and_stable():

@@ -44,6 +44,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args):
     assert not (tmp_path / "a.npz").exists()
 
 
+@pytest.mark.integration
 def test_module_entry_point(tmp_path):
     out = tmp_path / "x.npz"
     ok = subprocess.run(

@@ -1,7 +1,5 @@
 """Simulated GNSS receivers: exact error closure, visibility, ambiguities, multipath."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,6 +10,8 @@ from sitl_sim.errors import OrbitErrorModel, stream
 from sitl_sim.receiver import F_L1_HZ, Receiver, Sky, carrier_freq_hz
 from sitl_sim.scenario import load_orbit_file, load_scenario
 from sitl_sim.world import generate, make_sky
+
+from testkit import DATA_DIR
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_pseudorange_minus_range_is_the_sum_of_the_modelled_errors(canyon, rx):
     for k in range(len(g["t_gps_s"])):
         sl = slice(g["start"][k], g["start"][k + 1])
         rng[sl] = geometric_range_m(sat_true[sl], truth_pos[k])
-    np.testing.assert_allclose(rng, g["range_m"], atol=1e-6)
+    np.testing.assert_allclose(rng, g["range_m"], rtol=0, atol=1e-6)
     terms = (
         g["clock_m"][e]
         - g["sat_clock_m"]
@@ -53,12 +53,14 @@ def test_pseudorange_minus_range_is_the_sum_of_the_modelled_errors(canyon, rx):
         + g["mp_code_m"]
         + g["noise_code_m"]
     )
-    np.testing.assert_allclose(g["pseudorange_m"] - rng, terms, atol=1e-6)
+    np.testing.assert_allclose(g["pseudorange_m"] - rng, terms, rtol=0, atol=1e-6)
     phase = (
         g["clock_m"][e] - g["sat_clock_m"] + g["tropo_m"] - g["iono_m"]
         + g["ambiguity_cycles"] * g["wavelength_m"] + g["mp_phase_m"] + g["noise_phase_m"]
     )  # fmt: skip
-    np.testing.assert_allclose(g["carrier_cycles"] * g["wavelength_m"] - rng, phase, atol=1e-6)
+    np.testing.assert_allclose(
+        g["carrier_cycles"] * g["wavelength_m"] - rng, phase, rtol=0, atol=1e-6
+    )
     assert np.all(g["ambiguity_cycles"] == np.round(g["ambiguity_cycles"]))
     assert np.all(g["tropo_m"] > 2.0) and np.all(g["iono_m"] == 0.0)  # Klobuchar off by default
     # truth clock in the Truth records is the one in the observables
@@ -109,12 +111,14 @@ def test_multipath_and_cn0():
     sc = load_scenario("building", seed=9, constellation="gnss")
     d = generate(sc, 9, 900.0)
     g, e = _per_obs_epoch(d, "uav")
-    assert np.std(g["mp_code_m"]) == pytest.approx(8.0, rel=0.25)  # paper: sigma 8 m
-    assert np.std(g["mp_phase_m"]) == pytest.approx(0.01, rel=0.25)  # about 1 cm
-    assert np.std(d["gnss.ugv.mp_code_m"]) == pytest.approx(0.3, rel=0.25)  # open sky: small
+    assert np.std(g["mp_code_m"]) == pytest.approx(8.0, abs=2.0)  # paper: sigma 8 m
+    assert np.std(g["mp_phase_m"]) == pytest.approx(0.01, abs=0.0025)  # about 1 cm
+    assert np.std(d["gnss.ugv.mp_code_m"]) == pytest.approx(0.3, abs=0.075)  # open sky: small
     cn0 = 35 + 15 * np.sin(g["el_rad"]) - 6 * np.minimum(np.abs(g["mp_code_m"]) / 10, 1)
     np.testing.assert_allclose(g["cn0_dbhz"], cn0)
-    assert np.std(g["noise_code_m"]) == pytest.approx(sc.uav_gnss.code_sigma_m, rel=0.1)
+    assert np.std(g["noise_code_m"]) == pytest.approx(
+        sc.uav_gnss.code_sigma_m, abs=0.1 * sc.uav_gnss.code_sigma_m
+    )
 
 
 def test_glonass_fdma_and_beidou_wavelengths():
@@ -145,7 +149,7 @@ def test_iono_on_delays_code_and_advances_phase():
     lam = rx.sky.wavelength_m
     code_minus_phase = ob.pseudorange_m[v] - ob.carrier_cycles[v] * lam[v[0]]
     np.testing.assert_allclose(
-        code_minus_phase, 2 * ob.iono_m[v] - ob.ambiguity_cycles[v] * lam[v[0]], atol=1e-5
+        code_minus_phase, 2 * ob.iono_m[v] - ob.ambiguity_cycles[v] * lam[v[0]], rtol=0, atol=1e-5
     )
 
 
@@ -183,12 +187,8 @@ def test_sky_shared_error_model_is_seeded():
     assert isinstance(make_sky(load_scenario("open-sky"), 0), Sky)
 
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-
-
-@pytest.mark.skipif(not (DATA / "gnss/rtklib/brdc1820.10n").exists(), reason="shared data missing")
 def test_rinex_navigation_file_drives_the_sky():
-    nav = str(DATA / "gnss/rtklib/brdc1820.10n")
+    nav = str(DATA_DIR / "gnss/rtklib/brdc1820.10n")
     sc = load_scenario("open-sky", seed=3, nav_file=nav)
     src = load_orbit_file(nav)
     t0, t1 = src.coverage()
@@ -202,8 +202,8 @@ def test_rinex_navigation_file_drives_the_sky():
     tau = g["range_m"][sl] / C_MPS  # Sagnac range / c: within 1e-13 s of the light time
     st = src.states_at(g["t_gps_s"][k] - tau, tuple(g["sat_id"][sl].tolist()))
     np.testing.assert_allclose(
-        g["sat_pos_ecef_m"][sl] - g["orbit_err_m"][sl], st.pos_ecef_m, atol=1e-3
+        g["sat_pos_ecef_m"][sl] - g["orbit_err_m"][sl], st.pos_ecef_m, rtol=0, atol=1e-3
     )
-    np.testing.assert_allclose(g["sat_clock_m"][sl], C_MPS * st.clk_bias_s, atol=1e-3)
+    np.testing.assert_allclose(g["sat_clock_m"][sl], C_MPS * st.clk_bias_s, rtol=0, atol=1e-3)
     fix_err = d["fix.ugv.pos_ecef_m"] - d["truth.ugv.pos_ecef_m"]
     assert np.all(np.linalg.norm(fix_err, axis=1) < 15.0)

@@ -28,7 +28,7 @@ def test_derivatives_match_finite_differences(traj):
     h = 1e-4
     k = traj.kinematics(t)
     np.testing.assert_allclose(
-        _fd(lambda s: traj.kinematics(s).pos_enu_m, t, h), k.vel_enu_mps, atol=1e-6
+        _fd(lambda s: traj.kinematics(s).pos_enu_m, t, h), k.vel_enu_mps, rtol=0, atol=1e-6
     )
     np.testing.assert_allclose(
         _fd(lambda s: traj.kinematics(s).vel_enu_mps, t, h), k.acc_enu_mps2, atol=1e-6
@@ -77,7 +77,7 @@ def test_racetrack_runs_along_the_street_inside_the_canyon():
     cross = k.pos_enu_m[:, 0] * np.cos(hd) - k.pos_enu_m[:, 1] * np.sin(hd)
     along = k.pos_enu_m[:, 0] * np.sin(hd) + k.pos_enu_m[:, 1] * np.cos(hd)
     assert np.max(np.abs(cross)) <= sc.uav.racetrack_width_m / 2 + 1e-9 < sc.site.dist_right_m
-    assert np.ptp(along) == pytest.approx(sc.uav.racetrack_length_m, rel=1e-3)
+    assert np.ptp(along) == pytest.approx(sc.uav.racetrack_length_m, abs=0.1)
     speed = np.linalg.norm(k.vel_enu_mps[:, :2], axis=1)
     assert speed.min() > 1.0  # never hovers, so yaw along the velocity is defined
 
@@ -87,7 +87,9 @@ def test_truth_ecef_is_consistent():
     tr = Racetrack()
     t = np.linspace(0, 50, 11)
     te = truth_ecef(tr, fr, t)
-    np.testing.assert_allclose(fr.ecef2enu(te.pos_ecef_m), tr.kinematics(t).pos_enu_m, atol=1e-6)
+    np.testing.assert_allclose(
+        fr.ecef2enu(te.pos_ecef_m), tr.kinematics(t).pos_enu_m, rtol=0, atol=1e-6
+    )
     q = te.q_b2e_wxyz()
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
     assert np.all(q[:, 0] >= 0)

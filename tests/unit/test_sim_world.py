@@ -26,9 +26,9 @@ def _same(a, b, tol=1e-9):
     for f in a.__slots__:
         x, y = getattr(a, f), getattr(b, f)
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            np.testing.assert_allclose(x, y, rtol=1e-12, atol=tol, equal_nan=True, err_msg=f)
+            np.testing.assert_allclose(x, y, rtol=0, atol=tol, equal_nan=True, err_msg=f)
         elif isinstance(x, float):
-            assert x == pytest.approx(y, rel=1e-12, abs=tol, nan_ok=True), f
+            assert x == pytest.approx(y, abs=tol, nan_ok=True), f
         else:
             assert x == y, f
 
@@ -38,7 +38,7 @@ def test_event_order_and_rates():
     w = World(sc)
     first = w.step()
     assert len(first) == 1 and isinstance(first[0], ImuSample)
-    assert first[0].t_gps_s == pytest.approx(sc.t_start_gps_s + 0.01)
+    assert first[0].t_gps_s == pytest.approx(sc.t_start_gps_s + 0.01, abs=1e-6)
     evs = []
     while w.tick < 50:
         evs = w.step()
@@ -47,7 +47,7 @@ def test_event_order_and_rates():
         evs = w.step()
     assert [type(e) for e in evs] == [ImuSample] + ORDER
     assert evs[2].receiver == "uav" and evs[5].receiver == "ugv" and evs[2].seq == 1
-    assert all(e.t_gps_s == pytest.approx(sc.t_start_gps_s + 1.0) for e in evs)
+    assert all(e.t_gps_s == pytest.approx(sc.t_start_gps_s + 1.0, abs=1e-6) for e in evs)
 
 
 def test_world_equals_dataset_and_seeds_behave():
@@ -139,10 +139,10 @@ def test_ugv_arrives_and_holds_and_state_reports_target():
         w.command(UgvGoto(w.t_gps_s, tgt))
         for _ in range(w.per):
             vs += [e for e in w.step() if isinstance(e, VehicleState)]
-    assert w.ugv.pos_enu_m[0] == pytest.approx(82.5)
+    assert w.ugv.pos_enu_m[0] == pytest.approx(82.5, abs=1e-9)
     assert vs[-1].mode == "GUIDED" and vs[-1].armed
     np.testing.assert_allclose(
-        w.frame.ecef2enu(vs[-1].target_pos_ecef_m)[:2], [82.5, 0.0], atol=1e-6
+        w.frame.ecef2enu(vs[-1].target_pos_ecef_m)[:2], [82.5, 0.0], rtol=0, atol=1e-6
     )
     # the reported position is the UGV's own fix, metres from the truth
     err = np.linalg.norm(vs[-1].pos_ecef_m - w.frame.enu2ecef(w.ugv.pos_enu_m))
@@ -158,7 +158,7 @@ def test_uwb_statistics_los_and_nlos():
     assert np.all(d["uwb.los"] == 1)
     err = d["uwb.range_m"] - d["uwb.range_true_m"]
     assert np.mean(err) == pytest.approx(0.0, abs=0.006)
-    assert np.std(err) == pytest.approx(0.028, rel=0.15)
+    assert np.std(err) == pytest.approx(0.028, abs=0.0042)
     sc = load_scenario(
         "urban-canyon", seed=7, site__street_heading_deg=0.0, ugv__start_enu_m=[45.0, 20.0]
     )
@@ -166,7 +166,7 @@ def test_uwb_statistics_los_and_nlos():
     assert np.all(d["uwb.los"] == 0)
     err = d["uwb.range_m"] - d["uwb.range_true_m"]
     assert np.mean(err) == pytest.approx(0.061, abs=0.006)  # P410 NLOS bias
-    assert np.std(err) == pytest.approx(0.028, rel=0.15)
+    assert np.std(err) == pytest.approx(0.028, abs=0.0042)
     # each range carries the UGV's own fix and its accuracy
     np.testing.assert_array_equal(d["uwb.anchor_pos_ecef_m"], d["fix.ugv.pos_ecef_m"])
     np.testing.assert_array_equal(d["uwb.anchor_hacc_m"], d["fix.ugv.hacc_m"])

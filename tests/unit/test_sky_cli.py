@@ -1,15 +1,15 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from coopnav_mav.cli import main
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-GSDC_NAV = DATA / "gnss" / "gnss_lib_py" / "brdc1190.21n"
+from testkit import DATA_DIR
+
+GSDC_NAV = DATA_DIR / "gnss" / "gnss_lib_py" / "brdc1190.21n"
 
 
 def _run(capsys, *argv):
@@ -64,7 +64,7 @@ def test_real_broadcast_file_matches_google_azel(capsys, tmp_path):
 def test_almanac_week_rollover_resolved_against_the_requested_time(capsys, tmp_path):
     """YUMA week 377 is 10-bit: near 2007-01 it must mean GPS week 1401, not 1987's 377."""
     js = tmp_path / "a.json"
-    alm = DATA / "almanac" / "test_input_yuma377.txt"
+    alm = DATA_DIR / "almanac" / "test_input_yuma377.txt"
     code, out, err = _run(
         capsys, "--almanac", str(alm), "--time", "2006-11-13T12:00:00", "--json", str(js)
     )
@@ -119,6 +119,7 @@ def test_garbage_nav_file(capsys, tmp_path):
     assert code == 2 and len(err.strip().splitlines()) == 1 and "junk.nav" in err
 
 
+@pytest.mark.integration
 def test_console_entry_point_runs_as_a_process():
     r = subprocess.run(
         [sys.executable, "-m", "coopnav_mav", "sky", "--mask-el", "10"],

@@ -51,7 +51,7 @@ def test_exact_recovery_from_the_earth_centre():
     assert fix.fix_type == 3
     assert np.linalg.norm(fix.pos_ecef_m - RX) < 1e-3
     assert fix.clock_bias_m == pytest.approx(1234.5, abs=1e-3)
-    np.testing.assert_allclose(fix.vel_ecef_mps, vel, atol=1e-6)
+    np.testing.assert_allclose(fix.vel_ecef_mps, vel, rtol=0, atol=1e-6)
     assert set(fix.sat_ids_used) == set(ep.sat_ids)
 
 
@@ -104,5 +104,5 @@ def test_batch_rows_are_independent_of_padding():
     pr[0, :n], sp[0, :n] = ep.pseudorange_m, ep.sat_pos_ecef_m
     pr[1, 3:], sp[1, 3:] = ep.pseudorange_m, ep.sat_pos_ecef_m
     b = spp_batch(pr, sp, np.zeros((2, n + 3)), init_pos_ecef_m=RX)
-    np.testing.assert_allclose(b.pos_ecef_m[0], b.pos_ecef_m[1], atol=1e-6)
-    np.testing.assert_allclose(b.pos_ecef_m[0], RX, atol=1e-3)
+    np.testing.assert_allclose(b.pos_ecef_m[0], b.pos_ecef_m[1], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.pos_ecef_m[0], RX, rtol=0, atol=1e-3)

@@ -1,0 +1,72 @@
+"""Helpers shared by the test files: ``from testkit import DATA_DIR, nav_config, ...``.
+
+pyproject.toml puts ``tests/`` on ``sys.path`` (``[tool.pytest.ini_options] pythonpath``),
+so every test module imports this one by name; fixtures built on it live in
+``conftest.py`` beside it.
+
+* :data:`DATA_DIR`: the real public data in ``tests/data`` (its README says where each file
+  came from and under which licence).  Tests read data only from there.
+* :func:`nav_config`: the filter's configuration for a scenario's sensors.
+* :func:`free_udp_port`: a UDP port on 127.0.0.1 that nothing is bound to right now.
+* :func:`child`, :func:`sim_child`, :func:`stop`: child processes that are always stopped
+  (SIGTERM, then SIGKILL after a grace period) when the test leaves them.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DATA_DIR = REPO / "tests" / "data"
+STOP_GRACE_S = 10.0
+
+
+def nav_config(sc, **overrides):
+    """``NavConfig`` with the scenario's IMU, clock, GNSS and UWB specs (the filter told
+    the truth about its sensors); ``overrides`` replace or add fields."""
+    from coopnav_mav.core.navigator import NavConfig
+
+    fields = dict(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
+    return NavConfig(**(fields | overrides))
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 free at the time of the call (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def stop(proc: subprocess.Popen, grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM a child still running, SIGKILL it if it has not gone after ``grace_s``."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    for pipe in (proc.stdin, proc.stdout, proc.stderr):
+        if pipe is not None:
+            pipe.close()
+
+
+@contextmanager
+def child(argv: Sequence[str], **popen_kw) -> Iterator[subprocess.Popen]:
+    """``subprocess.Popen(argv, cwd=REPO, **popen_kw)``, stopped on the way out."""
+    popen_kw.setdefault("cwd", REPO)
+    proc = subprocess.Popen(list(argv), **popen_kw)
+    try:
+        yield proc
+    finally:
+        stop(proc)
+
+
+def sim_child(*args: str, **popen_kw):
+    """``coopnav-sim ARGS`` as a child (context manager, like :func:`child`)."""
+    return child([sys.executable, "-m", "sitl_sim", *args], **popen_kw)
