@@ -6,12 +6,9 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
-import sys
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,19 +27,14 @@ from coopnav_mav.link.framing import FrameParser  # noqa: E402
 from coopnav_mav.link.tlog import iter_tlog  # noqa: E402
 from coopnav_mav.link.ugv import MavsdkUgvClient  # noqa: E402
 
+from testkit import free_udp_port, sim_child  # noqa: E402
+
 pytestmark = pytest.mark.integration
 
-REPO = Path(__file__).resolve().parents[2]
 M_PER_DEG = 111_320.0
 ARRIVE_TOL_M = 0.5  # the scenario's ugv.arrive_tol_m
 WIRE_M = 0.02  # GLOBAL_POSITION_INT's 1e-7 deg, and M_PER_DEG's approximation over 20 m
 MAV_CMD_DO_REPOSITION = 192
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _until(pred, timeout_s: float) -> bool:
@@ -69,25 +61,15 @@ def _north_east_m(p0, p1) -> tuple[float, float]:
 def sim_ugv(tmp_path):
     """coopnav-sim sending its UGV to a MAVSDK listening port (udpout -> udpin://); every
     frame in and out recorded in ``tmp_path / "sim.tlog"``."""
-    port = free_port()
+    port = free_udp_port()
     stats = tmp_path / "stats.json"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl_sim", "--uav", f"udpout:127.0.0.1:{free_port()}",
-         "--ugv", f"udpout:127.0.0.1:{port}", "--scenario", "open-sky", "--seed", "6",
-         "--duration", "300", "--speed", "4", "--stats", str(stats), "--quiet",
-         "--tlog", str(tmp_path / "sim.tlog")],
-        cwd=REPO, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    try:
+    with sim_child(
+        "--uav", f"udpout:127.0.0.1:{free_udp_port()}", "--ugv", f"udpout:127.0.0.1:{port}",
+        "--scenario", "open-sky", "--seed", "6", "--duration", "300", "--speed", "4",
+        "--stats", str(stats), "--quiet", "--tlog", str(tmp_path / "sim.tlog"),
+        stderr=subprocess.PIPE,
+    ) as proc:  # fmt: skip
         yield port, proc, stats
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        proc.stderr.close()
 
 
 @contextmanager

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,7 +28,8 @@ from coopnav_mav.core.orbits import C_MPS, parse_rinex_nav, transmit_states
 from coopnav_mav.core.rinex_obs import parse_rinex_obs
 from coopnav_mav.gnss_files import load_nav, load_obs, load_sp3
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+from testkit import DATA_DIR as DATA  # noqa: E402
+
 RTK = DATA / "gnss" / "rtklib"
 ARL = DATA / "gnss" / "gpstk"
 

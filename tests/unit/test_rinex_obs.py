@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import datetime as dt
 import gzip
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,8 @@ from coopnav_mav.core.gnss_time import datetime_from_gps_s, gps_s_from_datetime
 from coopnav_mav.core.rinex_obs import parse_rinex_obs
 from coopnav_mav.gnss_files import load_obs
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+from testkit import DATA_DIR as DATA  # noqa: E402
+
 OBS_0759 = DATA / "gnss" / "rtklib" / "07590920.05o"
 OBS_ARL1 = DATA / "gnss" / "gpstk" / "arlm200b.15o"
 
