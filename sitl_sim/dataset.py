@@ -16,6 +16,7 @@ IMU samples, ``n`` observations of a receiver, ``U`` UWB ranges)::
     fix.R.{fix_type, pos_ecef_m, vel_ecef_mps, clock_bias_m, pdop, hdop, vdop, hacc_m,
            vacc_m} (E, .)
     truth.R.{pos_ecef_m, vel_ecef_mps, q_b2e_wxyz, clock_bias_m, clock_drift_mps} (E, .)
+    attitude.uav.euler_rad (E, 3)   the autopilot's roll/pitch/yaw (NED) reports
     ugv_state.{pos_ecef_m, vel_ecef_mps, mode, armed, target_pos_ecef_m (NaN: none)} (E, .)
     uwb.{t_gps_s, seq, range_m, range_sigma_m, anchor_pos_ecef_m, anchor_hacc_m,
          anchor_vacc_m, anchor_id, los, range_true_m, bias_m, noise_m, outlier_m} (U, .)
@@ -39,6 +40,7 @@ import numpy as np
 from coopnav_mav.core.enums import RECEIVERS
 from coopnav_mav.core.spp import SppBatch
 from coopnav_mav.core.types import (
+    AttitudeReport,
     Event,
     GnssEpoch,
     ImuSample,
@@ -50,7 +52,7 @@ from coopnav_mav.core.types import (
 from sitl_sim.receiver import ObsBatch
 from sitl_sim.scenario import Scenario, scenario_from_dict
 
-VERSION = 1
+VERSION = 2
 _PER_OBS = (
     "pseudorange_m", "carrier_cycles", "doppler_hz", "cn0_dbhz", "lock", "slip",
     "sat_pos_ecef_m", "sat_vel_ecef_mps", "sat_clock_m", "range_m", "tropo_m", "iono_m",
@@ -168,6 +170,11 @@ def truth_event(tr: dict, e: int, t_gps_s: float, vehicle: str) -> Truth:
     )
 
 
+def attitude_event(att: dict, e: int, t_gps_s: float) -> AttitudeReport:
+    r, p, y = (float(v) for v in att["euler_rad"][e])
+    return AttitudeReport(float(t_gps_s), "uav", r, p, y)
+
+
 def state_event(st: dict, e: int, t_gps_s: float) -> VehicleState:
     tgt = st["target_pos_ecef_m"][e]
     return VehicleState(
@@ -277,6 +284,7 @@ class Dataset:
         f = {r: self.section(f"fix.{r}") for r in RECEIVERS}
         tr = {r: self.section(f"truth.{r}") for r in RECEIVERS}
         st = self.section("ugv_state")
+        att = self.section("attitude.uav")
         uwb = self.section("uwb")
         uwb_at = {int(s): i for i, s in enumerate(uwb["seq"])}
         dt = float(imu["dt_s"])
@@ -293,6 +301,8 @@ class Dataset:
                 continue
             for r in RECEIVERS:
                 yield truth_event(tr[r], e, t, r)
+                if r == "uav" and att:
+                    yield attitude_event(att, e, t)
                 yield gnss_event(g[r], e, r)
                 yield fix_event(g[r], f[r], e, r)
             yield state_event(st, e, t)

@@ -14,9 +14,9 @@ Processes:
 * :class:`ClockModel` -- receiver clock, two-state random walk (Groves 9.4.2.2):
   ``b' = d + w_b``, ``d' = w_d`` with PSDs ``q_b``, ``q_d``; exact discrete covariance
   ``Q = [[q_b dt + q_d dt^3/3, q_d dt^2/2], [q_d dt^2/2, q_d dt]]``.
-* :class:`OrbitErrorModel` -- broadcast-minus-true satellite position as a sum of sinusoids
-  in the radial/along-track/cross-track frame, as the paper fits broadcast against precise
-  (IGS/CODE) orbits.
+* :class:`OrbitErrorModel` -- broadcast-minus-true satellite position (radial/along-track/
+  cross-track frame) and clock as sums of sinusoids, as the paper fits broadcast against
+  precise (IGS/CODE) orbits.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ STREAM_IDS: dict[str, int] = {
     "orbit": 4,
     "uwb": 5,  # sub-keys: UWB_SUB
     "ugv": 6,
+    "ahrs": 7,
 }
 """Child-stream ids.  Append new names; never renumber (it would change old data sets)."""
 
@@ -154,30 +155,40 @@ class ClockModel:
 
 
 class OrbitErrorModel:
-    """Broadcast-minus-true satellite position: a sum of sinusoids per satellite and axis.
+    """Broadcast-minus-true satellite orbit and clock: a sum of sinusoids per satellite.
 
     In the radial/along/cross frame of the true orbit (``r`` = position unit vector,
-    ``c`` = unit orbit normal ``r x v``, ``a = c x r``)::
+    ``c`` = unit orbit normal ``r x v``, ``a = c x r``), and for the clock (metres, ``c dt``)::
 
-        e_j(t) = sum_k A_jk sin(2 pi t / P_k + phi_jk),   j in {R, A, C}
+        e_j(t) = sum_k A_jk sin(2 pi t / P_k + phi_jk),   j in {R, A, C, clock}
 
     with periods ``P = (86164, 43082, 21541) s`` (sidereal day and its halves: once and twice
     per GPS revolution -- the signatures seen in broadcast-minus-IGS differences) evaluated
-    on GPS time of day, random phases, and random amplitudes scaled so that each axis has RMS
-    ``sigma_m`` over a day.  Velocity error is the time derivative in the same frame (the
-    frame's own rotation, ~1e-4 rad/s times the error, is neglected: < 1 mm/s)."""
+    on GPS time of day, random phases, and random amplitudes scaled so that each axis has
+    the RMS ``sigma_rac_m[j]`` (clock: ``clock_sigma_m``) over a day.  Velocity error is the
+    time derivative in the same frame (the frame's own rotation, ~1e-4 rad/s times the error,
+    is neglected: < 1 mm/s)."""
 
     PERIODS_S = np.array([86164.0, 43082.0, 21541.0])
 
-    def __init__(self, sat_ids: Sequence[str], sigma_m: float, rng: np.random.Generator):
+    def __init__(
+        self,
+        sat_ids: Sequence[str],
+        sigma_rac_m: Sequence[float] | float,
+        rng: np.random.Generator,
+        clock_sigma_m: float = 0.0,
+    ):
         self.sat_ids = tuple(sat_ids)
         self.index = {s: i for i, s in enumerate(self.sat_ids)}
         n = len(self.sat_ids)
         k = len(self.PERIODS_S)
-        w = np.abs(rng.standard_normal((n, 3, k))) + 0.2
+        sig = np.append(np.broadcast_to(np.asarray(sigma_rac_m, dtype=float), (3,)), clock_sigma_m)
+        w = np.abs(rng.standard_normal((n, 4, k))) + 0.2
         # sum of k sinusoids of amplitude A has mean square sum(A^2)/2
-        self.amp_m = float(sigma_m) * w * np.sqrt(2.0 / np.sum(w * w, axis=2, keepdims=True))
-        self.phase_rad = rng.uniform(0.0, 2.0 * np.pi, (n, 3, k))
+        amp = sig[None, :, None] * w * np.sqrt(2.0 / np.sum(w * w, axis=2, keepdims=True))
+        phase = rng.uniform(0.0, 2.0 * np.pi, (n, 4, k))
+        self.amp_m, self.phase_rad = amp[:, :3], phase[:, :3]
+        self._clk_amp_m, self._clk_phase_rad = amp[:, 3], phase[:, 3]
         self.omega_rps = 2.0 * np.pi / self.PERIODS_S
 
     def rac(self, t_gps_s, idx) -> tuple[np.ndarray, np.ndarray]:
@@ -188,6 +199,12 @@ class OrbitErrorModel:
         return np.sum(amp * np.sin(arg), axis=-1), np.sum(
             amp * self.omega_rps * np.cos(arg), axis=-1
         )
+
+    def clock(self, t_gps_s, idx) -> np.ndarray:
+        """Broadcast-minus-true satellite clock ``c (dt_bc - dt)`` (m) at ``t``."""
+        t = np.asarray(t_gps_s, dtype=float)[..., None]
+        arg = self.omega_rps * t + self._clk_phase_rad[idx]
+        return np.sum(self._clk_amp_m[idx] * np.sin(arg), axis=-1)
 
     def ecef(self, t_gps_s, idx, pos_ecef_m, vel_ecef_mps) -> tuple[np.ndarray, np.ndarray]:
         """(position error, velocity error) in ECEF for true states ``pos``/``vel`` (..., 3)."""
@@ -200,3 +217,19 @@ class OrbitErrorModel:
         pe = e_rac[..., 0:1] * ur + e_rac[..., 1:2] * ua + e_rac[..., 2:3] * uc
         ve = de_rac[..., 0:1] * ur + de_rac[..., 1:2] * ua + de_rac[..., 2:3] * uc
         return pe, ve
+
+
+class AhrsModel:
+    """The autopilot's attitude estimate: truth rotated by a per-run constant error (NED
+    roll/pitch/yaw of sigmas ``tilt``, ``heading``) plus white noise of a tenth of them,
+    drawn from the ``ahrs`` stream (one (3,) block per report)."""
+
+    def __init__(self, tilt_sigma_rad: float, heading_sigma_rad: float, seed: int):
+        rng = stream(seed, "ahrs", 0)
+        self.sigma = np.array([tilt_sigma_rad, tilt_sigma_rad, heading_sigma_rad])
+        self.bias_rad = self.sigma * rng.standard_normal(3)
+        self._rng = stream(seed, "ahrs", 1)
+
+    def errors(self, n: int) -> np.ndarray:
+        """(n, 3) roll/pitch/yaw errors (rad) of the next ``n`` reports."""
+        return self.bias_rad + 0.1 * self.sigma * self._rng.standard_normal((n, 3))

@@ -20,14 +20,17 @@ Per satellite ``s`` and epoch (``GnssEpoch``'s model, ``r`` including the Sagnac
   batch); ``p_rx`` the true antenna position at true reception time ``t``.
 * receiver clock ``c dt_rx``: two-state random walk (:class:`~sitl_sim.errors.ClockModel`).
   One clock for all systems: *no inter-system biases* are simulated (the filter has one
-  clock state).  Satellite clocks are the orbit source's (zero for nominal orbits); the
-  broadcast value is taken as the truth, so there is no satellite-clock error.
+  clock state).  True satellite clocks are the orbit source's (zero for nominal orbits);
+  the reported (broadcast) ``sat_clock_m`` adds the broadcast clock error of
+  :class:`~sitl_sim.errors.OrbitErrorModel`.
 * ``T``: Saastamoinen zenith delay at the receiver's true height with the scenario's
   humidity, times the Black & Eisner mapping (:mod:`coopnav_mav.core.atmosphere`).
 * ``I``: Klobuchar L1 delay scaled by ``(f_L1/f)^2``; off unless ``GnssNoiseSpec.iono``.
-* ``mp_P``, ``mp_Phi``: first-order Gauss-Markov per satellite (sigma, tau of the spec;
-  phase uses the same tau); the state persists while the satellite is tracked and restarts
-  from the stationary distribution when it is (re)acquired.
+* ``mp_P``, ``mp_Phi``: a unit first-order Gauss-Markov process per satellite (tau of the
+  spec; phase uses the same tau) times the spec's zero-elevation sigma times the elevation
+  model (``cos(el)`` by default, :func:`~coopnav_mav.core.sensor_specs.multipath_scale`);
+  the state persists while the satellite is tracked and restarts from the stationary
+  distribution when it is (re)acquired.
 * ``N``: an integer ambiguity drawn at acquisition, kept until the satellite is lost or a
   cycle slip is injected (which adds a nonzero integer).  ``lock`` is False whenever ``N``
   may differ from the previous epoch's (new, reacquired or slipped); ``slip`` is True only
@@ -60,7 +63,7 @@ from coopnav_mav.core.orbits import (
     sagnac_rotate,
     transmit_states,
 )
-from coopnav_mav.core.sensor_specs import ClockSpec, GnssNoiseSpec
+from coopnav_mav.core.sensor_specs import ClockSpec, GnssNoiseSpec, multipath_scale
 from coopnav_mav.core.spp import enu_rotations
 from sitl_sim.errors import (
     GNSS_SUB,
@@ -110,6 +113,7 @@ class SkyBatch:
     vel_rot_ecef_mps: np.ndarray
     orbit_err_m: np.ndarray  # (E, S, 3) broadcast minus truth, ECEF
     orbit_err_mps: np.ndarray
+    clock_err_m: np.ndarray  # (E, S) broadcast minus true satellite clock, c dt (m)
 
 
 class Sky:
@@ -175,7 +179,7 @@ class Sky:
         return SkyBatch(
             pos, vel, clk, drift, valid, tau,
             sagnac_rotate(pos, tau, OMEGA_E_WGS84_RPS), sagnac_rotate(vel, tau, OMEGA_E_WGS84_RPS),
-            de, dv,
+            de, dv, self.orbit_err.clock(t_tx, idx),
         )  # fmt: skip
 
 
@@ -183,8 +187,8 @@ class Sky:
 class ObsBatch:
     """One receiver's observations over E epochs for all S satellites; rows where
     ``visible`` is False carry no observation.  Error terms are kept per term so that
-    ``pseudorange_m - range_m == clock_m - sat_clock_m + tropo_m + iono_m + mp_code_m +
-    noise_code_m`` holds exactly (to rounding)."""
+    ``pseudorange_m - range_m == clock_m - (sat_clock_m - sat_clock_err_m) + tropo_m +
+    iono_m + mp_code_m + noise_code_m`` holds exactly (to rounding)."""
 
     t_gps_s: np.ndarray  # (E,)
     seq: np.ndarray  # (E,)
@@ -197,7 +201,7 @@ class ObsBatch:
     slip: np.ndarray
     sat_pos_ecef_m: np.ndarray  # (E, S, 3) broadcast
     sat_vel_ecef_mps: np.ndarray
-    sat_clock_m: np.ndarray
+    sat_clock_m: np.ndarray  # broadcast: true + sat_clock_err_m
     # truth and per-term errors
     range_m: np.ndarray
     clock_m: np.ndarray  # (E,) receiver clock bias, m
@@ -211,6 +215,7 @@ class ObsBatch:
     noise_doppler_hz: np.ndarray
     ambiguity_cycles: np.ndarray
     orbit_err_m: np.ndarray  # (E, S, 3)
+    sat_clock_err_m: np.ndarray  # (E, S) broadcast minus true satellite clock (m)
     az_rad: np.ndarray
     el_rad: np.ndarray
 
@@ -244,8 +249,9 @@ class Receiver:
         self._amb = np.zeros(S)
         self._mp_c = np.zeros(S)
         self._mp_p = np.zeros(S)
-        self._gm_c = GaussMarkov(spec.mp_sigma_m, spec.mp_tau_s, dt_s)
-        self._gm_p = GaussMarkov(spec.mp_phase_sigma_m, spec.mp_tau_s, dt_s)
+        # unit processes, scaled by the elevation model's sigma at each epoch
+        self._gm_c = GaussMarkov(1.0, spec.mp_tau_s, dt_s)
+        self._gm_p = GaussMarkov(1.0, spec.mp_tau_s, dt_s)
         self._clock = ClockModel(clock.q_bias_m2ps, clock.q_drift_m2ps3, dt_s)
         z = stream(seed, "clock", ri, 0).standard_normal(2)
         self._clk_state = np.array(
@@ -258,9 +264,7 @@ class Receiver:
             if sat in index:
                 self._slips.setdefault(int(seq), []).append(index[sat])
         # an effective code sigma for the standalone fix's accuracy (hacc = sigma * HDOP)
-        self.sigma_code_eff_m = float(
-            np.sqrt(spec.code_sigma_m**2 + spec.mp_sigma_m**2 + spec.orbit_error_sigma_m**2)
-        )
+        self.sigma_code_eff_m = spec.ure_m
 
     @property
     def clock_state(self) -> np.ndarray:
@@ -331,6 +335,9 @@ class Receiver:
             iono = atmosphere.klobuchar_m(lat[:, None], lon[:, None], az, el, t[:, None])
             iono = iono * (F_L1_HZ / self.sky.freq_hz) ** 2
         sat_clk_m = C_MPS * sky.clk_s
+        mp_scale = multipath_scale(spec.mp_el_model, el)
+        mpc = mpc * (spec.mp_sigma_m * mp_scale)
+        mpp = mpp * (spec.mp_phase_sigma_m * mp_scale)
         n_code = spec.code_sigma_m * w["code"]
         n_phase = spec.phase_sigma_m * w["phase"]
         n_dopp = spec.doppler_sigma_hz * w["doppler"]
@@ -355,7 +362,7 @@ class Receiver:
             slip=slip,
             sat_pos_ecef_m=np.where(vis3, sky.pos_tx_ecef_m + sky.orbit_err_m, np.nan),
             sat_vel_ecef_mps=np.where(vis3, sky.vel_tx_ecef_mps + sky.orbit_err_mps, np.nan),
-            sat_clock_m=np.where(visible, sat_clk_m, np.nan),
+            sat_clock_m=np.where(visible, sat_clk_m + sky.clock_err_m, np.nan),
             range_m=rng_m,
             clock_m=clk_m,
             clock_drift_mps=drift_mps,
@@ -368,6 +375,7 @@ class Receiver:
             noise_doppler_hz=n_dopp,
             ambiguity_cycles=amb,
             orbit_err_m=sky.orbit_err_m,
+            sat_clock_err_m=sky.clock_err_m,
             az_rad=az,
             el_rad=el,
         )

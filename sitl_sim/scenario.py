@@ -168,7 +168,11 @@ class SiteSpec:
 
 @dataclass(frozen=True, slots=True)
 class UavSpec:
-    """The UAV's flight.  Positions are ENU metres about the origin (ground level)."""
+    """The UAV's flight.  Positions are ENU metres about the origin (ground level).
+
+    ``ahrs_*_sigma_deg``: the autopilot's own attitude estimate, reported each GNSS epoch
+    (``AttitudeReport``, MAVLink ATTITUDE), errs by a constant drawn per run with these
+    sigmas (roll/pitch, yaw) plus a tenth of them as white noise."""
 
     trajectory: str = "racetrack"
     center_en_m: tuple[float, float] = (0.0, 0.0)
@@ -181,6 +185,8 @@ class UavSpec:
     racetrack_length_m: float = 200.0
     racetrack_width_m: float = 16.0
     lap_period_s: float = 80.0
+    ahrs_tilt_sigma_deg: float = 0.5  # the autopilot's attitude error (ATTITUDE), per run
+    ahrs_heading_sigma_deg: float = 2.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,7 +6,8 @@ Time: tick ``k`` is ``t_gps_s = t_start_gps_s + k / imu_hz``.  Each :meth:`World
 advances one tick and returns the events stamped at the new time, in this order::
 
     ImuSample                                           every tick
-    Truth(uav), GnssEpoch(uav), StandaloneFix(uav),     every imu_hz/gnss_hz ticks
+    Truth(uav), AttitudeReport(uav),                    every imu_hz/gnss_hz ticks
+    GnssEpoch(uav), StandaloneFix(uav),
     Truth(ugv), GnssEpoch(ugv), StandaloneFix(ugv), VehicleState(ugv),
     UwbRange                                            every gnss_hz/uwb_hz epochs, in range
 
@@ -39,11 +40,11 @@ from coopnav_mav.core.orbits import nominal_for
 from coopnav_mav.core.spp import spp_batch
 from coopnav_mav.core.types import Event, ImuSample, Truth, UgvGoto, UgvHold
 from sitl_sim import dataset as ds
-from sitl_sim.errors import OrbitErrorModel, stream
+from sitl_sim.errors import AhrsModel, OrbitErrorModel, stream
 from sitl_sim.imu import ImuModel
 from sitl_sim.receiver import ObsBatch, Receiver, Sky
 from sitl_sim.scenario import Scenario, load_orbit_file
-from sitl_sim.trajectory import dcm_b2ned, truth_ecef
+from sitl_sim.trajectory import dcm_b2ned, euler_from_kinematics, truth_ecef
 from sitl_sim.ugv import Ugv
 from sitl_sim.uwb import UwbModel
 
@@ -59,7 +60,8 @@ def make_sky(sc: Scenario, seed: int) -> Sky:
     else:
         source = nominal_for(sc.constellation)
         ids = source.sat_ids
-    err = OrbitErrorModel(ids, sc.uav_gnss.orbit_error_sigma_m, stream(seed, "orbit"))
+    g = sc.uav_gnss  # one sky: both receivers see the same broadcast errors
+    err = OrbitErrorModel(ids, g.orbit_error_rac_m, stream(seed, "orbit"), g.sat_clock_error_m)
     return Sky(source, ids, err)
 
 
@@ -98,6 +100,10 @@ class World:
             ),
         }  # fmt: skip
         self.imu = ImuModel(sc.imu, self.dt_imu_s, self.seed)
+        self.ahrs = AhrsModel(
+            np.radians(sc.uav.ahrs_tilt_sigma_deg), np.radians(sc.uav.ahrs_heading_sigma_deg),
+            self.seed,
+        )
         obstacles = list(sc.ugv.geofence_enu_m or ())
         if sc.ugv.geofence_buildings:
             obstacles += [b.footprint_en_m for b in self.buildings]
@@ -156,6 +162,7 @@ class World:
         e = self.tick // self.per - 1
         j = e - b["e0"]
         out.append(ds.truth_event(b["truth"], j, t, "uav"))
+        out.append(ds.attitude_event(b["attitude"], j, t))
         out.append(ds.gnss_event(b["tab"]["gnss"], j, "uav"))
         out.append(ds.fix_event(b["tab"]["gnss"], b["tab"]["fix"], j, "uav"))
         out.extend(self._ugv_epoch(t, e, b["uav_enu"][j]))
@@ -236,7 +243,9 @@ def uav_block(w: World, k0: int, k1: int) -> dict:
         "clock_bias_m": ob.clock_m,
         "clock_drift_mps": ob.clock_drift_mps,
     }
-    uav_enu = w.trajectory.kinematics(t_ep).pos_enu_m
+    kin = w.trajectory.kinematics(t_ep)
+    uav_enu = kin.pos_enu_m
+    attitude = {"euler_rad": euler_from_kinematics(kin)[0] + w.ahrs.errors(len(t_ep))}
     e0 = int(seq[0]) if len(seq) else int(k1 // w.per)
     del sc
     return {
@@ -245,6 +254,7 @@ def uav_block(w: World, k0: int, k1: int) -> dict:
         "imu": imu,
         "e0": e0,
         "truth": truth,
+        "attitude": attitude,
         "tab": tab,
         "uav_enu": uav_enu,
     }
@@ -341,6 +351,8 @@ def generate(
             arrays[f"fix.{name}.{k}"] = v
         for k, v in truth.items():
             arrays[f"truth.{name}.{k}"] = v
+    for k, v in blk["attitude"].items():
+        arrays[f"attitude.uav.{k}"] = v
     for k, v in ugv["state"].items():
         arrays[f"ugv_state.{k}"] = v
     for k, v in ugv["uwb"].items():

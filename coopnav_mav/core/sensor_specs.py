@@ -9,7 +9,24 @@ and correlation time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
+
+MULTIPATH_EL_MODELS = ("cos-el", "none")
+"""How multipath depends on elevation: ``cos-el`` scales the zero-elevation sigma by
+``cos(el)`` (the paper's SatNav toolbox), ``none`` gives every satellite the same sigma."""
+
+
+def multipath_scale(model: str, el_rad) -> np.ndarray:
+    """Factor on the zero-elevation multipath sigma at elevation ``el_rad`` (module doc)."""
+    el = np.asarray(el_rad, dtype=float)
+    if model == "cos-el":
+        return np.cos(np.clip(el, 0.0, math.pi / 2))
+    if model == "none":
+        return np.ones_like(el)
+    raise ValueError(f"unknown multipath model {model!r} (choose from {MULTIPATH_EL_MODELS})")
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +98,18 @@ class GnssNoiseSpec:
     """Per-satellite observation errors of one receiver.
 
     Multipath: first-order Gauss-Markov per satellite on code (``mp_sigma_m``,
-    ``mp_tau_s``; the paper's canyon: 8 m, 120 s) and on phase (``mp_phase_sigma_m``)."""
+    ``mp_tau_s``; the paper's canyon: 8 m, 120 s) and on phase (``mp_phase_sigma_m``), the
+    sigmas being zero-elevation values scaled by :func:`multipath_scale` of ``mp_el_model``
+    (``cos-el`` by default, as the paper's SatNav toolbox).
+
+    Broadcast ephemeris: orbit error per radial/along-track/cross-track axis
+    (``orbit_error_rac_m``) and satellite-clock error (``sat_clock_error_m``), RMS.  The
+    defaults, 0.3/1.2/0.7 m and 0.5 m, are GPS's broadcast-minus-precise figures of
+    Montenbruck, Steigenberger & Hauschild (GPS Solutions 19, 2015, "Broadcast versus
+    precise ephemerides: a multi-GNSS perspective"; global SISRE ~0.6 m), and match what the
+    project's own test data show: brdc1820.10n against IGS final orbits 1.87 m 3D RMS
+    (2010), BRDM00DLR against CODE rapid 0.8-1.5 m (2023).  What a user on the ground sees
+    along its line of sight is :attr:`sisre_m` (Montenbruck et al. 2018's GPS weights)."""
 
     code_sigma_m: float = 0.5
     phase_sigma_m: float = 0.003
@@ -89,9 +117,25 @@ class GnssNoiseSpec:
     mp_sigma_m: float = 8.0
     mp_tau_s: float = 120.0
     mp_phase_sigma_m: float = 0.01
-    orbit_error_sigma_m: float = 1.5  # broadcast-minus-true orbit error, per axis RMS
+    mp_el_model: str = "cos-el"
+    orbit_error_rac_m: tuple[float, float, float] = (0.3, 1.2, 0.7)
+    sat_clock_error_m: float = 0.5
     iono: bool = False  # Klobuchar off by default: the paper does not name it
     tropo: bool = True
+
+    @property
+    def sisre_m(self) -> float:
+        """Line-of-sight signal-in-space range error (m): ``sqrt(w_R^2 R^2 + w_AC^2 (A^2 +
+        C^2) + clk^2)`` with GPS's ``w_R = 0.98``, ``w_AC^2 = 1/49``."""
+        r, a, c = self.orbit_error_rac_m
+        return math.sqrt((0.98 * r) ** 2 + (a * a + c * c) / 49.0 + self.sat_clock_error_m**2)
+
+    @property
+    def ure_m(self) -> float:
+        """A user-range error for fix accuracies (hacc = URE * HDOP): code noise, multipath
+        at 45 deg elevation and the SISRE, in quadrature."""
+        mp = self.mp_sigma_m * float(multipath_scale(self.mp_el_model, math.radians(45.0)))
+        return math.sqrt(self.code_sigma_m**2 + mp * mp + self.sisre_m**2)
 
 
 OPEN_SKY_GNSS = GnssNoiseSpec(mp_sigma_m=0.3, mp_tau_s=30.0, mp_phase_sigma_m=0.002)

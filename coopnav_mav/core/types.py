@@ -130,6 +130,21 @@ class VehicleState:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class AttitudeReport:
+    """A vehicle autopilot's own attitude estimate (MAVLink ATTITUDE: its AHRS), Euler angles
+    of the body (FRD) against the local NED frame, with the accuracy the navigator assumes
+    for it at start-up (tilt and heading 1-sigma)."""
+
+    t_gps_s: float
+    vehicle: str
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    tilt_sigma_rad: float = 0.035  # ~2 deg
+    heading_sigma_rad: float = 0.087  # ~5 deg (magnetometer heading)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class Truth:
     """Simulator truth for one vehicle (clearly marked; never fed to the filter)."""
 
@@ -142,7 +157,7 @@ class Truth:
     clock_drift_mps: float = 0.0
 
 
-Event = ImuSample | GnssEpoch | StandaloneFix | UwbRange | VehicleState | Truth
+Event = ImuSample | GnssEpoch | StandaloneFix | UwbRange | VehicleState | AttitudeReport | Truth
 
 
 @dataclass(frozen=True, slots=True, eq=False)

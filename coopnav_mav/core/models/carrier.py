@@ -3,13 +3,15 @@
 Observable (metres: ``carrier_cycles * wavelength_m``)::
 
     phi_i = |R3(w_ie tau_i) p_i - r| + c dt_rx - sat_clock_m_i
-            + T0(el_i) + m(el_i) dTz + A_i + o_i + eps_i
+            + T0(el_i) + m(el_i) dTz + A_i + o_i + k_i pmp_i + eps_i
 
 with the geometry, clock and troposphere terms of :mod:`.pseudorange` (ionosphere is off in
 the simulator; with it on the phase would carry ``-I``), ``A_i`` the float ambiguity in
 metres (``N_i lambda_i`` plus any constant phase bias; constant while lock holds, reset on a
-slip) and ``o_i`` the broadcast-orbit error along the line of sight, the same state the code
-sees.  Partials: ``[-u_i^T, 1, m(el_i)]`` and 1 for ``A_i`` and ``o_i``.
+slip; state ``(sat, "amb")``), ``o_i`` the broadcast orbit+clock error along the line of
+sight, the same state the code sees, and ``pmp_i`` the zero-elevation phase multipath
+(``(sat, "pmp")``, Gauss-Markov) times the elevation factor ``k_i``.  Partials:
+``[-u_i^T, 1, m(el_i)]``, 1 for ``A_i`` and ``o_i``, ``k_i`` for ``pmp_i`` (:func:`rows`).
 
 :func:`ambiguity_init` gives the code-minus-carrier starting value of a new ambiguity and
 :func:`time_difference_slips` the data-driven cycle-slip test.
@@ -20,7 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav_mav.core.models import pseudorange
-from coopnav_mav.core.models.pseudorange import GnssGeometry
+from coopnav_mav.core.models.pseudorange import CORE_COLS, GnssGeometry, dynamic_rows
+from coopnav_mav.core.process import CLK, TROPO
 
 N_COLS = pseudorange.N_COLS
 
@@ -53,13 +56,12 @@ def jacobian(geom: GnssGeometry) -> np.ndarray:
     return pseudorange.jacobian(geom)
 
 
-def noise(phase_sigma_m: float, mp_phase_sigma_m: float, n: int) -> np.ndarray:
-    """White phase variance (m^2): receiver noise plus phase multipath treated as white.
-
-    Phase multipath (1 cm, correlated over ``mp_tau``) is left white on purpose: its
-    position effect is centimetres against metre-level code errors, and as white noise it is
-    over-weighted only in the time differences, where it is then conservative."""
-    return np.full(n, phase_sigma_m * phase_sigma_m + mp_phase_sigma_m * mp_phase_sigma_m)
+def noise(phase_sigma_m: float, mp_phase_white_sigma_m, n: int) -> np.ndarray:
+    """White phase variance (m^2) of ``n`` phases: receiver noise plus whatever part of the
+    phase multipath is left white (``mp_phase_white_sigma_m``, scalar or per satellite; 0
+    when the multipath is a state, as the navigator's default)."""
+    mp = np.broadcast_to(np.asarray(mp_phase_white_sigma_m, dtype=float), (n,))
+    return phase_sigma_m * phase_sigma_m + mp * mp
 
 
 def ambiguity_init(phase_m_: np.ndarray, code_m: np.ndarray, code_bias_m=0.0) -> np.ndarray:
@@ -84,3 +86,41 @@ def time_difference_slips(
     d = d - np.median(d)
     thr = np.maximum(SLIP_SIGMAS * np.asarray(sigma_m, float), SLIP_MIN_M)
     return np.abs(d) > thr, d
+
+
+def rows(
+    geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(H (N, es.n), cols)``: the phases' partials on the error state ``es`` (position,
+    clock, troposphere, each satellite's ``amb``, ``orb`` and ``pmp`` states when present)."""
+    n = len(sat_ids)
+    H = np.zeros((n, es.n))
+    H[:, CORE_COLS] = jacobian(geom)
+    r = np.arange(n)
+    written = [
+        dynamic_rows(H, r, es, [(s, "amb") for s in sat_ids], 1.0),
+        dynamic_rows(H, r, es, [(s, "orb") for s in sat_ids], 1.0),
+        dynamic_rows(H, r, es, [(s, "pmp") for s in sat_ids], mp_scale),
+    ]
+    return H, np.concatenate((CORE_COLS, np.unique(np.concatenate(written))))
+
+
+def predict_state(
+    sat_pos_tx_ecef_m: np.ndarray,
+    sat_clock_m: np.ndarray,
+    sat_ids,
+    pos_ecef_m: np.ndarray,
+    x: np.ndarray,
+    es,
+    mp_scale: np.ndarray,
+    rel_humidity: float | None = None,
+) -> np.ndarray:
+    """The phases (m) predicted from a whole nominal state (see
+    :func:`coopnav_mav.core.models.pseudorange.predict_state`)."""
+    kw = {} if rel_humidity is None else {"rel_humidity": rel_humidity}
+    geom = pseudorange.geometry(sat_pos_tx_ecef_m, pos_ecef_m, **kw)
+    xe = np.append(x, 0.0)
+    amb = xe[es.indices((s, "amb") for s in sat_ids)]
+    orb = xe[es.indices((s, "orb") for s in sat_ids)]
+    pmp = xe[es.indices((s, "pmp") for s in sat_ids)]
+    return predict(geom, sat_clock_m, x[CLK], x[TROPO], amb, orb + mp_scale * pmp)

@@ -13,14 +13,17 @@ Observable (metres; the contract of :class:`~coopnav_mav.core.types.GnssEpoch`):
 * ``T0 = (zhd + zwd) m(el)`` the shared Saastamoinen/Black-Eisner model
   (:mod:`~coopnav_mav.core.atmosphere`) and ``dTz`` the estimated zenith correction with
   partial ``m(el)`` (state ``TROPO``, the paper's column 18);
-* ``b_i`` the per-satellite correlated code errors carried as states: multipath
-  (Gauss-Markov) and the broadcast-orbit error along the line of sight;
+* ``b_i = k_i mp_i + o_i`` the per-satellite correlated code errors carried as states:
+  the zero-elevation multipath ``mp_i`` (Gauss-Markov, state ``(sat, "mp")``) times the
+  elevation model's factor ``k_i`` (``cos(el)`` by default, held at the epoch's value),
+  and the broadcast orbit+clock error along the line of sight ``o_i`` (``(sat, "orb")``);
 * ``eps_i`` white noise of variance :func:`noise`.
 
 Partials (error state = truth - estimate): ``d rho / d r = -u_i^T + m(el_i) dZ/dh up^T``
 (``u_i`` unit line of sight receiver -> satellite, ECEF; the second term, the model's zenith
 delay falling with height, ~1e-3 of the first), ``d rho / d(c dt) = 1``,
-``d rho / d dTz = m(el_i)``, ``d rho / d b_i = 1``.  The dependence of ``tau`` and of
+``d rho / d dTz = m(el_i)``, ``d rho / d mp_i = k_i``, ``d rho / d o_i = 1``
+(:func:`rows` puts them on the error state's columns).  The dependence of ``tau`` and of
 ``m(el)`` on ``r`` is below 1e-5 of these (the finite-difference test checks it).
 """
 
@@ -34,9 +37,13 @@ import numpy as np
 from coopnav_mav.core.atmosphere import STD_REL_HUMIDITY, tropo_mapping, tropo_zenith_m
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.orbits import C_MPS, sagnac_rotate
+from coopnav_mav.core.process import CLK, POS, TROPO
 
 N_COLS = 5
 """Columns of :func:`jacobian`: position x, y, z (ECEF), clock bias, zenith troposphere."""
+
+CORE_COLS = np.array([POS.start, POS.start + 1, POS.start + 2, CLK, TROPO])
+"""The error-state columns of :func:`jacobian`'s five partials."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -134,3 +141,50 @@ def noise(
     if el_weighting:
         var = var / np.maximum(np.sin(el), 0.1) ** 2
     return var + white_extra_var_m2
+
+
+def dynamic_rows(
+    H: np.ndarray, rows: np.ndarray, es, keys: list, coef: np.ndarray
+) -> np.ndarray:
+    """Write ``coef`` into ``H[rows, index(key)]`` where the keyed state exists; return the
+    columns written (the caller's ``cols`` for a sparse update)."""
+    idx = es.indices(keys)
+    ok = idx >= 0
+    H[rows[ok], idx[ok]] = np.broadcast_to(coef, idx.shape)[ok]
+    return idx[ok]
+
+
+def rows(
+    geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(H (N, es.n), cols)``: the pseudoranges' partials on the error state ``es``
+    (position, clock, troposphere, and each satellite's ``mp``/``orb`` states when present);
+    ``cols`` lists the columns that may be non-zero."""
+    n = len(sat_ids)
+    H = np.zeros((n, es.n))
+    J = jacobian(geom)
+    H[:, CORE_COLS] = J
+    r = np.arange(n)
+    c_mp = dynamic_rows(H, r, es, [(s, "mp") for s in sat_ids], mp_scale)
+    c_orb = dynamic_rows(H, r, es, [(s, "orb") for s in sat_ids], 1.0)
+    return H, np.concatenate((CORE_COLS, np.unique(np.concatenate((c_mp, c_orb)))))
+
+
+def predict_state(
+    sat_pos_tx_ecef_m: np.ndarray,
+    sat_clock_m: np.ndarray,
+    sat_ids,
+    pos_ecef_m: np.ndarray,
+    x: np.ndarray,
+    es,
+    mp_scale: np.ndarray,
+    rel_humidity: float = STD_REL_HUMIDITY,
+) -> np.ndarray:
+    """The pseudoranges predicted from a whole nominal state: position ``pos_ecef_m`` and
+    the error state's nominal vector ``x`` (clock, troposphere, keyed states of ``es``).
+    What :func:`rows` differentiates (the finite-difference tests perturb both)."""
+    geom = geometry(sat_pos_tx_ecef_m, pos_ecef_m, rel_humidity)
+    xe = np.append(x, 0.0)  # index -1 reads 0 for absent states
+    mp = xe[es.indices((s, "mp") for s in sat_ids)]
+    orb = xe[es.indices((s, "orb") for s in sat_ids)]
+    return predict(geom, sat_clock_m, x[CLK], x[TROPO], mp_scale * mp + orb)

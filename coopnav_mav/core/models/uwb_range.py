@@ -2,15 +2,16 @@
 
 Observable (metres)::
 
-    y = | r_uav - (a + R e) | + beta + eps
+    y = | r_uav - (a - M x_a) | + beta + c + eps
 
 * ``r_uav`` the UAV position (ECEF), ``a`` the anchor position the UGV reported (its own
-  fix) and ``e`` that report's error in the anchor's ENU axes (``R`` = ENU-to-ECEF there).
-  The paper takes ``e = 0``.  Here the anchor's uncertainty (its ``hacc``/``vacc``) is
-  either added to the range variance along the line of sight (``u^T R Sigma_e R^T u``,
-  mode ``white``, the issue's prescription) or carried as states (mode ``gm``): the UGV's
-  fix errors are its multipath and broadcast-orbit errors, correlated over minutes to
-  hours, so as white noise they would be averaged away by repeated ranges.
+  navigation solution) and ``M x_a`` that report's error as a linear map of error-state
+  entries ``x_a`` (the anchor's states; true anchor = ``a - M x_a``).  The paper takes the
+  report as exact.  Here the anchor's uncertainty (its ``hacc``/``vacc``) is either added to
+  the range variance along the line of sight (``u^T R Sigma_e R^T u``, mode ``white``) or
+  carried as states (mode ``gm``): the UGV's fix errors are its multipath and
+  broadcast-orbit errors, correlated over minutes to hours, so as white noise they would
+  be averaged away by repeated ranges.
 
 Correlated anchor (the navigator's ``gm`` mode when it knows the UGV's fix geometry): the
 UGV's standalone fix is unweighted least squares, so its error is ``K eps`` with
@@ -26,17 +27,20 @@ little absolute information, and the filter must not pretend otherwise).
 * ``eps`` white, ``max(filter_sigma_m, range_sigma_m)`` (the paper's 5 cm, or the radio's
   own figure if worse).
 
-Second order (Gelb's second-order filter, the range's Hessian ``(I - u u^T) / rho``): an
-uncertainty ``P`` of the relative position across the line of sight lengthens the expected
-range by ``tr(M P) / 2`` and adds ``tr(M P M P) / 2`` of variance, ``M = (I - u u^T)/rho``
-(:func:`curvature`).  With 10 m across a 100 m range that is 0.5 m, ten times the radio's
-noise: a plain EKF row would be biased.
+Linearisation (the navigator's :mod:`coopnav_mav.core.nav.uwb`): the row's line of sight
+is a *first estimate* ``u_ref`` held per anchor and moved only by the relative motion the
+filter propagates, not re-evaluated at every estimate (:func:`rows`); what that neglects,
+the curvature ``|e_perp|^2 / 2 rho`` of the sphere about the reference and the tilt of
+``u_ref`` against the line of sight at the estimate, is a slowly varying bias ``c``,
+carried as a Gauss-Markov state (``(("anchor", id), "curv")``) whose sigma follows
+:func:`curvature` and the tilt.  With 10 m of cross-range uncertainty at 100 m that bias is
+0.5 m, ten times the radio's noise.
 
 Partials: ``d y / d r_uav = u^T`` with ``u = (r_uav - a) / |r_uav - a|`` (Eq. 9: position
-columns only, no clock, troposphere or ambiguity), ``d y / d e = -u^T R``.
-``hacc`` is read as the horizontal radial 1-sigma (``sigma_E^2 + sigma_N^2 = hacc^2``, as
-a GNSS receiver reports ``h_acc`` from ``HDOP * sigma``), so each horizontal axis has
-``hacc^2 / 2``.
+columns only, no clock, troposphere or ambiguity), ``d y / d x_anchor = u^T M``,
+``d y / d c = 1``.  ``hacc`` is read as the horizontal radial 1-sigma
+(``sigma_E^2 + sigma_N^2 = hacc^2``, as a GNSS receiver reports ``h_acc`` from
+``HDOP * sigma``), so each horizontal axis has ``hacc^2 / 2``.
 """
 
 from __future__ import annotations
@@ -44,27 +48,14 @@ from __future__ import annotations
 import numpy as np
 
 from coopnav_mav.core.models import pseudorange
+from coopnav_mav.core.process import POS
 from coopnav_mav.core.sensor_specs import UwbSpec
 
 MIN_RANGE_M = 0.05
 """Below this the line of sight is undefined; such ranges are refused by the navigator."""
-MAX_PERP_SIGMA_FRACTION = 0.1
-"""A range is deferred while the relative position's uncertainty across the line of sight
-(largest axis) exceeds this fraction of the range: the line of sight at the estimate may
-then point far from the true one, and the posterior is a curved shell, not a Gaussian."""
-MAX_ALONG_SIGMA_FRACTION = 0.5
-"""...or while the uncertainty along it exceeds this fraction (the range could fold over
-the anchor)."""
-N_ITER = 3
-"""Iterations of the iterated-EKF range update (Gauss-Newton): the line of sight is taken at
-the posterior, not at the prior, estimate."""
-MAX_CURVATURE_FRACTION = 0.25
-"""...and while the second-order (curvature) term exceeds this fraction of the linear
-innovation sigma.  That term is a *bias* that persists from epoch to epoch as long as the
-cross-range error does, so carrying it as white variance would let repeated ranges average
-it away: the filter would pin the along-range position to a wrong value, confidently (seen
-in the canyon: a 30 m height error at 130 m range biases the range by 3 m).  Deferring
-instead lets the along-range precision improve only down to ~4x the curvature bias."""
+N_ITER = 4
+"""Gauss-Newton iterations when a range reference is (re)set: the reference is the
+iterated (maximum a posteriori) point of that range, on the sphere, not the prior."""
 
 
 def predict(
@@ -101,10 +92,52 @@ def split_variance(u_ecef: np.ndarray, P_rel_m2: np.ndarray) -> tuple[float, flo
     return float(u @ P @ u), float(np.max(np.linalg.eigvalsh(Q @ P @ Q)))
 
 
-def jacobian(u_ecef: np.ndarray, R_enu2ecef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(d y / d r_uav (3,), d y / d e (3,))`` (module docstring)."""
+def jacobian(u_ecef: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d y / d r_uav (3,), d y / d x_anchor (k,))`` for the anchor-error map ``M``
+    (3, k) (module docstring)."""
     u = np.asarray(u_ecef, dtype=float)
-    return u.copy(), -(u @ R_enu2ecef)
+    return u.copy(), u @ np.asarray(M, dtype=float)
+
+
+def relative_ecef(
+    uav_pos_ecef_m: np.ndarray, anchor_pos_ecef_m: np.ndarray, M: np.ndarray, x_anchor: np.ndarray
+) -> np.ndarray:
+    """``r_uav - (a - M x_a)``: the UAV's position relative to the anchor's best estimate."""
+    return (
+        np.asarray(uav_pos_ecef_m, float)
+        - np.asarray(anchor_pos_ecef_m, float)
+        + np.asarray(M, float) @ np.asarray(x_anchor, float)
+    )
+
+
+def rows(
+    u_ref_ecef: np.ndarray, n: int, anchor_cols: np.ndarray, M: np.ndarray, curv_col: int | None
+) -> np.ndarray:
+    """The range's row ``h`` (n,) on the error state, linearised along ``u_ref_ecef``: the
+    UAV's position, the anchor's states ``anchor_cols`` through ``M`` and the curvature
+    bias state ``curv_col`` (None: none)."""
+    h = np.zeros(n)
+    h[POS], h_a = jacobian(u_ref_ecef, M)
+    h[anchor_cols] += h_a
+    if curv_col is not None:
+        h[curv_col] = 1.0
+    return h
+
+
+def predict_state(
+    uav_pos_ecef_m: np.ndarray,
+    anchor_pos_ecef_m: np.ndarray,
+    x: np.ndarray,
+    anchor_cols: np.ndarray,
+    M: np.ndarray,
+    curv_col: int | None,
+    bias_m: float = 0.0,
+) -> float:
+    """The range predicted from a whole nominal state (the UAV position and the error
+    state's nominal vector ``x``): what :func:`rows` differentiates at the reference."""
+    d = relative_ecef(uav_pos_ecef_m, anchor_pos_ecef_m, M, x[anchor_cols])
+    c = 0.0 if curv_col is None else float(x[curv_col])
+    return float(np.sqrt(d @ d)) + bias_m + c
 
 
 def anchor_var_enu(hacc_m: float, vacc_m: float) -> np.ndarray:
@@ -143,10 +176,11 @@ def noise(
 
 def anchor_sensitivity(
     sat_pos_tx_ecef_m: np.ndarray, anchor_pos_ecef_m: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(K (3, n), m (n,))``: how the anchor's standalone fix moves per metre of range
-    error on each of its ``n`` satellites (ECEF; ``G = [-u^T, 1]``, unit weights as
-    :func:`coopnav_mav.core.spp.solve_spp`), and their troposphere mapping values.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(K (3, n), m (n,), el_rad (n,))``: how the anchor's standalone fix moves per metre
+    of range error on each of its ``n`` satellites (ECEF; ``G = [-u^T, 1]``, unit weights as
+    :func:`coopnav_mav.core.spp.solve_spp`), their troposphere mapping values and
+    elevations.
 
     Raises ``ValueError`` for a degenerate geometry (fewer than 4 satellites)."""
     geom = pseudorange.geometry(sat_pos_tx_ecef_m, anchor_pos_ecef_m)
@@ -155,4 +189,4 @@ def anchor_sensitivity(
         raise ValueError(f"anchor fix geometry needs 4 or more satellites, got {n}")
     G = np.column_stack((-geom.u_ecef, np.ones(n)))
     K = np.linalg.solve(G.T @ G, G.T)[:3]
-    return K, geom.tropo_map
+    return K, geom.tropo_map, geom.el_rad

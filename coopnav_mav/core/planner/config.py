@@ -18,11 +18,9 @@ from coopnav_mav.core.sensor_specs import GnssNoiseSpec, UwbSpec
 OBJECTIVES = ("pdop", "weighted-pdop", "covariance")
 
 _GNSS = GnssNoiseSpec()
-DEFAULT_SIGMA_URE_M = math.sqrt(
-    _GNSS.code_sigma_m**2 + _GNSS.mp_sigma_m**2 + _GNSS.orbit_error_sigma_m**2
-)
-"""User range error of the paper's challenged sky: code noise, 8 m multipath and the
-broadcast orbit error added in quadrature (~8.2 m)."""
+DEFAULT_SIGMA_URE_M = _GNSS.ure_m
+"""User range error of the paper's challenged sky: code noise, the 8 m zero-elevation
+multipath at 45 deg and the broadcast orbit/clock error (SISRE) in quadrature (~5.7 m)."""
 
 DEFAULT_SIGMA_UWB_M = UwbSpec().filter_sigma_m
 """The UWB range sigma the paper's filter assumes (5 cm)."""

@@ -1,0 +1,119 @@
+"""The navigation filter's configuration: one frozen dataclass, the paper's values by default.
+
+Sensor specifications (:mod:`coopnav_mav.core.sensor_specs`) describe the sensors; the
+fields below say how the filter models them.  A TOML ``[nav]`` table maps onto these field
+names one to one (``coopnav run --config``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from coopnav_mav.core.atmosphere import STD_REL_HUMIDITY
+from coopnav_mav.core.ekf import CHI2_1DOF_P999
+from coopnav_mav.core.sensor_specs import (
+    OPEN_SKY_GNSS,
+    ClockSpec,
+    GnssNoiseSpec,
+    ImuSpec,
+    UwbSpec,
+)
+
+MOTION_MODELS = ("ins", "pv")
+MULTIPATH_MODES = ("gm", "inflate", "white")
+PHASE_MULTIPATH_MODES = ("gm", "inflate", "white")
+ORBIT_MODES = ("gm", "white", "off")
+ANCHOR_MODES = ("gm", "white", "off")
+
+
+@dataclass(frozen=True, slots=True)
+class NavConfig:
+    """Filter configuration (module docstring).
+
+    * ``motion``: ``ins`` (strapdown on the IMU, the paper) or ``pv`` (no IMU: position and
+      velocity driven by white acceleration of PSD ``pv_accel_psd_m2ps3``);
+    * ``multipath_mode``/``phase_multipath_mode``: per-satellite Gauss-Markov states (``gm``),
+      or white noise inflated to the long-run variance of an average (``inflate``), or plain
+      white (``white``, the paper's naive model);
+    * ``orbit_mode``: the broadcast orbit+clock error along the line of sight as a GM state
+      per satellite (``gm``), white, or ignored;
+    * ``uwb_anchor_mode``: the UGV's reported-position error as states (``gm``), as white
+      range noise (``white``) or ignored (``off``); ``uwb_anchor_correlated`` uses the UGV's
+      raw GNSS epoch and fix, when they are in the stream, to share orbit errors with the
+      UAV's own states;
+    * ``uwb_curv_tau_s``: correlation time of the UWB linearisation (curvature) bias state;
+      ``uwb_reref_factor``: a range reference is re-linearised once the relative
+      position's cross-range sigma has shrunk by this factor since it was set;
+    * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
+      four rows in all (satellites plus ranges);
+    * ``init_attitude_from_truth``: take the initial attitude from the simulator's truth
+      message (an experiment option only: a vehicle has no truth); by default it comes from
+      levelling the specific force, the heading from an ATTITUDE report, the GNSS velocity
+      or, failing both, a wide prior;
+    * ``code_sigma_scale``: factor on the receiver's code noise (3 for an iono-free
+      combination of two codes).
+    """
+
+    imu: ImuSpec = field(default_factory=ImuSpec)
+    clock: ClockSpec = field(default_factory=ClockSpec)
+    gnss: GnssNoiseSpec = field(default_factory=GnssNoiseSpec)
+    uwb: UwbSpec = field(default_factory=UwbSpec)
+    ugv_gnss: GnssNoiseSpec = OPEN_SKY_GNSS  # the anchor's receiver (its fix errors)
+    receiver: str = "uav"
+    motion: str = "ins"
+    pv_accel_psd_m2ps3: float = 1.0
+    use_carrier: bool = True
+    use_uwb: bool = True
+    multipath_mode: str = "gm"
+    phase_multipath_mode: str = "gm"
+    orbit_mode: str = "gm"
+    orbit_tau_s: float = 3.0 * 3600.0
+    uwb_anchor_mode: str = "gm"
+    uwb_anchor_correlated: bool = True
+    anchor_tau_s: float = 3.0 * 3600.0
+    anchor_stale_s: float = 30.0
+    uwb_curv_tau_s: float = 60.0
+    uwb_curv_sigma_scale: float = 1.0
+    uwb_reref_factor: float = 1.5
+    gate_code_chi2: float = CHI2_1DOF_P999
+    gate_phase_chi2: float = CHI2_1DOF_P999
+    gate_uwb_chi2: float = CHI2_1DOF_P999
+    min_sats_init: int = 4
+    el_mask_rad: float = 0.0  # on top of the receiver's own tracking mask
+    cov_step_s: float = 0.1
+    rel_humidity: float = STD_REL_HUMIDITY
+    tropo_sigma_m: float = 0.05  # humidity 0.2-0.9 against the assumed 0.5: ~3-4 cm of zwd
+    tropo_q_m2ps: float = 1e-9
+    init_pos_sigma_m: float = 100.0
+    init_vel_sigma_mps: float = 0.5
+    init_vel_sigma_unknown_mps: float = 5.0
+    init_clock_sigma_m: float = 100.0
+    init_tilt_sigma_rad: float = math.radians(2.0)
+    init_heading_sigma_rad: float = math.radians(5.0)
+    init_heading_unknown_sigma_rad: float = math.radians(30.0)
+    heading_from_velocity_mps: float = 2.0
+    amb_init_sigma_m: float = 30.0
+    init_attitude_from_truth: bool = False
+    scale_factor_noise: bool = True
+    max_code_rejects: int = 3
+    code_sigma_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, val, allowed in (
+            ("motion", self.motion, MOTION_MODELS),
+            ("multipath_mode", self.multipath_mode, MULTIPATH_MODES),
+            ("phase_multipath_mode", self.phase_multipath_mode, PHASE_MULTIPATH_MODES),
+            ("orbit_mode", self.orbit_mode, ORBIT_MODES),
+            ("uwb_anchor_mode", self.uwb_anchor_mode, ANCHOR_MODES),
+        ):
+            if val not in allowed:
+                raise ValueError(f"NavConfig.{name}: {val!r} is not one of {', '.join(allowed)}")
+        for name in ("cov_step_s", "uwb_curv_tau_s", "pv_accel_psd_m2ps3", "code_sigma_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
+        if not self.uwb_reref_factor > 1.0:
+            raise ValueError(f"NavConfig.uwb_reref_factor: must be > 1, got {self.uwb_reref_factor}")
+        if not (isinstance(self.min_sats_init, int) and self.min_sats_init >= 4):
+            raise ValueError(f"NavConfig.min_sats_init: must be an integer >= 4, got {self.min_sats_init!r}")

@@ -1,0 +1,366 @@
+"""GNSS fusion: every epoch's pseudoranges and carrier phases, however few the satellites.
+
+Tightly coupled in earnest: once the filter runs, one satellite is one (or two, with its
+phase) rows of information; nothing waits for four.  Per satellite the error state carries
+(:mod:`coopnav_mav.core.nav.state`):
+
+* ``(sat, "amb")``  float carrier ambiguity (m), constant; added at acquisition from
+  code-minus-carrier with a diffuse prior, reset on a slip (lock flag, slip flag, a
+  time-differenced phase test, or a gated phase);
+* ``(sat, "mp")``   zero-elevation code multipath, first-order Gauss-Markov of the
+  receiver spec's ``mp_sigma_m``/``mp_tau_s``, entering the row times the elevation
+  model's factor (mode ``gm``).  The canyon's multipath (8 m, 120 s) is strongly
+  correlated: as white noise the filter would average it down by ``sqrt(N)`` over N epochs
+  and be badly over-confident.  Alternatives: ``inflate`` (white, variance times
+  ``(1 + a)/(1 - a)``, ``a = exp(-dt/tau)``: the long-run variance of an average of a GM
+  sequence; consistent but throws away most of the code) and ``white`` (the paper's naive
+  model, for comparison);
+* ``(sat, "pmp")``  zero-elevation phase multipath, Gauss-Markov of ``mp_phase_sigma_m`` /
+  ``mp_tau_s`` (mode ``gm``).  Only millimetres, but left white it is what breaks
+  consistency: the phases pin the up/clock/troposphere combination so tightly that a
+  correlated error of 2-3 mm, averaged as if independent, leaves the filter several times
+  over-confident within minutes (measured: mean NEES 2.7 -> 14 in open sky);
+* ``(sat, "orb")``  broadcast orbit+clock error along the line of sight, shared by code and
+  phase, Gauss-Markov of the spec's SISRE / ``orbit_tau_s`` (the simulator's error is a sum
+  of 6-24 h sinusoids: near-constant over a run, so it must not be white either).
+
+The rows come from :func:`coopnav_mav.core.models.pseudorange.rows` and
+:func:`coopnav_mav.core.models.carrier.rows`; the update is the gated Joseph update of
+:func:`coopnav_mav.core.ekf.joseph_update` (one gate per row, named constants).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopnav_mav.core import process
+from coopnav_mav.core.ekf import joseph_update
+from coopnav_mav.core.models import carrier, pseudorange
+from coopnav_mav.core.process import VEL
+from coopnav_mav.core.sensor_specs import multipath_scale
+from coopnav_mav.core.types import GnssEpoch
+
+
+@dataclass(slots=True, eq=False)
+class PhaseRef:
+    """Last epoch's phase minus its prediction without ambiguity, per satellite, with the
+    lines of sight, mapping values and multipath factors that move it when the state is
+    corrected (the data-driven slip test differences it with the next epoch's)."""
+
+    ids: tuple[str, ...]
+    u: np.ndarray
+    m: np.ndarray
+    k: np.ndarray
+    resid: np.ndarray
+
+    @classmethod
+    def empty(cls) -> PhaseRef:
+        return cls((), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
+
+    def lookup(self, ids: tuple[str, ...]) -> np.ndarray:
+        pos = {s: j for j, s in enumerate(self.ids)}
+        return np.fromiter((pos.get(s, -1) for s in ids), dtype=np.int64, count=len(ids))
+
+    def drop(self, sat: str) -> None:
+        if sat in self.ids:
+            keep = np.array([s != sat for s in self.ids])
+            self.ids = tuple(s for s in self.ids if s != sat)
+            self.u, self.m, self.k, self.resid = (
+                self.u[keep], self.m[keep], self.k[keep], self.resid[keep],
+            )  # fmt: skip
+
+
+@dataclass(slots=True, eq=False)
+class EpochDiag:
+    """Per-satellite diagnostics of the last epoch (NaN where a row was not formed)."""
+
+    ids: tuple[str, ...]
+    el: np.ndarray
+    az: np.ndarray
+    code_res: np.ndarray
+    code_ratio: np.ndarray
+    phase_res: np.ndarray
+    phase_ratio: np.ndarray
+
+    @classmethod
+    def nan(cls, ids: tuple[str, ...], el: np.ndarray, az: np.ndarray) -> EpochDiag:
+        n = len(ids)
+        return cls(
+            ids, np.asarray(el, float).copy(), np.asarray(az, float).copy(),
+            *(np.full(n, np.nan) for _ in range(4)),
+        )  # fmt: skip
+
+    @classmethod
+    def empty(cls) -> EpochDiag:
+        return cls.nan((), np.zeros(0), np.zeros(0))
+
+
+class GnssFusion:
+    """Per-satellite bookkeeping and the GNSS update of one epoch (module docstring)."""
+
+    def __init__(self, fs) -> None:
+        self.fs = fs
+        self.sats: tuple[str, ...] = ()
+        self.pref = PhaseRef.empty()
+        self.code_rejects: dict[str, int] = {}
+        self.diag = EpochDiag.empty()
+        self.used_ids: tuple[str, ...] = ()
+        self.gated_ids: tuple[str, ...] = ()
+        self.used_pos_rot: np.ndarray = np.zeros((0, 3))
+        self.geom_lla: tuple[float, float, float] | None = None
+        self.epoch_dt = 1.0
+        self.t_epoch: float | None = None
+        self.predict_only = True
+        self.few_sats = False
+        fs.on_feedback(self._move_phase_refs)
+
+    # ------------------------------------------------------------------------- models
+    def _code_white_extra(self, k: np.ndarray) -> np.ndarray:
+        g, mode = self.fs.cfg.gnss, self.fs.cfg.multipath_mode
+        if mode == "gm":
+            return np.zeros_like(k)
+        var = (g.mp_sigma_m * k) ** 2
+        if mode == "white":
+            return var
+        a = process.gm_decay(g.mp_tau_s, self.epoch_dt)
+        return var * (1.0 + a) / max(1.0 - a, 1e-9)
+
+    def _phase_mp_white(self, k: np.ndarray) -> np.ndarray:
+        """The phase multipath sigma left in the white phase noise (0 when it is a state)."""
+        g, mode = self.fs.cfg.gnss, self.fs.cfg.phase_multipath_mode
+        if mode == "gm":
+            return np.zeros_like(k)
+        if mode == "white":
+            return g.mp_phase_sigma_m * k
+        a = process.gm_decay(g.mp_tau_s, self.epoch_dt)
+        return g.mp_phase_sigma_m * k * math.sqrt((1.0 + a) / max(1.0 - a, 1e-9))
+
+    # ------------------------------------------------------------------------- update
+    def update(self, e: GnssEpoch) -> None:
+        """Fuse one epoch of the UAV's receiver (the covariance is already propagated)."""
+        fs = self.fs
+        c, es = fs.cfg, fs.es
+        if self.t_epoch is not None and e.t_gps_s > self.t_epoch:
+            self.epoch_dt = e.t_gps_s - self.t_epoch
+        self.t_epoch = e.t_gps_s
+        ok = (
+            np.isfinite(e.pseudorange_m)
+            & np.all(np.isfinite(e.sat_pos_ecef_m), axis=1)
+            & np.isfinite(e.sat_clock_m)
+        )
+        r = fs.motion.pos_at(e.t_gps_s)
+        sel = np.flatnonzero(ok)
+        geom = pseudorange.geometry(e.sat_pos_ecef_m[sel], r, c.rel_humidity)
+        keep = geom.el_rad >= c.el_mask_rad
+        if not np.all(keep):
+            sel = sel[keep]
+            geom = pseudorange.geometry(e.sat_pos_ecef_m[sel], r, c.rel_humidity)
+        ids = tuple(e.sat_ids[i] for i in sel)
+        code = e.pseudorange_m[sel]
+        satclk = e.sat_clock_m[sel]
+        phase = carrier.phase_m(e.carrier_cycles[sel], e.wavelength_m[sel])
+        has_phase = np.isfinite(phase) & c.use_carrier
+        lock = e.lock[sel] & ~e.slip[sel]
+        k_mp = multipath_scale(c.gnss.mp_el_model, geom.el_rad)
+        self._sync_states(ids, code, phase, has_phase, lock, k_mp)
+        n = len(ids)
+        self.sats = ids
+        self.few_sats = n < 4
+        diag = EpochDiag.nan(ids, geom.el_rad, geom.az_rad)
+
+        # predictions: everything but the ambiguity for the phase (the slip test's residual)
+        x = es.x
+        xe = np.append(x, 0.0)  # index -1 reads 0 for absent states
+        i_amb = es.indices((s, "amb") for s in ids)
+        orb = xe[es.indices((s, "orb") for s in ids)]
+        mp = xe[es.indices((s, "mp") for s in ids)]
+        pmp = xe[es.indices((s, "pmp") for s in ids)]
+        y_code = code - pseudorange.predict(geom, satclk, x[process.CLK], x[process.TROPO],
+                                            k_mp * mp + orb)  # fmt: skip
+        resid_phase = phase - pseudorange.predict(
+            geom, satclk, x[process.CLK], x[process.TROPO], orb + k_mp * pmp
+        )
+        use_ph = has_phase & (i_amb >= 0)
+        y_phase = resid_phase - xe[i_amb]
+        if c.use_carrier and self.pref.ids:
+            self._slip_test(ids, geom, phase, code, resid_phase, use_ph, lock, k_mp, mp)
+            y_phase = resid_phase - np.append(es.x, 0.0)[i_amb]
+
+        if n == 0:
+            self._no_rows(diag)
+            return
+        kph = np.flatnonzero(use_ph)
+        m_c, m_p = n, kph.size
+        Hc, cols_c = pseudorange.rows(geom, ids, es, k_mp)
+        Hp, cols_p = carrier.rows(geom, ids, es, k_mp)
+        H = np.vstack((Hc, Hp[kph]))
+        cols = np.unique(np.concatenate((cols_c, cols_p)))
+        y = np.concatenate((y_code, y_phase[kph]))
+        code_sigma = c.gnss.code_sigma_m * c.code_sigma_scale
+        rvar = np.concatenate(
+            (
+                pseudorange.noise(geom.el_rad, code_sigma) + self._code_white_extra(k_mp),
+                carrier.noise(c.gnss.phase_sigma_m, self._phase_mp_white(k_mp[kph]), m_p),
+            )
+        )
+        if c.orbit_mode == "white":
+            rvar += c.gnss.sisre_m**2
+        gate = np.concatenate((np.full(m_c, c.gate_code_chi2), np.full(m_p, c.gate_phase_chi2)))
+        res = joseph_update(es.P, H, y, rvar, gate, cols)
+        fs.score(res)
+        es.P = res.P
+        # ambiguity-free phase residuals for next epoch's slip test, kept at the latest
+        # state: the feedback hook moves them with every correction (this one and any UWB)
+        kref = kph[res.accepted[m_c:]]
+        self.pref = PhaseRef(
+            tuple(ids[k] for k in kref), geom.u_ecef[kref], geom.tropo_map[kref], k_mp[kref],
+            resid_phase[kref],
+        )  # fmt: skip
+        fs.feedback(res.dx)
+        self._bookkeeping(res, ids, kph, m_c, diag, geom, phase, code, k_mp)
+
+    def _no_rows(self, diag: EpochDiag) -> None:
+        cnt = self.fs.counters
+        self.predict_only = True
+        cnt["predict_only"] += 1
+        self.diag = diag
+        self.used_ids, self.gated_ids = (), ()
+        self.used_pos_rot = np.zeros((0, 3))
+        self.pref = PhaseRef.empty()
+
+    def _bookkeeping(self, res, ids, kph, m_c, diag, geom, phase, code, k_mp) -> None:
+        fs = self.fs
+        c, es, cnt = fs.cfg, fs.es, fs.counters
+        n = len(ids)
+        acc_c, acc_p = res.accepted[:m_c], res.accepted[m_c:]
+        cnt["gnss_updates"] += 1
+        cnt["code_used"] += int(np.count_nonzero(acc_c))
+        cnt["code_rejected"] += int(m_c - np.count_nonzero(acc_c))
+        cnt["phase_used"] += int(np.count_nonzero(acc_p))
+        cnt["phase_rejected"] += int(kph.size - np.count_nonzero(acc_p))
+        diag.code_res[:] = res.innovation[:m_c]
+        diag.code_ratio[:] = res.test_ratio[:m_c]
+        diag.phase_res[kph] = res.innovation[m_c:]
+        diag.phase_ratio[kph] = res.test_ratio[m_c:]
+        self.diag = diag
+        gated = np.zeros(n, dtype=bool)
+        gated[~acc_c] = True
+        gated[kph[~acc_p]] = True
+        used = np.zeros(n, dtype=bool)
+        used[acc_c] = True
+        self.used_ids = tuple(ids[k] for k in np.flatnonzero(used))
+        self.gated_ids = tuple(ids[k] for k in np.flatnonzero(gated))
+        self.predict_only = not np.any(res.accepted)
+        if self.predict_only:
+            cnt["predict_only"] += 1
+        self.used_pos_rot = geom.rx_pos_ecef_m + geom.u_ecef[used] * geom.range_m[used, None]
+        self.geom_lla = (geom.lat_rad, geom.lon_rad, geom.h_m)
+        # a gated phase is a slip until shown otherwise: restart its ambiguity
+        for j in np.flatnonzero(~acc_p):
+            k = kph[j]
+            self._reset_amb(ids[k], phase[k], code[k], k_mp[k])
+            cnt["amb_resets_gated"] += 1
+        for k in range(n):
+            s = ids[k]
+            if acc_c[k]:
+                self.code_rejects[s] = 0
+                continue
+            self.code_rejects[s] = self.code_rejects.get(s, 0) + 1
+            if self.code_rejects[s] >= c.max_code_rejects and (s, "mp") in es:
+                es.reset((s, "mp"), 0.0, c.gnss.mp_sigma_m**2)
+                self.code_rejects[s] = 0
+
+    def _slip_test(self, ids, geom, phase, code, resid_phase, use_ph, lock, k_mp, mp) -> None:
+        """Data-driven slips on time-differenced phase (tracked, locked satellites)."""
+        fs = self.fs
+        es, cnt = fs.es, fs.counters
+        j_prev = self.pref.lookup(ids)
+        cont = use_ph & lock & (j_prev >= 0)
+        if np.count_nonzero(cont) < 3:
+            return
+        kk = np.flatnonzero(cont)
+        prev = self.pref.resid[j_prev[kk]]
+        u = geom.u_ecef[kk]
+        var = self.epoch_dt**2 * np.einsum("ij,jk,ik->i", u, es.P[VEL, VEL], u)
+        var += 2.0 * carrier.noise(
+            fs.cfg.gnss.phase_sigma_m, self._phase_mp_white(k_mp[kk]), kk.size
+        )
+        slip, _ = carrier.time_difference_slips(resid_phase[kk], prev, np.sqrt(var))
+        for k in kk[slip]:
+            self._reset_amb(ids[k], phase[k], code[k], k_mp[k], mp[k])
+            cnt["slips_detected"] += 1
+
+    def _sync_states(self, ids, code, phase, has_phase, lock, k_mp) -> None:
+        """Remove lost satellites' states, add new ones', reset slipped ambiguities."""
+        fs = self.fs
+        c, es = fs.cfg, fs.es
+        now = set(ids)
+        lost = [s for s in self.sats if s not in now]
+        if lost:
+            es.remove([k for k in es.keys if isinstance(k, tuple) and k[0] in lost])
+            for s in lost:
+                self.code_rejects.pop(s, None)
+                self.pref.drop(s)
+        new_keys, x0, var0, tau, sig = [], [], [], [], []
+        g = c.gnss
+
+        def add(key, v0, sigma, tau_s, x_init=0.0):
+            new_keys.append(key)
+            x0.append(x_init)
+            var0.append(v0)
+            tau.append(tau_s)
+            sig.append(sigma)
+
+        pm = c.phase_multipath_mode == "gm" and g.mp_phase_sigma_m > 0
+        for k, s in enumerate(ids):
+            if c.multipath_mode == "gm" and (s, "mp") not in es and g.mp_sigma_m > 0:
+                add((s, "mp"), g.mp_sigma_m**2, g.mp_sigma_m, g.mp_tau_s)
+            if c.orbit_mode == "gm" and (s, "orb") not in es and g.sisre_m > 0:
+                add((s, "orb"), g.sisre_m**2, g.sisre_m, c.orbit_tau_s)
+            if has_phase[k] and pm and (s, "pmp") not in es:
+                add((s, "pmp"), g.mp_phase_sigma_m**2, g.mp_phase_sigma_m, g.mp_tau_s)
+            if has_phase[k] and (s, "amb") not in es:
+                a0 = float(carrier.ambiguity_init(phase[k], code[k]))
+                add((s, "amb"), c.amb_init_sigma_m**2, 0.0, math.inf, a0)
+        if new_keys:
+            es.add(new_keys, np.array(x0), np.array(var0), np.array(tau), np.array(sig))
+        prev = set(self.sats)
+        for k, s in enumerate(ids):
+            key = (s, "amb")
+            if key not in es:
+                continue
+            if not has_phase[k]:
+                es.remove([key, (s, "pmp")])
+                self.pref.drop(s)
+            elif not lock[k] and s in prev:
+                i_mp = es.index((s, "mp"))
+                mp = es.x[i_mp] if i_mp is not None else 0.0
+                self._reset_amb(s, phase[k], code[k], k_mp[k], mp)
+                fs.counters["slips_flagged"] += 1
+
+    def _reset_amb(
+        self, sat: str, phase_m: float, code_m: float, k_mp: float, mp_m: float | None = None
+    ) -> None:
+        es = self.fs.es
+        if mp_m is None:
+            i_mp = es.index((sat, "mp"))
+            mp_m = es.x[i_mp] if i_mp is not None else 0.0
+        x0 = float(carrier.ambiguity_init(phase_m, code_m, k_mp * mp_m))
+        es.reset((sat, "amb"), x0, self.fs.cfg.amb_init_sigma_m**2)
+        self.pref.drop(sat)
+
+    def _move_phase_refs(self, dx: np.ndarray) -> None:
+        """Feedback hook: keep the slip test's residuals at the corrected state."""
+        pref = self.pref
+        if not pref.ids:
+            return
+        es = self.fs.es
+        i_orb = es.indices((s, "orb") for s in pref.ids)
+        i_pmp = es.indices((s, "pmp") for s in pref.ids)
+        d_sat = np.where(i_orb >= 0, dx[i_orb], 0.0) + pref.k * np.where(i_pmp >= 0, dx[i_pmp], 0.0)
+        pref.resid -= (
+            -pref.u @ dx[process.POS] + dx[process.CLK] + pref.m * dx[process.TROPO] + d_sat
+        )
