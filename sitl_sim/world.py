@@ -101,7 +101,8 @@ class World:
         }  # fmt: skip
         self.imu = ImuModel(sc.imu, self.dt_imu_s, self.seed)
         self.ahrs = AhrsModel(
-            np.radians(sc.uav.ahrs_tilt_sigma_deg), np.radians(sc.uav.ahrs_heading_sigma_deg),
+            np.radians(sc.uav.ahrs_tilt_sigma_deg),
+            np.radians(sc.uav.ahrs_heading_sigma_deg),
             self.seed,
         )
         obstacles = list(sc.ugv.geofence_enu_m or ())

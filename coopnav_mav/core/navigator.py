@@ -364,11 +364,24 @@ class Navigator:
         if d_up >= -MIRROR_BELOW_M:
             return
         m = copy.deepcopy(h)
-        m.fs.motion.set_position(r - 2.0 * d_up * up)
+        r_m = r - 2.0 * d_up * up
         Rf = np.eye(3) - 2.0 * np.outer(up, up)
+        m.fs.motion.reflect(r_m, Rf)
+        # the reflection is a symmetry of the range, not of the satellites: the mirror keeps
+        # its position's (reflected) uncertainty but none of its correlations (with the
+        # clock above all: GNSS ties height and clock one way, which a reflection reverses)
         P = m.fs.es.P
-        P[POS, :] = Rf @ P[POS, :]
-        P[:, POS] = P[:, POS] @ Rf
+        P_pp = Rf @ P[POS, POS] @ Rf
+        P[POS, :] = 0.0
+        P[:, POS] = 0.0
+        P[POS, POS] = P_pp
+        # the codes seen from the reflected point: the clock takes their mean change; the
+        # phases restart (their ambiguities were fitted to the other point)
+        sats = m.gnss.used_pos_rot
+        if sats.shape[0]:
+            dr = np.linalg.norm(sats - r_m, axis=1) - np.linalg.norm(sats - r, axis=1)
+            m.fs.es.x[CLK] -= float(np.mean(dr))
+        m.gnss.restart_phases()
         m.uwb.reset()
         h.prior += BELOW_GROUND_PRIOR
         self._hyps.append(m)

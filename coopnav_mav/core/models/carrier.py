@@ -88,9 +88,7 @@ def time_difference_slips(
     return np.abs(d) > thr, d
 
 
-def rows(
-    geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def rows(geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(H (N, es.n), cols)``: the phases' partials on the error state ``es`` (position,
     clock, troposphere, each satellite's ``amb``, ``orb`` and ``pmp`` states when present)."""
     n = len(sat_ids)

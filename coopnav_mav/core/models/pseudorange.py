@@ -143,9 +143,7 @@ def noise(
     return var + white_extra_var_m2
 
 
-def dynamic_rows(
-    H: np.ndarray, rows: np.ndarray, es, keys: list, coef: np.ndarray
-) -> np.ndarray:
+def dynamic_rows(H: np.ndarray, rows: np.ndarray, es, keys: list, coef: np.ndarray) -> np.ndarray:
     """Write ``coef`` into ``H[rows, index(key)]`` where the keyed state exists; return the
     columns written (the caller's ``cols`` for a sparse update)."""
     idx = es.indices(keys)
@@ -154,9 +152,7 @@ def dynamic_rows(
     return idx[ok]
 
 
-def rows(
-    geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def rows(geom: GnssGeometry, sat_ids, es, mp_scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(H (N, es.n), cols)``: the pseudoranges' partials on the error state ``es``
     (position, clock, troposphere, and each satellite's ``mp``/``orb`` states when present);
     ``cols`` lists the columns that may be non-zero."""

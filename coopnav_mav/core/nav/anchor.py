@@ -121,7 +121,9 @@ class AnchorModels:
         if c.uwb_anchor_mode == "off":
             return AnchorTerms(np.zeros(0, np.int64), np.zeros((3, 0)), np.zeros((3, 3)), "off")
         if c.uwb_anchor_mode == "white":
-            return AnchorTerms(np.zeros(0, np.int64), np.zeros((3, 0)), (R * var_enu) @ R.T, "white")
+            return AnchorTerms(
+                np.zeros(0, np.int64), np.zeros((3, 0)), (R * var_enu) @ R.T, "white"
+            )
         if (
             c.uwb_anchor_correlated
             and ag is not None

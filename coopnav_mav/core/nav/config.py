@@ -42,9 +42,9 @@ class NavConfig:
       range noise (``white``) or ignored (``off``); ``uwb_anchor_correlated`` uses the UGV's
       raw GNSS epoch and fix, when they are in the stream, to share orbit errors with the
       UAV's own states;
-    * ``uwb_curv_tau_s``: correlation time of the UWB linearisation (curvature) bias state;
-      ``uwb_reref_factor``: a range reference is re-linearised once the relative
-      position's cross-range sigma has shrunk by this factor since it was set;
+    * ``uwb_curv_tau_s``: how fast the UWB curvature state may wander (a Gauss-Markov time
+      constant with the present curvature's sigma); ``uwb_curv_sigma_scale`` scales that
+      sigma (:mod:`coopnav_mav.core.nav.uwb`);
     * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
       four rows in all (satellites plus ranges);
     * ``init_attitude_from_truth``: take the initial attitude from the simulator's truth
@@ -73,9 +73,8 @@ class NavConfig:
     uwb_anchor_correlated: bool = True
     anchor_tau_s: float = 3.0 * 3600.0
     anchor_stale_s: float = 30.0
-    uwb_curv_tau_s: float = 60.0
+    uwb_curv_tau_s: float = 30.0
     uwb_curv_sigma_scale: float = 1.0
-    uwb_reref_factor: float = 1.5
     gate_code_chi2: float = CHI2_1DOF_P999
     gate_phase_chi2: float = CHI2_1DOF_P999
     gate_uwb_chi2: float = CHI2_1DOF_P999
@@ -113,7 +112,7 @@ class NavConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
-        if not self.uwb_reref_factor > 1.0:
-            raise ValueError(f"NavConfig.uwb_reref_factor: must be > 1, got {self.uwb_reref_factor}")
         if not (isinstance(self.min_sats_init, int) and self.min_sats_init >= 4):
-            raise ValueError(f"NavConfig.min_sats_init: must be an integer >= 4, got {self.min_sats_init!r}")
+            raise ValueError(
+                f"NavConfig.min_sats_init: must be an integer >= 4, got {self.min_sats_init!r}"
+            )

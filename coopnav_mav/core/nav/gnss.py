@@ -352,6 +352,12 @@ class GnssFusion:
         es.reset((sat, "amb"), x0, self.fs.cfg.amb_init_sigma_m**2)
         self.pref.drop(sat)
 
+    def restart_phases(self) -> None:
+        """Forget every ambiguity (and phase multipath): the next epoch re-acquires them."""
+        es = self.fs.es
+        es.remove([k for k in es.keys if isinstance(k, tuple) and k[1] in ("amb", "pmp")])
+        self.pref = PhaseRef.empty()
+
     def _move_phase_refs(self, dx: np.ndarray) -> None:
         """Feedback hook: keep the slip test's residuals at the corrected state."""
         pref = self.pref

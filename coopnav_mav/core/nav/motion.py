@@ -132,9 +132,11 @@ class InsMotion:
     def correct(self, dx: np.ndarray) -> None:
         self.ins.correct(dx[ATT], dx[VEL], dx[POS], dx[BA], dx[BG])
 
-    def set_position(self, pos_ecef_m: np.ndarray) -> None:
-        """Move the nominal (a reflected start-up hypothesis)."""
+    def reflect(self, pos_ecef_m: np.ndarray, R: np.ndarray) -> None:
+        """Move the nominal to its mirror image (a mirror hypothesis): the position to
+        ``pos_ecef_m``, the velocity through the reflection ``R``."""
         self.ins.r = [float(v) for v in pos_ecef_m]
+        self.ins.v = [float(v) for v in R @ np.array(self.ins.v)]
         self.ins.refresh_gravity()
 
 
@@ -203,8 +205,9 @@ class PvMotion:
         self.r = self.r + dx[POS]
         self.v = self.v + dx[VEL]
 
-    def set_position(self, pos_ecef_m: np.ndarray) -> None:
+    def reflect(self, pos_ecef_m: np.ndarray, R: np.ndarray) -> None:
         self.r = np.asarray(pos_ecef_m, dtype=float).copy()
+        self.v = R @ self.v
 
 
 def pv_transition(dt: float, q_accel: float, cfg) -> tuple[np.ndarray, np.ndarray]:

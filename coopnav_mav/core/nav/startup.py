@@ -174,7 +174,9 @@ def initial_solutions(
     sols: list[tuple[np.ndarray, float]] = []
     for x0 in starts:
         x, ssr = _gauss_newton(e, idx, ranges, w_code, w_rng, bias, x0, cfg.rel_humidity)
-        if x is not None and not any(np.linalg.norm(x[:3] - s[:3]) < SAME_SOLUTION_M for s, _ in sols):
+        if x is not None and not any(
+            np.linalg.norm(x[:3] - s[:3]) < SAME_SOLUTION_M for s, _ in sols
+        ):
             sols.append((x, ssr))
     if ranges:
         _, _, h_a = ecef2lla(np.asarray(ranges[0].anchor_pos_ecef_m, float))

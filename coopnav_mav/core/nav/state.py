@@ -41,11 +41,10 @@ COUNTERS = (
     "uwb_rejected",
     "uwb_refused",
     "uwb_deferred",
-    "uwb_rereferenced",
     "inits",
 )
 """The navigator's counters (all start at zero; ``uwb_deferred`` stays in the list for the
-reports that show it: the first-estimate range update never defers)."""
+reports that show it: the range update never defers)."""
 
 
 class FilterState:

@@ -1,40 +1,38 @@
-"""UWB range fusion: used whenever it arrives, first-estimate linearised, honest about curvature.
+"""UWB range fusion: every range, linear in the right state, honest about curvature.
 
-The range ``y = |r - (a - M x_a)| + beta + eps`` to a UGV the filter sees through its report
-``a`` (:mod:`.anchor`) is linear only while the relative position's uncertainty across the
-line of sight is small against the range -- and it is not when GNSS is poor, exactly when
-the range is needed.  Two things then break a plain (iterated) EKF, both measured on the
-building scenario before this module (issue #10):
+The range ``y = |d| + beta + eps`` to the UGV, ``d = r_uav - (a - M x_a)`` the UAV's
+position relative to the anchor's best estimate (:mod:`.anchor`), is linear only while the
+relative position's uncertainty across the line of sight is small against the range --
+and it is not when GNSS is poor, exactly when the range is needed.  Measured on the
+building scenario before this module (issue #10), two things broke a plain (iterated) EKF:
 
 1. *Invented cross-range information.*  Re-evaluating the line of sight at every epoch's
-   estimate, which wanders by metres across it, gives rows in different directions; their
-   differences look like information across the line of sight that the sphere does not
-   have (to first order the neglected curvature terms of two such rows cancel it exactly).
-   Seed 4: cross-range sigma 34.7 -> 5.7 m in 20 s, true error 18 m.
+   estimate, which wanders by metres across it, gives rows in different directions whose
+   differences look like information the sphere does not have (seed 4: cross-range sigma
+   34.7 -> 5.7 m in 20 s, true error 18 m).  To first order the neglected curvature terms
+   of two such rows cancel that "information" exactly: it is an artefact of dropping them.
 2. *Curvature bias.*  ``|e_perp|^2 / 2 rho`` is metres, persistent from epoch to epoch.
 
-So (first-estimate Jacobians, Huang, Mourikis & Roumeliotis 2008; the linearisation point
-kept consistent across epochs):
+So the curvature is a state (per anchor, ``(("anchor", id), "curv")``)::
 
-* Per anchor a *reference* relative vector ``d_ref`` is set at the iterated (MAP) point of a
-  range -- on the sphere, Gauss-Newton from the prior (``N_ITER`` steps) -- and thereafter
-  moved only by the relative motion the filter *propagates* (the INS's displacement, i.e.
-  the nominal's change minus the position corrections, minus the anchor report's change),
-  never by corrections.  Every row uses ``u_ref = d_ref / |d_ref|``: for a static geometry
-  all rows share one direction and the ranges inform exactly one combination of states.
-* What that neglects is one scalar: the sphere's curvature about the reference plus the tilt
-  of ``u_ref`` against the line of sight at the estimate.  For a static geometry it is a
-  constant (truth and reference do not move), so it is a state: ``(("anchor", id), "curv")``,
-  Gauss-Markov with time constant ``uwb_curv_tau_s`` and sigma
-  ``sqrt(tilt^T P_rel tilt + tr((M P_rel)^2) / 2)``, ``M = (I - u u^T) / rho`` (Gelb's
-  second-order variance), re-set each epoch (and the state's variance raised to it when
-  below).  The prediction is the range at the estimate plus the second-order mean
-  ``tr(M P_rel) / 2``.  The along-range information therefore improves only as fast as the
-  cross-range uncertainty shrinks -- which is what the sphere allows.
-* The reference is re-set (a new MAP point, the curvature state reset to the new, smaller
-  curvature) once the cross-range variance has shrunk by ``uwb_reref_factor^2`` since it
-  was set, or when the anchor's states were dropped.  Each re-set costs one change of
-  direction; rare by construction.
+    c_u(d) = |d| - u . d        (>= 0; u: a unit line of sight)
+    y      = u . d + c_u + beta + eps            exactly linear in (d, c_u)
+
+and the line of sight ``u`` is the estimate's, ``d_hat / |d_hat|``, at every range.  When
+``u`` changes to ``u'`` the state is carried *exactly*: ``c_u'(d) = c_u(d) + (u - u') . d``
+is linear, applied as ``P <- T P T^T``; so rows before and after a change of ``u`` inform
+the same combination of states when the geometry is still (no invented information), and
+nothing is linearised about a point that may be tens of metres off.  The relative motion
+``dd`` between ranges (the displacement the filter *propagated*, not its corrections, minus
+the anchor report's change) enters through ``|d + dd| - |d|``, linearised at the estimate
+of the earlier position (:meth:`UwbFusion._carry`).  The state starts, with the first range
+of an anchor, at the second-order moments of ``c`` under the relative-position covariance
+``P_rel``: mean ``tr(M P_rel) / 2``, variance ``tr((M P_rel)^2) / 2``, ``M = (I - u u^T) /
+rho`` (Gelb's second-order filter; scaled by ``uwb_curv_sigma_scale``), and then wanders
+like a Gauss-Markov process with the *present* curvature's sigma and ``uwb_curv_tau_s``:
+``c`` is a quadratic of the cross-range error, its Gaussian prior fails in the tail (a start
+three sigma off across the line of sight makes ``c`` a six-sigma value), and the wander
+lets the filter recover from that at the price of some along-range information.
 
 Nothing is deferred: every valid range is fused or rejected by its innovation gate
 (``gate_uwb_chi2``).  ``P_rel`` is the covariance of ``r + M x_a``, the UAV's error minus
@@ -49,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav_mav.core.ekf import iterated_scalar_update, scalar_update
+from coopnav_mav.core.ekf import scalar_update
 from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav.anchor import AnchorModels
 from coopnav_mav.core.process import POS
@@ -60,31 +58,31 @@ MIN_CURV_VAR_M2 = 1e-6
 
 
 @dataclass(slots=True, eq=False)
-class RangeRef:
-    """One anchor's linearisation reference and the marks it is propagated from."""
+class CurvTrack:
+    """One anchor's curvature state bookkeeping: the line of sight ``u`` it is defined
+    against and the marks the relative motion is measured from."""
 
-    d_ref: np.ndarray  # (3,) reference relative vector UAV - anchor, ECEF
+    u: np.ndarray  # (3,) reference line of sight, ECEF
     r_mark: np.ndarray  # UAV nominal position when last used
     corr_mark: np.ndarray  # FilterState.pos_corr_total_m then
     a_mark: np.ndarray  # the anchor report then
     t_gps_s: float
-    v_perp_ref_m2: float  # cross-range variance when the reference was set
 
 
 class UwbFusion:
-    """Range references, curvature states and the range update (module docstring)."""
+    """Curvature states and the range update (module docstring)."""
 
     def __init__(self, fs) -> None:
         self.fs = fs
         self.anchors = AnchorModels(fs)
-        self.refs: dict[int, RangeRef] = {}
+        self.tracks: dict[int, CurvTrack] = {}
         self.residual_m = math.nan
         self.test_ratio = math.nan
         self.t_used = -math.inf
         self.last_range_m = math.nan
 
     def reset(self) -> None:
-        self.refs.clear()
+        self.tracks.clear()
         self.anchors.reset()
 
     def update(self, u: UwbRange) -> None:
@@ -107,35 +105,31 @@ class UwbFusion:
         cols, M = terms.cols, terms.M
         d_hat = uwb_range.relative_ecef(r, a, M, es.x[cols])
         rho = float(np.linalg.norm(d_hat))
-        u_hat = d_hat / rho
-        P_pc = es.P[POS][:, cols] @ M.T
-        P_rel = es.P[POS, POS] + P_pc + P_pc.T + M @ es.P[np.ix_(cols, cols)] @ M.T + terms.W
-        _, v_perp = uwb_range.split_variance(u_hat, P_rel)
-        bias, bias_var = uwb_range.bias(c.uwb, u.los)
-        radio_var = uwb_range.noise(c.uwb, u.range_sigma_m, u.los)
-        b2, v2 = uwb_range.curvature(u_hat, rho, P_rel)
-        v2 *= c.uwb_curv_sigma_scale**2
+        u_new = d_hat / rho
         key = (("anchor", u.anchor_id), "curv")
-        ref = self.refs.get(u.anchor_id)
-        if ref is not None and (u.t_gps_s - ref.t_gps_s > c.anchor_stale_s or key not in es):
-            ref = None
-        d_ref = None
-        if ref is not None:
-            d_ref = (
-                ref.d_ref
-                + (r - ref.r_mark)
-                - (fs.pos_corr_total_m - ref.corr_mark)
-                - (a - ref.a_mark)
-            )
-            if v_perp * c.uwb_reref_factor**2 < ref.v_perp_ref_m2:
-                d_ref = None
-                cnt["uwb_rereferenced"] += 1
-        if d_ref is None:
-            res, d_ref = self._reference(u, r, a, terms, b2, v2, radio_var + bias_var, bias, key)
-            v_ref = v_perp
+        tr = self.tracks.get(u.anchor_id)
+        if tr is not None and (u.t_gps_s - tr.t_gps_s > c.anchor_stale_s or key not in es):
+            tr = None
+        P_rel = self._p_rel(terms)
+        b2, v2 = uwb_range.curvature(u_new, rho, P_rel)
+        if tr is None:
+            self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
+            tr = CurvTrack(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), u.t_gps_s)
         else:
-            res = self._fej(u, d_ref, u_hat, rho, terms, P_rel, b2, v2, radio_var + bias_var, bias, key)
-            v_ref = ref.v_perp_ref_m2
+            # the relative motion the filter propagated since the last range (not its
+            # corrections: c depends on where the vehicles are, not on what we think)
+            dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
+            self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
+            # c wanders like a Gauss-Markov process of the present curvature's sigma
+            i_c = es.index(key)
+            es.P[i_c, i_c] += 2.0 * v2 * (u.t_gps_s - tr.t_gps_s) / c.uwb_curv_tau_s
+        i_c = es.index(key)
+        h = uwb_range.rows(u_new, es.n, terms.cols, terms.M, i_c)
+        bias, bias_var = uwb_range.bias(c.uwb, u.los)
+        rvar = uwb_range.noise(c.uwb, u.range_sigma_m, u.los) + bias_var
+        rvar += float(u_new @ terms.W @ u_new)
+        pred = rho + bias + es.x[i_c]
+        res = scalar_update(es.P, h, u.range_m - pred, rvar, c.gate_uwb_chi2)
         self.residual_m = float(res.innovation[0])
         self.test_ratio = float(res.test_ratio[0])
         fs.score(res)
@@ -146,63 +140,54 @@ class UwbFusion:
             self.t_used = u.t_gps_s
         else:
             cnt["uwb_rejected"] += 1
-        self.refs[u.anchor_id] = RangeRef(
-            d_ref, fs.motion.pos_at(u.t_gps_s), fs.pos_corr_total_m.copy(), a.copy(),
-            u.t_gps_s, v_ref,
-        )  # fmt: skip
+        tr.u = u_new
+        tr.r_mark = fs.motion.pos_at(u.t_gps_s)
+        tr.corr_mark = fs.pos_corr_total_m.copy()
+        tr.a_mark = a.copy()
+        tr.t_gps_s = u.t_gps_s
+        self.tracks[u.anchor_id] = tr
 
-    def _curv_state(self, key, var: float, reset: bool) -> int:
+    def _p_rel(self, terms) -> np.ndarray:
+        """Covariance of the relative position ``r + M x_a`` (UAV error minus the anchor's)
+        plus the anchor's white part."""
+        P = self.fs.es.P
+        cols, M = terms.cols, terms.M
+        P_pc = P[POS][:, cols] @ M.T
+        return P[POS, POS] + P_pc + P_pc.T + M @ P[np.ix_(cols, cols)] @ M.T + terms.W
+
+    def _new_curv(self, key, mean_m: float, var_m2: float) -> None:
         es = self.fs.es
-        var = max(var, MIN_CURV_VAR_M2)
-        if key not in es:
-            tau = self.fs.cfg.uwb_curv_tau_s
-            es.add([key], np.zeros(1), np.array([var]), np.array([tau]), np.array([math.sqrt(var)]))
-        elif reset:
-            es.reset(key, 0.0, var)
-            es.set_sigma(key, math.sqrt(var))
+        var = max(var_m2, MIN_CURV_VAR_M2)
+        if key in es:
+            es.reset(key, mean_m, var)
         else:
-            es.set_sigma(key, math.sqrt(var))
-            i = es.index(key)
-            if es.P[i, i] < var:
-                es.P[i, i] = var
-        return es.index(key)
+            es.add([key], np.array([mean_m]), np.array([var]), np.array([math.inf]), np.zeros(1))
 
-    def _reference(self, u, r, a, terms, b2, v2, rvar, bias, key):
-        """(Re)set the reference at the iterated point of this range and fuse it there."""
+    def _carry(self, key, u_old, u_new, d_hat, dd, rho, terms) -> None:
+        """Carry ``c`` to the new line of sight through the relative motion ``dd``.
+
+        ``c_u(d) = |d| - u . d``.  With the true relative vector ``d`` before and
+        ``d' = d + dd`` now, exactly ``c_u'(d') = c_u(d) + (|d'| - |d|) - u . dd +
+        (u - u') . d'``.  Evaluated at the estimates (``p = d_hat - dd``, the estimate of the
+        earlier ``d``), with ``u' = d_hat / |d_hat|``, the nominal becomes
+        ``c - (|p| - u . p)`` and the error couples as ``(u - p / |p|) . delta_d``: the
+        change of line of sight is exact (for a still geometry the rows before and after
+        inform the same combination of states); only the motion term is linearised, at
+        ``p``.  Applied as ``P <- T P T^T``, ``T = I + e_c w^T`` on the relative
+        position's columns (``delta_d = delta_r + M delta_x_a``)."""
         es = self.fs.es
-        i_c = self._curv_state(key, v2, reset=True)
-        cols, M, W = terms.cols, terms.M, terms.W
-        x_cols = es.x[cols].copy()
-        n = es.n
-
-        def row(delta: np.ndarray) -> tuple[float, np.ndarray]:
-            d = uwb_range.relative_ecef(r + delta[POS], a, M, x_cols + delta[cols])
-            uu = d / float(np.linalg.norm(d))
-            h = uwb_range.rows(uu, n, cols, M, i_c)
-            return float(np.linalg.norm(d)) + bias + b2 + es.x[i_c] + delta[i_c], h
-
-        d0 = uwb_range.relative_ecef(r, a, M, x_cols)
-        u0 = d0 / float(np.linalg.norm(d0))
-        res = iterated_scalar_update(
-            es.P, row, u.range_m, rvar + float(u0 @ W @ u0), self.fs.cfg.gate_uwb_chi2,
-            uwb_range.N_ITER,
-        )  # fmt: skip
-        if res.accepted[0]:
-            d_ref = uwb_range.relative_ecef(r + res.dx[POS], a, M, x_cols + res.dx[cols])
-        else:
-            d_ref = d0
-        return res, d_ref
-
-    def _fej(self, u, d_ref, u_hat, rho, terms, P_rel, b2, v2, rvar, bias, key):
-        """The first-estimate row along the propagated reference."""
-        es = self.fs.es
-        u_ref = d_ref / float(np.linalg.norm(d_ref))
-        tilt = u_hat - u_ref
-        k2 = self.fs.cfg.uwb_curv_sigma_scale**2
-        i_c = self._curv_state(key, k2 * float(tilt @ P_rel @ tilt) + v2, reset=False)
-        h = uwb_range.rows(u_ref, es.n, terms.cols, terms.M, i_c)
-        pred = rho + bias + b2 + es.x[i_c]
-        W = terms.W
-        return scalar_update(
-            es.P, h, u.range_m - pred, rvar + float(u_ref @ W @ u_ref), self.fs.cfg.gate_uwb_chi2
-        )
+        i_c = es.index(key)
+        p = d_hat - dd
+        np_ = float(np.linalg.norm(p))
+        es.x[i_c] -= np_ - float(u_old @ p)
+        w_d = u_old - p / np_
+        w = np.zeros(es.n)
+        w[POS] = w_d
+        w[terms.cols] += w_d @ terms.M
+        P = es.P
+        pw = P @ w
+        row = P[i_c] + pw
+        cc = P[i_c, i_c] + 2.0 * pw[i_c] + float(w @ pw)
+        P[i_c, :] = row
+        P[:, i_c] = row
+        P[i_c, i_c] = cc
