@@ -13,12 +13,9 @@ exit code; bad flags or values give one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
 from collections.abc import Callable
-from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +24,12 @@ from coopnav_mav.cliutil import OneLineParser
 from coopnav_mav.core import dop, frames, masks
 from coopnav_mav.core.orbits import NominalConstellation
 from sitl_sim.sampling import draw_origin_time
+
+from .outputs import OutputError
+from .outputs import check_writable as _check_writable
+from .outputs import save_figure as _save_figure
+from .outputs import write_json as _write_json
+from .progress import progress as _progress
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -57,67 +60,6 @@ def _positive_float(text: str) -> float:
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
     return v
-
-
-def _progress(enabled: bool, total: int, description: str):
-    """A rich progress bar on stderr (or nothing); yields an ``advance()`` callable."""
-    if not enabled:
-        return nullcontext(lambda: None)
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    class _Bar:
-        def __enter__(self):
-            self.p = Progress(
-                TextColumn("[bold]{task.description}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                TimeRemainingColumn(),
-                console=Console(stderr=True),
-            )
-            self.p.__enter__()
-            task = self.p.add_task(description, total=total)
-            return lambda: self.p.advance(task)
-
-        def __exit__(self, *exc):
-            return self.p.__exit__(*exc)
-
-    return _Bar()
-
-
-def _write_json(path: str, payload: dict) -> None:
-    try:
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(payload, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-    except OSError as exc:
-        raise ExperimentError(f"cannot write {path}: {exc.strerror or exc}") from None
-
-
-def _check_writable(path: str | None) -> None:
-    """Fail before a long run, not after it, when an output cannot be written."""
-    if path is None:
-        return
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise ExperimentError(f"cannot write {path}: no such directory")
-    if os.path.isdir(path) or not os.access(parent, os.W_OK):
-        raise ExperimentError(f"cannot write {path}: not a writable file")
-
-
-def _save_figure(fig, path: str) -> None:
-    try:
-        fig.savefig(path, dpi=150)
-    except (OSError, ValueError) as exc:
-        raise ExperimentError(f"cannot write {path}: {exc}") from None
 
 
 # --------------------------------------------------------------------------------------
@@ -403,7 +345,7 @@ def _guarded(handler: Handler, prog: str) -> Handler:
     def run(args: argparse.Namespace) -> int:
         try:
             return handler(args)
-        except ExperimentError as exc:
+        except (ExperimentError, OutputError) as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2
 

@@ -8,6 +8,23 @@ from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.skyview import SkyView
 
 
+def sky_axes(fig, position: tuple[int, int, int], mask: Mask | None):
+    """A polar sky axes (north up, azimuth clockwise, radius = zenith angle in degrees) with
+    the area below ``mask`` shaded grey; shared by :func:`plot_sky` and the replay report."""
+    ax = fig.add_subplot(*position, projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    if mask is not None:
+        az_deg, el_min_deg = mask.profile_deg(1.0)
+        th = np.radians(np.append(az_deg, 360.0))
+        r_mask = 90.0 - np.append(el_min_deg, el_min_deg[0])
+        ax.fill_between(th, r_mask, 90.0, color="0.8", label=f"masked ({mask.name})")
+    ax.set_rlim(0, 90)
+    ax.set_rticks([0, 30, 60, 90])
+    ax.set_yticklabels(["90", "60", "30", "0"])
+    return ax
+
+
 def plot_sky(view: SkyView, mask: Mask, path: str, title: str = "") -> None:
     import matplotlib
 
@@ -16,22 +33,13 @@ def plot_sky(view: SkyView, mask: Mask, path: str, title: str = "") -> None:
 
     ncols = 2 if view.grid is not None else 1
     fig = plt.figure(figsize=(5.5 * ncols, 5.0))
-    ax = fig.add_subplot(1, ncols, 1, projection="polar")
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
-    az_deg, el_min_deg = mask.profile_deg(1.0)
-    th = np.radians(np.append(az_deg, 360.0))
-    r_mask = 90.0 - np.append(el_min_deg, el_min_deg[0])
-    ax.fill_between(th, r_mask, 90.0, color="0.8", label="masked")
+    ax = sky_axes(fig, (1, ncols, 1), mask)
     zen = 90.0 - np.degrees(view.el_rad)
     for used, colour, label in ((True, "tab:blue", "in view"), (False, "tab:red", "blocked")):
         sel = view.in_view == used
         ax.scatter(view.az_rad[sel], zen[sel], c=colour, s=40, label=label, zorder=3)
     for sid, a, z in zip(view.sat_ids, view.az_rad, zen, strict=True):
         ax.annotate(sid, (a, z), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.set_rlim(0, 90)
-    ax.set_rticks([0, 30, 60, 90])
-    ax.set_yticklabels(["90", "60", "30", "0"])
     ax.set_title(f"Sky, PDOP {view.dop.pdop:.2f}" if view.dop.ok else "Sky (no fix geometry)")
     ax.legend(loc="lower left", fontsize=7, bbox_to_anchor=(-0.15, -0.12))
     if view.grid is not None:

@@ -1,0 +1,453 @@
+"""The record of one run, live or replayed: per-epoch arrays, and the run's summary.
+
+:class:`RecordBuilder` takes every input event and every output of ``Companion.step``
+(``builder.add(item)`` for each, in the order they happened; anything else is counted and
+ignored) and :meth:`RecordBuilder.build` turns them into one frozen :class:`RunRecord` of
+numpy arrays, one row per :class:`~coopnav_mav.core.types.NavSolution` (the epoch):
+
+* the solution itself (ECEF and ENU position, ENU velocity, ENU covariance, PDOPs, UWB
+  residual and test ratio, satellites used/gated, health);
+* joined by ``epoch_seq`` (or, without one, to the latest solution): the epoch's
+  :class:`PlannerStatus` (target, keep-out radius, predicted PDOP) and the command
+  (:class:`UgvGoto` target, or a :class:`UgvHold`);
+* joined by time: the UAV's :class:`Truth` nearest to the epoch within ``match_tol_s``
+  (NaN without one), the UGV's latest :class:`VehicleState` and truth at or before it, the
+  UWB range nearest to it, and the azimuth/elevation/C/N0 of the UAV receiver's latest
+  :class:`GnssEpoch` seen from the solution's position.
+
+ENU is about ``frame`` (the companion's local frame; by default the first solution's
+position).  The error ``pos_enu_m - truth_pos_enu_m`` equals ``R^T (pos_ecef - truth_ecef)``
+exactly (the frame is affine in ECEF).
+
+:func:`run_summary` gives the summary of a run with exactly the keys of
+``coopnav run --summary-json`` (:data:`SUMMARY_KEYS`, issue #12), from a record and the
+link's counters (:class:`RunCounters`): the live app and the replay share it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coopnav_mav.core import frames
+from coopnav_mav.core.enums import NavHealth
+from coopnav_mav.core.frames import LocalFrame
+from coopnav_mav.core.masks import Mask
+from coopnav_mav.core.types import (
+    GnssEpoch,
+    NavSolution,
+    PlannerStatus,
+    Truth,
+    UgvGoto,
+    UgvHold,
+    UwbRange,
+    VehicleState,
+)
+
+MATCH_TOL_S = 0.05
+"""An event belongs to an epoch when it is this close to the solution's time (the wire
+carries microseconds; the simulator stamps truth, ranges and UGV states at the epoch)."""
+
+SUMMARY_KEYS = (
+    "duration_s",
+    "strategy",
+    "rms_enu_m",
+    "rms_3d_m",
+    "pdop_gnss_median",
+    "pdop_aug_median",
+    "uwb_used",
+    "uwb_rejected",
+    "ugv_path_m",
+    "waypoints_sent",
+    "acks",
+    "rejected",
+    "messages_in",
+    "messages_out",
+)
+"""The keys of a run's summary JSON, in order (issue #12's ``--summary-json``)."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RunRecord:
+    """One run, one row per epoch (K epochs, S satellites ever seen); arrays are read-only.
+
+    Positions are metres in ENU about ``origin_lla`` (lat, lon in radians, ellipsoidal
+    height in metres) unless named ``_ecef_``; NaN marks a value the run did not have
+    (no truth, no UGV state yet, no range or no planner status at that epoch)."""
+
+    origin_lla: tuple[float, float, float]
+    t_gps_s: np.ndarray  # (K,)
+    epoch_seq: np.ndarray  # (K,) int
+    pos_ecef_m: np.ndarray  # (K, 3) the UAV's solution
+    pos_enu_m: np.ndarray  # (K, 3)
+    vel_enu_mps: np.ndarray  # (K, 3)
+    pos_cov_enu_m2: np.ndarray  # (K, 3, 3)
+    truth_pos_enu_m: np.ndarray  # (K, 3) NaN without truth
+    pdop_gnss: np.ndarray  # (K,)
+    pdop_aug: np.ndarray  # (K,)
+    num_sats_used: np.ndarray  # (K,) int
+    num_sats_gated: np.ndarray  # (K,) int
+    health: np.ndarray  # (K,) int, NavHealth bits
+    uwb_range_m: np.ndarray  # (K,) the epoch's measured range, NaN without one
+    uwb_residual_m: np.ndarray  # (K,)
+    uwb_test_ratio: np.ndarray  # (K,)
+    ugv_pos_enu_m: np.ndarray  # (K, 3) the UGV's reported position (its own estimate)
+    ugv_truth_enu_m: np.ndarray  # (K, 3)
+    ugv_goto_enu_m: np.ndarray  # (K, 3) the waypoint commanded at this epoch, NaN if none
+    ugv_hold: np.ndarray  # (K,) bool: a hold was commanded at this epoch
+    planner_target_enu_m: np.ndarray  # (K, 3) the planner's target (NaN: none)
+    predicted_pdop: np.ndarray  # (K,)
+    keepout_radius_m: np.ndarray  # (K,) NaN without a planner status
+    keepout_active: np.ndarray  # (K,) bool
+    sat_ids: tuple[str, ...]  # (S,)
+    sat_az_rad: np.ndarray  # (K, S) NaN where the satellite was not in that epoch
+    sat_el_rad: np.ndarray  # (K, S)
+    sat_cn0_dbhz: np.ndarray  # (K, S)
+    strategy: str = ""  # the planner's, from its status ("" if it never reported)
+    mask: Mask | None = None  # the sky mask, when the run knows it (for the sky plot)
+    gotos: int = 0
+    holds: int = 0
+    uwb_ranges: int = 0
+    items: Mapping[str, int] = field(default_factory=dict)  # everything added, by type
+
+    @property
+    def n_epochs(self) -> int:
+        return len(self.t_gps_s)
+
+    @property
+    def frame(self) -> LocalFrame:
+        return LocalFrame(*self.origin_lla)
+
+    @property
+    def has_truth(self) -> bool:
+        return bool(np.isfinite(self.truth_pos_enu_m).all(axis=1).any())
+
+    @property
+    def error_enu_m(self) -> np.ndarray:
+        """(K, 3) solution minus truth (NaN without truth)."""
+        return self.pos_enu_m - self.truth_pos_enu_m
+
+    @property
+    def sigma_enu_m(self) -> np.ndarray:
+        """(K, 3) the filter's 1-sigma per axis (square roots of the covariance diagonal)."""
+        return np.sqrt(np.clip(np.diagonal(self.pos_cov_enu_m2, axis1=1, axis2=2), 0.0, None))
+
+
+@dataclass(frozen=True, slots=True)
+class RunCounters:
+    """What the link knows about a run that the record does not.  ``None`` fields are
+    taken from the record: ``waypoints_sent`` its goto count, ``uwb_used``/``uwb_rejected``
+    its epochs flagged ``UWB_USED``/``UWB_REJECTED``, ``duration_s`` its span,
+    ``strategy`` the planner's reported one."""
+
+    messages_in: int = 0
+    messages_out: int = 0
+    acks: int = 0
+    rejected: Mapping[str, int] = field(default_factory=dict)
+    waypoints_sent: int | None = None
+    uwb_used: int | None = None
+    uwb_rejected: int | None = None
+    duration_s: float | None = None
+    strategy: str | None = None
+
+
+class RecordBuilder:
+    """Accumulates a run's events and outputs (module docstring); :meth:`build` any time.
+
+    ``frame``: the local frame of the ENU arrays (default: at the first solution).
+    ``mask``: the sky mask to draw.  ``match_tol_s``: :data:`MATCH_TOL_S`."""
+
+    def __init__(
+        self,
+        frame: LocalFrame | None = None,
+        *,
+        mask: Mask | None = None,
+        match_tol_s: float = MATCH_TOL_S,
+    ):
+        self.frame = frame
+        self.mask = mask
+        self.match_tol_s = float(match_tol_s)
+        self.counts: Counter = Counter()
+        self._sols: list[NavSolution] = []
+        self._row_of_seq: dict[int, int] = {}
+        self._plan: dict[int, PlannerStatus] = {}  # row -> status
+        self._cmd: dict[int, UgvGoto | UgvHold] = {}  # row -> command
+        self._pending: dict[int, list] = {}  # epoch_seq -> items that came before its solution
+        self._truth: dict[str, tuple[list[float], list[np.ndarray]]] = {
+            "uav": ([], []),
+            "ugv": ([], []),
+        }
+        self._ugv: tuple[list[float], list[np.ndarray]] = ([], [])
+        self._uwb: tuple[list[float], list[float]] = ([], [])
+        self._gnss: list[GnssEpoch] = []
+        self._dispatch = {
+            NavSolution: self._add_solution,
+            PlannerStatus: self._add_joined,
+            UgvGoto: self._add_joined,
+            UgvHold: self._add_joined,
+            Truth: self._add_truth,
+            VehicleState: self._add_vehicle,
+            GnssEpoch: self._add_gnss,
+            UwbRange: self._add_uwb,
+        }
+
+    def add(self, item: object) -> None:
+        """One input event or companion output; other types are counted and ignored."""
+        self.counts[type(item).__name__] += 1
+        handler = self._dispatch.get(type(item))
+        if handler is not None:
+            handler(item)
+
+    def extend(self, items) -> None:
+        for item in items:
+            self.add(item)
+
+    # ------------------------------------------------------------------ per type
+    def _add_solution(self, s: NavSolution) -> None:
+        row = len(self._sols)
+        self._sols.append(s)
+        if s.epoch_seq >= 0:
+            self._row_of_seq[s.epoch_seq] = row
+            for item in self._pending.pop(s.epoch_seq, ()):
+                self._attach(row, item)
+
+    def _add_joined(self, item: PlannerStatus | UgvGoto | UgvHold) -> None:
+        seq = item.epoch_seq
+        if seq >= 0 and seq in self._row_of_seq:
+            self._attach(self._row_of_seq[seq], item)
+        elif seq >= 0:
+            self._pending.setdefault(seq, []).append(item)
+        elif self._sols:
+            self._attach(len(self._sols) - 1, item)
+        else:
+            self.counts["unmatched"] += 1
+
+    def _attach(self, row: int, item) -> None:
+        if isinstance(item, PlannerStatus):
+            self._plan[row] = item
+        else:
+            self._cmd[row] = item
+
+    def _add_truth(self, t: Truth) -> None:
+        ts, ps = self._truth.setdefault(t.vehicle, ([], []))
+        ts.append(t.t_gps_s)
+        ps.append(np.asarray(t.pos_ecef_m, dtype=float))
+
+    def _add_vehicle(self, v: VehicleState) -> None:
+        if v.vehicle == "ugv":
+            self._ugv[0].append(v.t_gps_s)
+            self._ugv[1].append(np.asarray(v.pos_ecef_m, dtype=float))
+
+    def _add_gnss(self, e: GnssEpoch) -> None:
+        if e.receiver == "uav":
+            self._gnss.append(e)
+
+    def _add_uwb(self, u: UwbRange) -> None:
+        self._uwb[0].append(u.t_gps_s)
+        self._uwb[1].append(float(u.range_m))
+
+    # ------------------------------------------------------------------ build
+    def build(self) -> RunRecord:
+        """The record of everything added so far."""
+        sols = self._sols
+        K = len(sols)
+        t = np.array([s.t_gps_s for s in sols], dtype=float)
+        pos = np.array([s.pos_ecef_m for s in sols], dtype=float).reshape(K, 3)
+        frame = self.frame
+        if frame is None:
+            frame = LocalFrame.at_ecef(pos[0]) if K else LocalFrame(math.nan, math.nan, math.nan)
+        enu = frame.ecef2enu
+        nan3 = np.full((K, 3), np.nan)
+        tol = self.match_tol_s
+
+        def column(attr: str, dtype=float) -> np.ndarray:
+            return np.array([getattr(s, attr) for s in sols], dtype=dtype)
+
+        def joined(src: tuple[list, list], latest: bool, width: int) -> np.ndarray:
+            """The source's value matched to each epoch (NaN where none matches)."""
+            ts, vs = _sorted(src)
+            idx = _match(ts, t, tol, latest)
+            out = np.full((K, width), np.nan)
+            ok = idx >= 0
+            out[ok] = vs.reshape(len(ts), width)[idx[ok]]
+            return out
+
+        def joined_enu(src: tuple[list, list], latest: bool) -> np.ndarray:
+            out = joined(src, latest, 3)
+            ok = np.isfinite(out).all(axis=1)
+            out[ok] = enu(out[ok])
+            return out
+
+        uwb_range = joined(self._uwb, False, 1)[:, 0]
+
+        plan_target, goto = nan3.copy(), nan3.copy()
+        keepout = np.full(K, np.nan)
+        predicted = np.full(K, np.nan)
+        active = np.zeros(K, dtype=bool)
+        hold = np.zeros(K, dtype=bool)
+        strategy = ""
+        for row, p in sorted(self._plan.items()):
+            if p.target_pos_ecef_m is not None:
+                plan_target[row] = enu(p.target_pos_ecef_m)
+            keepout[row] = p.keepout_radius_m
+            predicted[row] = p.predicted_pdop
+            active[row] = p.keepout_active
+            strategy = p.strategy
+        for row, c in self._cmd.items():
+            if isinstance(c, UgvGoto):
+                goto[row] = enu(c.target_pos_ecef_m)
+            else:
+                hold[row] = True
+        sat_ids, az, el, cn0 = self._sky(t, pos, tol)
+        cov = np.array([s.pos_cov_enu_m2 for s in sols], dtype=float).reshape(K, 3, 3)
+        vel = np.array([s.vel_ecef_mps for s in sols], dtype=float).reshape(K, 3)
+        rec = RunRecord(
+            origin_lla=(frame.lat0_rad, frame.lon0_rad, frame.h0_m),
+            t_gps_s=t,
+            epoch_seq=column("epoch_seq", np.int64),
+            pos_ecef_m=pos,
+            pos_enu_m=enu(pos) if K else nan3,
+            vel_enu_mps=frame.vec_ecef2enu(vel) if K else nan3,
+            pos_cov_enu_m2=cov,
+            truth_pos_enu_m=joined_enu(self._truth["uav"], latest=False),
+            pdop_gnss=column("pdop_gnss"),
+            pdop_aug=column("pdop_aug"),
+            num_sats_used=column("num_sats_used", np.int64),
+            num_sats_gated=column("num_sats_gated", np.int64),
+            health=np.array([int(s.health) for s in sols], dtype=np.int64),
+            uwb_range_m=uwb_range,
+            uwb_residual_m=column("uwb_residual_m"),
+            uwb_test_ratio=column("uwb_test_ratio"),
+            ugv_pos_enu_m=joined_enu(self._ugv, latest=True),
+            ugv_truth_enu_m=joined_enu(self._truth["ugv"], latest=True),
+            ugv_goto_enu_m=goto,
+            ugv_hold=hold,
+            planner_target_enu_m=plan_target,
+            predicted_pdop=predicted,
+            keepout_radius_m=keepout,
+            keepout_active=active,
+            sat_ids=sat_ids,
+            sat_az_rad=az,
+            sat_el_rad=el,
+            sat_cn0_dbhz=cn0,
+            strategy=strategy,
+            mask=self.mask,
+            gotos=sum(isinstance(c, UgvGoto) for c in self._cmd.values()),
+            holds=sum(isinstance(c, UgvHold) for c in self._cmd.values()),
+            uwb_ranges=len(self._uwb[0]),
+            items=dict(self.counts),
+        )
+        for name in rec.__slots__:
+            v = getattr(rec, name)
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+        return rec
+
+    def _sky(self, t: np.ndarray, pos: np.ndarray, tol: float):
+        """Satellites of the UAV's latest GNSS epoch at or before each solution, seen from
+        the solution: (ids, az, el, C/N0), each (K, S)."""
+        K = len(t)
+        gnss = sorted(self._gnss, key=lambda e: e.t_gps_s)
+        idx = _match(np.array([e.t_gps_s for e in gnss], dtype=float), t, tol, True)
+        ids = tuple(sorted({s for i in set(idx[idx >= 0].tolist()) for s in gnss[i].sat_ids}))
+        col = {s: j for j, s in enumerate(ids)}
+        az = np.full((K, len(ids)), np.nan)
+        el = az.copy()
+        cn0 = az.copy()
+        for k in np.flatnonzero(idx >= 0):
+            e = gnss[idx[k]]
+            if e.n == 0 or not np.isfinite(pos[k]).all():
+                continue
+            cols = [col[s] for s in e.sat_ids]
+            a, b, _ = frames.azel(e.sat_pos_ecef_m, pos[k])
+            az[k, cols], el[k, cols], cn0[k, cols] = a, b, e.cn0_dbhz
+        return ids, az, el, cn0
+
+
+def _sorted(src: tuple[list, list]) -> tuple[np.ndarray, np.ndarray]:
+    """A (times, values) series as arrays in time order (stable: equal times keep order)."""
+    ts = np.array(src[0], dtype=float)
+    vs = np.array(src[1], dtype=float)
+    order = np.argsort(ts, kind="stable")
+    return ts[order], vs[order]
+
+
+def _match(t_src: np.ndarray, t_query: np.ndarray, tol_s: float, latest: bool) -> np.ndarray:
+    """Index into ``t_src`` (non-decreasing) for each query time, -1 for none: ``latest``,
+    the last source at or before ``t + tol_s``; otherwise the nearest within ``tol_s``."""
+    out = np.full(len(t_query), -1, dtype=np.int64)
+    if len(t_src) == 0 or len(t_query) == 0:
+        return out
+    if latest:
+        i = np.searchsorted(t_src, t_query + tol_s, side="right") - 1
+        return np.where(i >= 0, i, -1)
+    hi = np.clip(np.searchsorted(t_src, t_query), 0, len(t_src) - 1)
+    lo = np.clip(hi - 1, 0, len(t_src) - 1)
+    best = np.where(np.abs(t_src[lo] - t_query) <= np.abs(t_src[hi] - t_query), lo, hi)
+    return np.where(np.abs(t_src[best] - t_query) <= tol_s, best, -1)
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
+    """The run's summary, JSON-ready, with exactly :data:`SUMMARY_KEYS` in that order.
+
+    * ``rms_enu_m`` [E, N, U] and ``rms_3d_m`` over the epochs with truth; null without;
+    * ``pdop_*_median`` over the finite PDOPs; null without;
+    * ``ugv_path_m``: the horizontal length of the UGV's reported track (epoch by epoch);
+    * the rest from ``counters`` (:class:`RunCounters`, whose ``None`` fields fall back to
+      the record)."""
+    c = counters if counters is not None else RunCounters()
+    r = record
+    err = r.error_enu_m
+    ok = np.isfinite(err).all(axis=1)
+    if ok.any():
+        ms = np.mean(err[ok] ** 2, axis=0)
+        rms_enu = [float(v) for v in np.sqrt(ms)]
+        rms_3d = float(np.sqrt(ms.sum()))
+    else:
+        rms_enu, rms_3d = None, None
+    en = r.ugv_pos_enu_m[:, :2]
+    en = en[np.isfinite(en).all(axis=1)]
+    path = float(np.linalg.norm(np.diff(en, axis=0), axis=1).sum()) if len(en) > 1 else 0.0
+    if c.duration_s is not None:
+        duration = float(c.duration_s)
+    else:
+        duration = float(r.t_gps_s[-1] - r.t_gps_s[0]) if r.n_epochs > 1 else 0.0
+    health = r.health
+    out = {
+        "duration_s": duration,
+        "strategy": c.strategy if c.strategy is not None else (r.strategy or None),
+        "rms_enu_m": rms_enu,
+        "rms_3d_m": rms_3d,
+        "pdop_gnss_median": _median(r.pdop_gnss),
+        "pdop_aug_median": _median(r.pdop_aug),
+        "uwb_used": int(c.uwb_used)
+        if c.uwb_used is not None
+        else int(np.count_nonzero(health & NavHealth.UWB_USED)),
+        "uwb_rejected": int(c.uwb_rejected)
+        if c.uwb_rejected is not None
+        else int(np.count_nonzero(health & NavHealth.UWB_REJECTED)),
+        "ugv_path_m": path,
+        "waypoints_sent": int(c.waypoints_sent) if c.waypoints_sent is not None else r.gotos,
+        "acks": int(c.acks),
+        "rejected": {str(k): int(v) for k, v in sorted(c.rejected.items())},
+        "messages_in": int(c.messages_in),
+        "messages_out": int(c.messages_out),
+    }
+    assert tuple(out) == SUMMARY_KEYS
+    return out
+
+
+def _median(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return _finite_or_none(float(np.median(x))) if x.size else None
