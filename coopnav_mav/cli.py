@@ -38,7 +38,7 @@ def run_tool(name: str, argv: list[str]) -> int:
 
 
 def build_parser() -> OneLineParser:
-    from coopnav_mav import sky
+    from coopnav_mav import sky, solve
 
     ap = OneLineParser(
         prog="coopnav",
@@ -48,6 +48,7 @@ def build_parser() -> OneLineParser:
     ap.add_argument("--version", action="version", version=f"coopnav {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sky.register(sub)
+    solve.register(sub)
     for name, (_module, help_text) in TOOL_COMMANDS.items():
         # Listed for --help; main() hands a tool's words to the tool before parsing them.
         tool = sub.add_parser(name, help=help_text, add_help=False)

@@ -316,6 +316,7 @@ class Navigator:
                 motion = PvMotion(c, e.t_gps_s, sol.pos_ecef_m, vel)
             x0 = np.zeros(N_CORE)
             x0[CLK] = sol.clock_bias_m
+            x0[DRIFT] = sol.clock_drift_mps if math.isfinite(sol.clock_drift_mps) else 0.0
             es = ErrorState(initial_covariance(c, sol, att), x0)
             fs = FilterState(c, es, motion, dict.fromkeys(COUNTERS, 0))
             h = _Hypothesis(fs, GnssFusion(fs), UwbFusion(fs))

@@ -21,7 +21,8 @@ i.e. with the ionosphere removed, because the filter's models have none:
   ``Phi_IF`` and the L1 Doppler keeps its wavelength.  The satellite clock is the broadcast
   one as it is (its reference *is* the P1/P2 iono-free pair), as are SP3 clocks.  The
   combination triples the code noise and makes the float ambiguity non-integer.
-* ``mode="auto"``: iono-free when the header lists a code on both L1 and L2, else L1.
+* ``mode="auto"``: iono-free when the header lists a P(Y) code on both L1 and L2 (P1/C1W
+  and P2/C2W), else L1 (C1 with P2 would carry the P1-C1 code bias into the combination).
 
 Transmit time from the pseudorange (receiver-clock free: ``P = c (t_rx,rcv - t_tx,sv)``)::
 
@@ -128,7 +129,11 @@ def resolve_mode(obs_types: Sequence[str], mode: str = "auto") -> str:
     has1 = bool(types.intersection(GPS_CODE_L1_SINGLE))
     has2 = bool(types.intersection(GPS_CODE_L2))
     if mode == "auto":
-        return "iono-free" if has1 and has2 else "L1"
+        # iono-free only on a P(Y) pair: the broadcast clocks refer to P1/P2, and C1 with P2
+        # carries the P1-C1 code bias (ns) three-fold into the combination (07590920.05o,
+        # C1+P2: 4.1 m from the station against 1.1 m on L1)
+        p1 = bool(types.intersection(("P1", "C1W", "C1P")))
+        return "iono-free" if p1 and has2 else "L1"
     if not has1:
         raise ValueError("the file has no GPS L1 code observable (C1/P1/C1C/...)")
     if mode == "iono-free" and not has2:

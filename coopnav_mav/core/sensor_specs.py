@@ -146,13 +146,17 @@ class UwbSpec:
     """UWB radio ranging error (Time Domain P410 as the paper measured it).
 
     range = truth + bias + N(0, sigma^2); bias/sigma depend on LOS/NLOS; with probability
-    ``outlier_prob`` an outlier of +-``outlier_m`` is added."""
+    ``outlier_prob`` an outlier of +-``outlier_m`` is added.  ``bias_state_sigma_m`` (the
+    filter's side): a pair of radios' own constant offset -- antenna delays, a persistent
+    NLOS path -- carried as a state per anchor with this prior sigma (0: none; the P410 pair
+    of the paper is calibrated, so its known LOS/NLOS biases are modelled instead)."""
 
     nlos_bias_m: float = 0.061
     nlos_sigma_m: float = 0.028
     los_bias_m: float = 0.0
     los_sigma_m: float = 0.028
     filter_sigma_m: float = 0.05  # what the paper's filter assumes
+    bias_state_sigma_m: float = 0.0
     outlier_prob: float = 0.0
     outlier_m: float = 5.0
     max_range_m: float = 500.0

@@ -261,4 +261,5 @@ def fix_from_batch(b: SppBatch, e: int, t_gps_s: float, receiver: str, sat_ids) 
         hacc_m=float(b.hacc_m[e]),
         vacc_m=float(b.vacc_m[e]),
         sat_ids_used=used,
+        clock_drift_mps=float(b.clock_drift_mps[e]),
     )

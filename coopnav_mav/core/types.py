@@ -89,6 +89,7 @@ class StandaloneFix:
     sat_ids_used: tuple[str, ...] = ()
     num_sats: int = -1  # satellites used; -1 derives it from sat_ids_used (GPS_RAW_INT has
     # only the count, so a decoded fix carries the count and no ids)
+    clock_drift_mps: float = float("nan")  # from the Doppler solution, when it was made
 
     def __post_init__(self) -> None:
         if self.num_sats < 0:

@@ -19,21 +19,19 @@ UAV = FRAME.enu2ecef([3.0, 4.0, 30.0])
 
 
 def test_jacobian_matches_finite_differences():
-    e0 = np.array([0.3, -0.2, 0.5])
+    # the anchor's error as a linear map of states: true anchor = a - M x_a
+    M = np.column_stack((R @ np.array([1.0, 0.0, 0.0]), R @ np.array([0.0, 0.5, 0.2])))
+    xa = np.array([0.3, -0.2])
 
     def f(x):
-        return uwb_range.predict(x[:3], ANCHOR, x[3:], R, 0.061)[0]
+        d = uwb_range.relative_ecef(x[:3], ANCHOR, M, x[3:])
+        return float(np.linalg.norm(d)) + 0.061
 
-    x = np.concatenate((UAV, e0))
-    num = np.array(
-        [
-            (f(x + h * np.eye(6)[i]) - f(x - h * np.eye(6)[i])) / (2 * h)
-            for i, h in enumerate([0.05] * 6)
-        ]
-    )
-    _, u = uwb_range.predict(UAV, ANCHOR, e0, R, 0.061)
-    d_pos, d_anchor = uwb_range.jacobian(u, R)
-    np.testing.assert_allclose(np.r_[d_pos, d_anchor], num, atol=1e-6)
+    x = np.concatenate((UAV, xa))
+    num = np.array([(f(x + 0.05 * e) - f(x - 0.05 * e)) / 0.1 for e in np.eye(5)])
+    d = uwb_range.relative_ecef(UAV, ANCHOR, M, xa)
+    d_pos, d_anchor = uwb_range.jacobian(d / np.linalg.norm(d), M)
+    np.testing.assert_allclose(np.r_[d_pos, d_anchor], num, rtol=0, atol=1e-6)
     # Eq. 9: position partials only, a unit vector from the anchor to the UAV
     assert np.linalg.norm(d_pos) == pytest.approx(1.0)
     assert d_pos @ (UAV - ANCHOR) > 0
@@ -73,6 +71,7 @@ def test_radio_bias_and_noise():
     np.testing.assert_allclose(var_enu, [2.0, 2.0, 9.0])
     u = R @ np.array([0.0, 0.0, 1.0])  # straight up: only the vertical accuracy counts
     assert uwb_range.noise(spec, 0.0, True, u, R, var_enu) == pytest.approx(0.0025 + 9.0)
+    assert uwb_range.predict(UAV, ANCHOR)[0] == pytest.approx(np.linalg.norm(UAV - ANCHOR))
 
 
 def test_anchor_sensitivity_is_the_spp_response():
@@ -92,8 +91,9 @@ def test_anchor_sensitivity_is_the_spp_response():
     fix1 = spp_batch(
         (pr0 + eps)[None], st.pos_ecef_m[None], np.zeros((1, n)), init_pos_ecef_m=ANCHOR
     )
-    K, m = uwb_range.anchor_sensitivity(st.pos_ecef_m, ANCHOR)
-    assert K.shape == (3, n) and m.shape == (n,)
+    K, m, el = uwb_range.anchor_sensitivity(st.pos_ecef_m, ANCHOR)
+    assert K.shape == (3, n) and m.shape == (n,) and el.shape == (n,)
+    assert np.all(el > math.radians(15))
     # linear to 0.2 %: the fix also re-evaluates troposphere and lines of sight at its new point
     np.testing.assert_allclose(fix1.pos_ecef_m[0] - fix0.pos_ecef_m[0], K @ eps, rtol=0, atol=1e-2)
     with pytest.raises(ValueError):

@@ -7,7 +7,7 @@ import pytest
 
 from coopnav_mav.core import dop
 from coopnav_mav.core.navigator import NavConfig, Navigator, NavSnapshot
-from coopnav_mav.core.types import GnssEpoch, Truth
+from coopnav_mav.core.types import AttitudeReport, GnssEpoch, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
@@ -83,42 +83,73 @@ def test_reading_snapshots_does_not_change_the_run(open_sky):
     np.testing.assert_array_equal(out[0], out[1])
 
 
-def test_fewer_than_four_satellites_predicts_only_then_recovers(open_sky):
+def test_few_satellites_still_update_and_none_predicts_only(open_sky):
+    """Tightly coupled in earnest: three satellites are three code and three phase rows;
+    only an epoch with nothing usable predicts alone, flagged."""
     sc, evs = open_sky
     nav = Navigator(nav_config(sc, use_uwb=False))
-    seen, sig = [], []
+    seen, sig, used = [], [], []
     for ev in evs:
-        if (
-            isinstance(ev, GnssEpoch)
-            and ev.receiver == "uav"
-            and 15.0 < ev.t_gps_s - sc.t_start_gps_s <= 25.0
-        ):
-            ev = keep_sats(ev, np.arange(ev.n) < 3)
+        if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
+            t = ev.t_gps_s - sc.t_start_gps_s
+            if 15.0 < t <= 25.0:
+                ev = keep_sats(ev, np.arange(ev.n) < 3)
+            elif 25.0 < t <= 30.0:
+                ev = keep_sats(ev, np.zeros(ev.n, dtype=bool))
         nav.on_event(ev)
         if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
             s = nav.snapshot()
             seen.append((s.health["few_sats"], s.health["predict_only"]))
             sig.append(np.linalg.norm(s.pos_sigma_enu_m))
+            used.append(s.counters["code_used"])
     flags = np.array(seen)
-    assert flags[15:25].all() and not flags[:15].any() and not flags[26:].any()
-    assert nav.counters["predict_only"] == 10
-    assert all(b > a for a, b in zip(sig[16:24], sig[17:25], strict=True))  # grows coasting
-    assert sig[24] > sig[14]
-    assert sig[-1] < sig[24]
+    assert flags[15:30, 0].all() and not flags[:15, 0].any() and not flags[31:, 0].any()
+    assert not flags[15:25, 1].any() and flags[25:30, 1].all()  # 3 sats update; 0 coast
+    assert nav.counters["predict_only"] == 5
+    assert all(b - a == 3 for a, b in zip(used[15:24], used[16:25], strict=True))
+    assert all(b > a for a, b in zip(sig[25:29], sig[26:30], strict=True))  # grows coasting
+    assert sig[-1] < sig[29]
 
 
-def test_no_fix_no_start():
-    # a deep street (60 m walls, the UAV at 30 m): 3 satellites, so never a standalone fix
+def test_three_satellites_and_a_range_start_the_filter():
+    """A deep street (50 m walls, the UAV at 30 m): 3 satellites, never a standalone fix.
+    GNSS alone cannot start; with the UWB range the start-up solution has its four rows."""
     sc, evs = events(
-        "urban-canyon", seed=3, duration_s=5.0, site__height_right_m=60.0, site__height_left_m=60.0
-    )
-    assert max(e.n for e in evs if isinstance(e, GnssEpoch) and e.receiver == "uav") < 4
+        "urban-canyon", seed=4, duration_s=20.0, site__height_right_m=50.0,
+        site__height_left_m=50.0,
+    )  # fmt: skip
+    assert {e.n for e in evs if isinstance(e, GnssEpoch) and e.receiver == "uav"} == {3}
+    alone = Navigator(nav_config(sc, use_uwb=False))
+    for ev in evs:
+        alone.on_event(ev)
+    s = alone.snapshot()
+    assert not s.health["initialised"] and s.counters["inits"] == 0
+    assert s.counters["gnss_epochs"] == 20 and np.all(np.isnan(s.pos_ecef_m))
     nav = Navigator(nav_config(sc))
+    first = None
     for ev in evs:
         nav.on_event(ev)
-    s = nav.snapshot()
-    assert not s.health["initialised"] and s.counters["inits"] == 0
-    assert s.counters["gnss_epochs"] == 5 and np.all(np.isnan(s.pos_ecef_m))
+        if first is None and nav.initialised:
+            first = ev.t_gps_s - sc.t_start_gps_s
+    assert first is not None and first <= 2.0  # the first epoch's range completes it
+    assert nav.counters["uwb_used"] >= 15 and nav.counters["code_used"] >= 3 * 15
+
+
+def test_start_up_attitude_comes_from_the_sensors(open_sky):
+    sc, evs = open_sky
+    nav = Navigator(nav_config(sc))
+    for ev in evs[:300]:
+        nav.on_event(ev)
+    assert nav.initialised and nav.init_source == "attitude"  # the autopilot's ATTITUDE
+    no_report = [e for e in evs if not isinstance(e, AttitudeReport)]
+    nav = Navigator(nav_config(sc))
+    for ev in no_report[:300]:
+        nav.on_event(ev)
+    assert nav.init_source.startswith("levelling")
+    nav = Navigator(nav_config(sc, init_attitude_from_truth=True))
+    for ev in evs[:300]:
+        nav.on_event(ev)
+    assert nav.init_source == "truth"  # only when asked (an experiment option)
 
 
 def test_config_is_validated():

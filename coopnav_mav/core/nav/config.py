@@ -75,6 +75,7 @@ class NavConfig:
     anchor_stale_s: float = 30.0
     uwb_curv_tau_s: float = 30.0
     uwb_curv_sigma_scale: float = 1.0
+    uwb_turn_sigmas: float = 1.0
     gate_code_chi2: float = CHI2_1DOF_P999
     gate_phase_chi2: float = CHI2_1DOF_P999
     gate_uwb_chi2: float = CHI2_1DOF_P999

@@ -43,6 +43,9 @@ from coopnav_mav.core.process import VEL
 from coopnav_mav.core.sensor_specs import multipath_scale
 from coopnav_mav.core.types import GnssEpoch
 
+CLOCK_JUMP_M = 1.0e4
+"""A common code innovation beyond this (33 us) is a receiver clock step, not an error."""
+
 
 @dataclass(slots=True, eq=False)
 class PhaseRef:
@@ -183,6 +186,14 @@ class GnssFusion:
         resid_phase = phase - pseudorange.predict(
             geom, satclk, x[process.CLK], x[process.TROPO], orb + k_mp * pmp
         )
+        if n >= 2 and self._clock_jump(y_code):
+            common = float(np.median(y_code))
+            y_code = y_code - common
+            resid_phase = resid_phase - common
+            self.restart_phases()
+            self._sync_states(ids, code, phase, has_phase, lock, k_mp)
+            i_amb = es.indices((s, "amb") for s in ids)
+            xe = np.append(es.x, 0.0)
         use_ph = has_phase & (i_amb >= 0)
         y_phase = resid_phase - xe[i_amb]
         if c.use_carrier and self.pref.ids:
@@ -221,6 +232,21 @@ class GnssFusion:
         )  # fmt: skip
         fs.feedback(res.dx)
         self._bookkeeping(res, ids, kph, m_c, diag, geom, phase, code, k_mp)
+
+    def _clock_jump(self, y_code: np.ndarray) -> bool:
+        """A receiver clock step (a free-running clock re-steered by whole milliseconds is
+        common in real data): every code innovation off by the same ``> CLOCK_JUMP_M``.
+        The clock state takes the step (its variance grows by its square) and the phases
+        restart.  Counted as ``clock_jumps``."""
+        med = float(np.median(y_code))
+        spread = float(np.max(np.abs(y_code - med)))
+        if abs(med) < CLOCK_JUMP_M or spread > 0.1 * abs(med):
+            return False
+        es = self.fs.es
+        es.x[process.CLK] += med
+        es.P[process.CLK, process.CLK] += med * med
+        self.fs.counters["clock_jumps"] = self.fs.counters.get("clock_jumps", 0) + 1
+        return True
 
     def _no_rows(self, diag: EpochDiag) -> None:
         cnt = self.fs.counters

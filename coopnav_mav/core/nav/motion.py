@@ -145,8 +145,11 @@ class PvMotion:
 
     is_inertial = False
 
-    def __init__(self, cfg, t_gps_s: float, pos_ecef_m, vel_ecef_mps) -> None:
+    def __init__(self, cfg, t_gps_s: float, pos_ecef_m, vel_ecef_mps, axes=(1.0, 1.0, 1.0)) -> None:
+        """``axes`` scales the acceleration PSD per coordinate axis (a planar vehicle: 0 on
+        the axis normal to its plane)."""
         self.cfg = cfg
+        self.axes = tuple(float(a) for a in axes)
         self.t = float(t_gps_s)
         self.r = np.asarray(pos_ecef_m, dtype=float).copy()
         self.v = np.asarray(vel_ecef_mps, dtype=float).copy()
@@ -184,7 +187,7 @@ class PvMotion:
             return
         self.r = self.r + self.v * dt
         self.t = float(t_gps_s)
-        Phi, Q = pv_transition(dt, self.cfg.pv_accel_psd_m2ps3, self.cfg)
+        Phi, Q = pv_transition(dt, self.cfg.pv_accel_psd_m2ps3, self.cfg, self.axes)
         self._Phi = Phi @ self._Phi
         self._Q = Phi @ self._Q @ Phi.T + Q
         self._dt += dt
@@ -210,10 +213,13 @@ class PvMotion:
         self.v = R @ self.v
 
 
-def pv_transition(dt: float, q_accel: float, cfg) -> tuple[np.ndarray, np.ndarray]:
+def pv_transition(
+    dt: float, q_accel: float, cfg, axes=(1.0, 1.0, 1.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """``(Phi, Q)`` of the PV model over ``dt`` on the 18-state layout: ``r' = v``,
-    ``v' = w`` (PSD ``q_accel`` per axis), the clock's two-state walk and the troposphere's
-    random walk as in the INS model; attitude and bias blocks stay inert."""
+    ``v' = w`` (PSD ``q_accel`` times ``axes[i]`` on axis ``i``), the clock's two-state walk
+    and the troposphere's random walk as in the INS model; attitude and bias blocks stay
+    inert."""
     Phi = np.eye(N_CORE)
     Phi[POS, VEL] = np.eye(3) * dt
     Phi[CLK, DRIFT] = dt
@@ -221,7 +227,8 @@ def pv_transition(dt: float, q_accel: float, cfg) -> tuple[np.ndarray, np.ndarra
     q2 = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=q_accel)
     for i in range(3):
         p, v = POS.start + i, VEL.start + i
-        Q[p, p], Q[p, v], Q[v, p], Q[v, v] = q2[0, 0], q2[0, 1], q2[1, 0], q2[1, 1]
+        a = axes[i]
+        Q[p, p], Q[p, v], Q[v, p], Q[v, v] = a * q2[0, 0], a * q2[0, 1], a * q2[1, 0], a * q2[1, 1]
     Q[CLK : DRIFT + 1, CLK : DRIFT + 1] = process.clock_Qd(cfg.clock, dt)
     Q[process.TROPO, process.TROPO] = cfg.tropo_q_m2ps * dt
     return Phi, Q

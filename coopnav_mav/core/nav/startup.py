@@ -49,6 +49,8 @@ COND_MAX = 1e10
 START_ELEVATIONS_DEG = (10.0, 35.0, 60.0, 85.0)
 START_AZIMUTHS = 8
 SAME_SOLUTION_M = 1.0
+DRIFT_FROM_DOPPLER_SIGMA_MPS = 1.0
+"""The start-up clock drift's sigma when the fix's Doppler solution gave it."""
 BELOW_ANCHOR_M = 5.0
 """A start-up solution more than this below the anchor (the UGV on the ground) is the
 mirror image of the real one and is discarded."""
@@ -62,6 +64,7 @@ class InitSolution:
     clock_bias_m: float
     vel_ecef_mps: np.ndarray
     pdop: float
+    clock_drift_mps: float  # NaN when no Doppler solution
     n_sats: int
     n_ranges: int
 
@@ -213,13 +216,14 @@ def _solution(cfg, e, idx, ranges, x, fix) -> InitSolution:
         G = np.vstack((G, dop.uwb_rows(u @ geom.R_enu2ecef, G.shape[1])))
     pd = dop.dops(G).pdop
     vel = np.full(3, np.nan)
-    if (
-        fix is not None
-        and np.all(np.isfinite(fix.vel_ecef_mps))
-        and float(np.linalg.norm(np.asarray(fix.pos_ecef_m) - x[:3])) < 100.0
-    ):
-        vel = np.asarray(fix.vel_ecef_mps, float).copy()
-    return InitSolution(x[:3].copy(), float(x[3]), vel, float(pd), int(idx.size), len(ranges))
+    drift = math.nan
+    if fix is not None and float(np.linalg.norm(np.asarray(fix.pos_ecef_m) - x[:3])) < 100.0:
+        if np.all(np.isfinite(fix.vel_ecef_mps)):
+            vel = np.asarray(fix.vel_ecef_mps, float).copy()
+        drift = float(fix.clock_drift_mps)
+    return InitSolution(
+        x[:3].copy(), float(x[3]), vel, float(pd), drift, int(idx.size), len(ranges)
+    )
 
 
 def _anchor_starts(e: GnssEpoch, idx: np.ndarray, u: UwbRange, rel_humidity: float):
@@ -308,6 +312,9 @@ def initial_covariance(cfg, sol: InitSolution, att: InitAttitude) -> np.ndarray:
     else:  # no IMU: attitude and biases are not states of the model
         P0[ATT, ATT] = 0.0
     P0[CLK, CLK] = max(cfg.init_clock_sigma_m, s_pos) ** 2
-    P0[DRIFT, DRIFT] = cfg.clock.init_drift_sigma_mps**2
+    drift_known = math.isfinite(sol.clock_drift_mps)
+    P0[DRIFT, DRIFT] = (
+        DRIFT_FROM_DOPPLER_SIGMA_MPS if drift_known else cfg.clock.init_drift_sigma_mps
+    ) ** 2
     P0[TROPO, TROPO] = cfg.tropo_sigma_m**2
     return P0

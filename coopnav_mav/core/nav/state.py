@@ -36,11 +36,13 @@ COUNTERS = (
     "slips_flagged",
     "slips_detected",
     "amb_resets_gated",
+    "clock_jumps",
     "uwb",
     "uwb_used",
     "uwb_rejected",
     "uwb_refused",
     "uwb_deferred",
+    "uwb_turns",
     "inits",
 )
 """The navigator's counters (all start at zero; ``uwb_deferred`` stays in the list for the

@@ -119,13 +119,26 @@ class UwbFusion:
             # the relative motion the filter propagated since the last range (not its
             # corrections: c depends on where the vehicles are, not on what we think)
             dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
-            self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
+            q_dd = dd - (dd @ tr.u) * tr.u
+            _, v_perp = uwb_range.split_variance(u_new, P_rel)
+            if float(q_dd @ q_dd) > (c.uwb_turn_sigmas**2) * v_perp:
+                # the geometry turned by more than the line of sight is uncertain: the change
+                # of direction is real information, not a wandering estimate -- start c
+                # afresh from the present curvature (a second-order EKF row)
+                self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
+                cnt["uwb_turns"] += 1
+            else:
+                self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
             # c wanders like a Gauss-Markov process of the present curvature's sigma
             i_c = es.index(key)
             es.P[i_c, i_c] += 2.0 * v2 * (u.t_gps_s - tr.t_gps_s) / c.uwb_curv_tau_s
+        i_b = self._bias_state(u.anchor_id)
         i_c = es.index(key)
         h = uwb_range.rows(u_new, es.n, terms.cols, terms.M, i_c)
         bias, bias_var = uwb_range.bias(c.uwb, u.los)
+        if i_b is not None:
+            h[i_b] = 1.0
+            bias += float(es.x[i_b])
         rvar = uwb_range.noise(c.uwb, u.range_sigma_m, u.los) + bias_var
         rvar += float(u_new @ terms.W @ u_new)
         pred = rho + bias + es.x[i_c]
@@ -146,6 +159,17 @@ class UwbFusion:
         tr.a_mark = a.copy()
         tr.t_gps_s = u.t_gps_s
         self.tracks[u.anchor_id] = tr
+
+    def _bias_state(self, anchor_id: int) -> int | None:
+        """The pair of radios' own constant range offset, when the spec asks for one."""
+        sig = self.fs.cfg.uwb.bias_state_sigma_m
+        if sig <= 0.0:
+            return None
+        es = self.fs.es
+        key = (("anchor", anchor_id), "bias")
+        if key not in es:
+            es.add([key], np.zeros(1), np.array([sig * sig]), np.array([math.inf]), np.zeros(1))
+        return es.index(key)
 
     def _p_rel(self, terms) -> np.ndarray:
         """Covariance of the relative position ``r + M x_a`` (UAV error minus the anchor's)
