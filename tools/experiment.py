@@ -332,11 +332,68 @@ def _cmd_pdop_reduction(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------
 # registry and argparse wiring
 
+
+def _cmd_uwb_gain(args: argparse.Namespace) -> int:
+    from coopnav_tools import uwb_gain
+
+    _check_writable(args.json)
+    if args.seeds < 1 or args.duration <= 0 or args.workers < 1:
+        raise ExperimentError("--seeds, --duration and --workers must be positive")
+    res = uwb_gain.run_uwb_gain(range(args.seeds), args.duration, workers=args.workers)
+    uwb_gain.print_summary(res)
+    if args.json:
+        _write_json(args.json, res)
+    return 0
+
+
+def _add_uwb_gain(p: argparse.ArgumentParser) -> None:
+    from coopnav_tools import uwb_gain
+
+    uwb_gain.add_args(p)
+
+
+def _cmd_uwb_indoor(args: argparse.Namespace) -> int:
+    from coopnav_tools import uwb_indoor
+
+    _check_writable(args.json)
+    _check_writable(args.plot)
+    try:
+        res = uwb_indoor.run_indoor(args.data)
+    except uwb_indoor.DataError as exc:
+        raise ExperimentError(str(exc)) from None
+    print(
+        f"indoor UWB ({res['ranges']} ranges, {res['duration_s']:.0f} s): 2D RMS "
+        f"{res['rms_2d_m']:.3f} m (max {res['max_2d_m']:.2f}), NEES inside {res['nees_2dof_in_99pc']:.0%}; "
+        f"textbook EKF {res['ekf_rms_2d_m']:.3f} m, trilateration {res['trilateration_rms_2d_m']:.3f} m"
+    )
+    if args.plot:
+        uwb_indoor.plot_indoor(res, args.plot)
+    if args.json:
+        _write_json(args.json, {k: v for k, v in res.items() if not k.startswith("_")})
+    return 0
+
+
+def _add_uwb_indoor(p: argparse.ArgumentParser) -> None:
+    from coopnav_tools import uwb_indoor
+
+    uwb_indoor.add_args(p)
+
+
 EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Handler]] = {
     "pdop-reduction": (
         "paper Fig. 2: PDOP cut by one ranging source vs GNSS-only PDOP",
         _add_pdop_reduction,
         _cmd_pdop_reduction,
+    ),
+    "uwb-gain": (
+        "issue 10: the UAV's 3D RMS with and without the UWB range, UGV parked",
+        _add_uwb_gain,
+        _cmd_uwb_gain,
+    ),
+    "uwb-indoor": (
+        "the TU Chemnitz indoor UWB data set through the navigator's range update",
+        _add_uwb_indoor,
+        _cmd_uwb_indoor,
     ),
 }
 

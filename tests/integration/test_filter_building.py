@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 
 from coopnav_mav.core.navigator import Navigator
-from coopnav_mav.core.types import GnssEpoch, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
-from testkit import nav_config
+from testkit import epoch_ends, nav_config
 
 PLACED = {"site.wall_az_deg": 0.0, "ugv.start_enu_m": [0.0, -300.0]}
 DURATION_S = 300.0
@@ -23,12 +22,9 @@ SEEDS = (0, 2, 3, 4)
 
 def errors(sc, evs, use_uwb: bool) -> np.ndarray:
     nav = Navigator(nav_config(sc, use_uwb=use_uwb))
-    truth, out = None, []
-    for ev in evs:
-        if isinstance(ev, Truth) and ev.vehicle == "uav":
-            truth = ev
-        nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav" and nav.initialised:
+    out = []
+    for _, truth in epoch_ends(nav, evs):
+        if nav.initialised:
             out.append(sc.frame.vec_ecef2enu(truth.pos_ecef_m - nav.position()))
     assert not use_uwb or nav.counters["uwb_used"] > 0
     return np.array(out)

@@ -8,18 +8,19 @@ import pytest
 
 from coopnav_mav.core import ins
 from coopnav_mav.core.navigator import Navigator
-from coopnav_mav.core.types import GnssEpoch, StandaloneFix, Truth
+from coopnav_mav.core.types import AttitudeReport, StandaloneFix, Truth
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
-from testkit import nav_config
+from testkit import epoch_ends, nav_config
 
 NOISELESS = {
     "imu.preset": "perfect",
     "rel_humidity": 0.5,  # the filter's standard atmosphere
     **{f"uav_gnss.{k}": 0.0 for k in ("code_sigma_m", "phase_sigma_m", "doppler_sigma_hz",
-                                       "mp_sigma_m", "mp_phase_sigma_m", "orbit_error_sigma_m")},
-    **{f"ugv_gnss.{k}": 0.0 for k in ("code_sigma_m", "mp_sigma_m", "orbit_error_sigma_m")},
+                                       "mp_sigma_m", "mp_phase_sigma_m", "sat_clock_error_m")},
+    **{f"ugv_gnss.{k}": 0.0 for k in ("code_sigma_m", "mp_sigma_m", "sat_clock_error_m")},
+    "uav_gnss.orbit_error_rac_m": [0.0, 0.0, 0.0], "ugv_gnss.orbit_error_rac_m": [0.0, 0.0, 0.0],
     "uwb.los_sigma_m": 0.0, "uwb.nlos_sigma_m": 0.0, "uwb.nlos_bias_m": 0.0,
 }  # fmt: skip
 
@@ -40,19 +41,16 @@ def test_noiseless_measurements_converge_to_truth(name):
     q0 = ins.quat_mul(
         dq, ins.quat_mul(ins.quat_conj(ins.q_b2e_from_euler(0, 0, 0, lat, lon)), first.q_b2e_wxyz)
     )
-    nav.on_truth(dataclasses.replace(first, q_b2e_wxyz=q0))
+    r, p, y = ins.euler_from_q_b2e(q0, lat, lon)
+    nav.on_attitude(AttitudeReport(first.t_gps_s, "uav", r, p, y))
     nav.on_fix(StandaloneFix(first.t_gps_s, "uav", 3, first.pos_ecef_m + [9.0, -12.0, 0.0],
                              first.vel_ecef_mps + [0.3, 0.4, 0.0], first.clock_bias_m + 30.0,
                              2.0, 1.0, 1.7, 2.0, 3.0))  # fmt: skip
     err, att = [], []
     truth = None
-    for ev in evs:
-        if isinstance(ev, Truth):
-            if ev.vehicle == "uav":
-                truth = ev
-            continue  # the filter only ever saw the wrong start
-        nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav" and nav.initialised:
+    wrong_start = [e for e in evs if not isinstance(e, AttitudeReport)]  # only ours above
+    for _, truth in epoch_ends(nav, wrong_start):
+        if nav.initialised:
             s = nav.snapshot()
             err.append(np.linalg.norm(truth.pos_ecef_m - s.pos_ecef_m))
             att.append(np.linalg.norm(ins.attitude_error_rotvec(truth.q_b2e_wxyz, s.q_b2e_wxyz)))

@@ -7,11 +7,11 @@ import pytest
 from scipy.stats import chi2
 
 from coopnav_mav.core.navigator import Navigator
-from coopnav_mav.core.types import GnssEpoch, Truth, UwbRange
+from coopnav_mav.core.types import GnssEpoch, UwbRange
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
-from testkit import nav_config
+from testkit import epoch_ends, nav_config
 
 DURATION_S = 150.0
 NEES_3SIGMA = chi2.ppf(0.9973, 3)
@@ -20,18 +20,22 @@ NEES_3SIGMA = chi2.ppf(0.9973, 3)
 def run(sc, evs, edit=lambda ev: ev):
     """Feed (edited) events; per UAV epoch the error, covariance and diagnostics."""
     nav = Navigator(nav_config(sc))
-    truth, rows, uwb = None, [], []
-    for ev in evs:
-        if isinstance(ev, Truth) and ev.vehicle == "uav":
-            truth = ev
+    rows, uwb = [], []
+
+    def watch(ev):
         ev = edit(ev)
-        nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav" and nav.initialised:
-            s = nav.snapshot()
-            e = truth.pos_ecef_m - s.pos_ecef_m
-            rows.append((e, s.P[6:9, 6:9], s, len(s.state_keys)))
-        if isinstance(ev, UwbRange) and nav.initialised:
-            uwb.append((ev.t_gps_s, nav.snapshot().uwb_test_ratio))
+        if isinstance(ev, UwbRange):
+            uwb_at.append(ev.t_gps_s)
+        return ev
+
+    uwb_at: list = []
+    for _, truth in epoch_ends(nav, evs, watch):
+        s = nav.snapshot()
+        e = truth.pos_ecef_m - s.pos_ecef_m
+        rows.append((e, s.P[6:9, 6:9], s, len(s.state_keys)))
+        if uwb_at:
+            uwb.append((uwb_at.pop(), s.uwb_test_ratio))
+            uwb_at.clear()
     return nav, rows, uwb
 
 
@@ -124,7 +128,7 @@ def test_satellites_setting_and_rising(open_sky):
 
     nav, rows, _ = run(sc, evs, edit)
     n_states = np.array([r[3] for r in rows])
-    per_sat = 4  # ambiguity, code and phase multipath, orbit
+    per_sat = 4  # ambiguity, code and phase multipath, orbit (the anchor's states stay)
     assert n_states[39] - n_states[41] == 2 * per_sat  # shrinks when they set
     assert n_states[81] - n_states[79] == 2 * per_sat  # and grows when they rise
     s = rows[85][2]

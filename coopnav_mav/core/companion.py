@@ -1,0 +1,262 @@
+"""The companion's core: ``Companion(config).step(event) -> [output]`` -- one seam for the
+live app, the log replay and the experiment runner.
+
+Inputs are the core's events (:mod:`coopnav_mav.core.types`: IMU samples, GNSS epochs,
+standalone fixes, UWB ranges, the UGV's state, the autopilot's attitude, the simulator's
+truth) and :class:`EpochEnd`, the driver's explicit word that an epoch is complete.  The
+companion feeds the navigator with everything but truth (truth is only counted, for the
+summary's errors); on ``EpochEnd`` it reports the epoch's solution, plans the UGV's next
+position and maps the plan to a command:
+
+* ``NavSolution`` -- the navigator's snapshot at the end of the epoch;
+* ``PlannerStatus`` -- the strategy, its target, the keep-out radius in force;
+* ``UgvGoto`` (the next step of the plan, at most ``d_m`` from where the UGV reports it is,
+  in the UGV's own navigation frame -- the frame it steers in) or ``UgvHold``.
+
+Planning happens only on ``EpochEnd``, so the planner never uses the previous epoch's UGV
+state: each driver decides when an epoch is complete (:meth:`Companion.epoch_complete`
+says whether the UAV's epoch, the UGV's state and the range of the same epoch are in) --
+lockstep from the simulator's handshake, realtime from a deadline, replay from the log's
+order, the experiment runner after the world's step.
+
+Keep-out: the paper's 70 m circle is centred on the UAV's *estimate*; with tens of metres
+of error the UGV could stand inside the real zone.  The radius in force is the configured
+one plus ``keepout_sigma_k`` times the estimate's horizontal sigma (largest axis), so the
+real UAV is outside it with that many sigmas.  A planned point inside the radius in force
+or outside the geofence is never sent: the UGV holds and ``rejected["unsafe_plan"]``
+counts it.
+
+The local ENU frame (the planner's) is fixed at the first solution, on the ground below
+the UAV (the UGV's height when known), or at ``CompanionConfig.origin_lla``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from coopnav_mav.core import dop
+from coopnav_mav.core.enums import NavHealth
+from coopnav_mav.core.frames import LocalFrame, ecef2lla
+from coopnav_mav.core.nav.config import NavConfig
+from coopnav_mav.core.navigator import Navigator
+from coopnav_mav.core.planner import geofence, plan_step
+from coopnav_mav.core.planner.config import PlannerConfig
+from coopnav_mav.core.types import (
+    GnssEpoch,
+    NavSolution,
+    PlannerStatus,
+    Truth,
+    UgvGoto,
+    UgvHold,
+    UwbRange,
+    VehicleState,
+)
+
+DEGRADED_SIGMA_M = 50.0
+"""A solution whose horizontal sigma exceeds this is flagged DEGRADED."""
+
+
+@dataclass(frozen=True, slots=True)
+class EpochEnd:
+    """The driver's word that every event of GNSS epoch ``epoch_seq`` (at ``t_gps_s``) is in
+    (``reason``: ``complete``, ``deadline``, ``lockstep``, ``log``)."""
+
+    t_gps_s: float
+    epoch_seq: int
+    reason: str = "complete"
+
+
+@dataclass(frozen=True, slots=True)
+class CompanionConfig:
+    """The companion's settings: the filter's, the planner's and the mapping to commands.
+
+    ``plan``: False never commands the UGV (it is a ranging anchor only; strategy ``none``
+    sends a hold each epoch).  ``keepout_sigma_k``: see the module docstring.
+    ``origin_lla``: (lat_deg, lon_deg, h_m) of the local frame, or None."""
+
+    nav: NavConfig = field(default_factory=NavConfig)
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(strategy="none"))
+    plan: bool = True
+    keepout_sigma_k: float = 3.0
+    origin_lla: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.keepout_sigma_k) and self.keepout_sigma_k >= 0):
+            raise ValueError(f"companion: keepout_sigma_k must be >= 0, got {self.keepout_sigma_k}")
+
+
+Output = NavSolution | PlannerStatus | UgvGoto | UgvHold
+
+
+class Companion:
+    """The companion's core (module docstring).  Not thread-safe: one driver feeds it."""
+
+    def __init__(self, config: CompanionConfig | None = None) -> None:
+        self.cfg = config or CompanionConfig()
+        self.nav = Navigator(self.cfg.nav)
+        self.frame: LocalFrame | None = None
+        if self.cfg.origin_lla is not None:
+            lat, lon, h = self.cfg.origin_lla
+            self.frame = LocalFrame(math.radians(lat), math.radians(lon), h)
+        self.ugv: VehicleState | None = None
+        self.truth: Truth | None = None  # the simulator's, for the summary only
+        self._epoch: GnssEpoch | None = None
+        self._range_t: float | None = None
+        self._ugv_t: float | None = None
+        self._uwb_expected = False
+        self._last_counters = dict(self.nav.counters)
+        self.rejected: Counter[str] = Counter()
+        self.outputs = 0
+        self.last_solution: NavSolution | None = None
+        self.last_status: PlannerStatus | None = None
+
+    # ------------------------------------------------------------------------- input
+    def step(self, event) -> list[Output]:
+        """Take one event; the outputs it causes (only ``EpochEnd`` causes any)."""
+        if isinstance(event, EpochEnd):
+            return self._end_epoch(event)
+        if isinstance(event, Truth):
+            if event.vehicle == self.cfg.nav.receiver:
+                self.truth = event
+            if self.cfg.nav.init_attitude_from_truth:
+                self.nav.on_event(event)
+            return []
+        if isinstance(event, VehicleState):
+            if event.vehicle != self.cfg.nav.receiver:
+                self.ugv = event
+                self._ugv_t = event.t_gps_s
+        elif isinstance(event, GnssEpoch) and event.receiver == self.cfg.nav.receiver:
+            self._epoch = event
+        elif isinstance(event, UwbRange):
+            self._range_t = event.t_gps_s
+            self._uwb_expected = True
+        self.nav.on_event(event)
+        return []
+
+    def epoch_complete(self) -> bool:
+        """The current UAV epoch, the UGV's state and (once ranges have been seen) the
+        range of the same instant are all in."""
+        e = self._epoch
+        if e is None:
+            return False
+        same = lambda t: t is not None and abs(t - e.t_gps_s) < 1e-3  # noqa: E731
+        return same(self._ugv_t) and (same(self._range_t) or not self._uwb_expected)
+
+    @property
+    def epoch(self) -> GnssEpoch | None:
+        """The last UAV GNSS epoch taken."""
+        return self._epoch
+
+    # ------------------------------------------------------------------------ output
+    def _end_epoch(self, end: EpochEnd) -> list[Output]:
+        nav = self.nav
+        nav.on_epoch_end(end.t_gps_s)
+        if not nav.initialised:
+            return []
+        s = nav.snapshot()
+        cnt = dict(nav.counters)
+        d = {k: cnt.get(k, 0) - self._last_counters.get(k, 0) for k in cnt}
+        self._last_counters = cnt
+        health = NavHealth.INITIALISED
+        if d.get("code_used", 0) >= 4 or (d.get("code_used", 0) >= 3 and d.get("uwb_used", 0)):
+            health |= NavHealth.GNSS_OK
+        if d.get("uwb_used", 0):
+            health |= NavHealth.UWB_USED
+        if d.get("uwb_rejected", 0):
+            health |= NavHealth.UWB_REJECTED
+        sig_h = float(np.max(s.pos_sigma_enu_m[:2]))
+        if s.health["predict_only"] or not sig_h < DEGRADED_SIGMA_M:
+            health |= NavHealth.DEGRADED
+        sol = NavSolution(
+            t_gps_s=end.t_gps_s,
+            epoch_seq=end.epoch_seq,
+            pos_ecef_m=s.pos_ecef_m,
+            vel_ecef_mps=s.vel_ecef_mps,
+            pos_cov_enu_m2=s.pos_cov_enu_m2,
+            clock_bias_m=s.clock_bias_m,
+            pdop_gnss=s.pdop_gnss,
+            pdop_aug=s.pdop_aug,
+            num_sats_used=len(s.sats_used),
+            num_sats_gated=len(s.sats_gated),
+            uwb_residual_m=s.uwb_residual_m if d.get("uwb", 0) else math.nan,
+            uwb_test_ratio=s.uwb_test_ratio if d.get("uwb", 0) else math.nan,
+            health=health,
+        )
+        self.last_solution = sol
+        out: list[Output] = [sol]
+        out.extend(self._plan(end, s, sig_h))
+        self.outputs += len(out)
+        return out
+
+    def _ensure_frame(self, pos_uav_ecef_m: np.ndarray) -> LocalFrame:
+        if self.frame is None:
+            lat, lon, h = (float(v) for v in ecef2lla(pos_uav_ecef_m))
+            if self.ugv is not None and np.all(np.isfinite(self.ugv.pos_ecef_m)):
+                h = float(ecef2lla(self.ugv.pos_ecef_m)[2])
+            self.frame = LocalFrame(lat, lon, h)
+        return self.frame
+
+    def keepout_radius_m(self, sigma_h_m: float) -> float:
+        """The keep-out radius in force for a UAV estimate of horizontal sigma ``sigma_h_m``."""
+        base = self.cfg.planner.keepout_radius_m
+        if base <= 0.0:
+            return 0.0
+        return base + self.cfg.keepout_sigma_k * sigma_h_m
+
+    def _plan(self, end: EpochEnd, s, sig_h: float) -> list[Output]:
+        pc = self.cfg.planner
+        t, seq = end.t_gps_s, end.epoch_seq
+        hold = UgvHold(t, seq)
+        ugv = self.ugv
+        fresh = ugv is not None and self._ugv_t is not None and abs(self._ugv_t - t) < 1.5
+        if not self.cfg.plan or pc.strategy == "none" or not fresh:
+            if self.cfg.plan and pc.strategy != "none":
+                self.rejected["no_ugv_state"] += 1
+            self.last_status = PlannerStatus(
+                t, seq, pc.strategy, None, self.keepout_radius_m(sig_h)
+            )
+            return [self.last_status, hold]
+        if not np.all(np.isfinite(ugv.pos_ecef_m)):
+            self.rejected["ugv_position_unknown"] += 1
+            return [PlannerStatus(t, seq, pc.strategy, None, self.keepout_radius_m(sig_h)), hold]
+        frame = self._ensure_frame(s.pos_ecef_m)
+        uav = frame.ecef2enu(s.pos_ecef_m)
+        ugv_enu = frame.ecef2enu(ugv.pos_ecef_m)
+        G = self.nav.geometry_enu()
+        radius = self.keepout_radius_m(sig_h)
+        cfg = replace(pc, keepout_radius_m=radius) if radius != pc.keepout_radius_m else pc
+        try:
+            res = plan_step(cfg, G, uav, ugv_enu, P_pos_enu_m2=s.pos_cov_enu_m2,
+                            sigma_uwb_m=self.cfg.nav.uwb.filter_sigma_m)  # fmt: skip
+        except ValueError:
+            self.rejected["planner_input"] += 1
+            return [PlannerStatus(t, seq, pc.strategy, None, radius), hold]
+        nxt = res.next_pos_ugv_enu_m
+        inside = radius > 0 and float(np.hypot(*(nxt[:2] - uav[:2]))) < radius - 1e-6
+        # the step may start inside (a UGV backing out): refuse only a step that goes deeper
+        deeper = inside and np.hypot(*(nxt[:2] - uav[:2])) < np.hypot(*(ugv_enu[:2] - uav[:2]))
+        fenced = pc.geofence_enu_m is not None and not bool(
+            geofence.inside_polygon(nxt[None, :2], pc.geofence_enu_m)[0]
+        )
+        status = PlannerStatus(
+            t, seq, pc.strategy, frame.enu2ecef(res.target_enu_m), radius,
+            predicted_pdop=res.objective_next if res.objective == "pdop" else _pdop(G, uav, nxt),
+            keepout_active="keep-out" in res.reason,
+        )  # fmt: skip
+        self.last_status = status
+        if deeper or fenced or not np.all(np.isfinite(nxt)):
+            self.rejected["unsafe_plan"] += 1
+            return [status, hold]
+        target = np.array([nxt[0], nxt[1], ugv_enu[2]])
+        return [status, UgvGoto(t, frame.enu2ecef(target), seq)]
+
+
+def _pdop(G: np.ndarray, uav_enu: np.ndarray, ugv_enu: np.ndarray) -> float:
+    if G.shape[0] == 0:
+        return math.inf
+    u = dop.uwb_unit_vectors(uav_enu, ugv_enu[None, :])
+    return float(dop.augmented_pdop_batch(G, u)[0])

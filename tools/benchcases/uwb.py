@@ -1,0 +1,34 @@
+"""The UWB study as a benchmark case (issue #10): ``uwb_gain``.
+
+Building and urban canyon, seeds 0-9, 300 s, GPS, UGV parked, with and without UWB, two
+worker processes (:mod:`coopnav_tools.uwb_gain`); the wall time is the case's time and the
+accuracy figures go to ``extra``: 3D RMS with/without over common epochs and the ratio,
+NEES inside the 99 % quantile, availability, ranges used/rejected/deferred."""
+
+from __future__ import annotations
+
+
+def _uwb_gain():
+    from coopnav_tools.uwb_gain import run_uwb_gain
+
+    def run():
+        res = run_uwb_gain(range(10), 300.0, workers=2)
+        out = {}
+        for name, r in res["scenarios"].items():
+            key = name.replace("-", "_")
+            out[f"{key}_rms_3d_none_m"] = r["none"]["rms_3d_m"]
+            out[f"{key}_rms_3d_uwb_m"] = r["uwb"]["rms_3d_m"]
+            out[f"{key}_ratio"] = r["ratio"]
+            out[f"{key}_nees_in_99pc_uwb"] = r["uwb"]["nees_in_99pc"]
+            out[f"{key}_availability_uwb"] = r["uwb"]["availability"]
+            out[f"{key}_first_epoch_max_uwb"] = r["uwb"]["first_epoch_max"]
+            out[f"{key}_uwb_used"] = r["uwb"]["uwb_used"]
+            out[f"{key}_uwb_rejected"] = r["uwb"]["uwb_rejected"]
+            out[f"{key}_uwb_deferred"] = r["uwb"]["uwb_deferred"]
+        return out
+
+    return run
+
+
+CASES = {"uwb_gain": _uwb_gain}
+REPEATS = {"uwb_gain": 1}
