@@ -12,7 +12,8 @@ IMU samples, ``n`` observations of a receiver, ``U`` UWB ranges)::
     gnss.R.{sat_id, pseudorange_m, carrier_cycles, doppler_hz, cn0_dbhz, wavelength_m,
             lock, slip, sat_pos_ecef_m (n,3), sat_vel_ecef_mps (n,3), sat_clock_m,
             range_m, tropo_m, iono_m, mp_code_m, noise_code_m, mp_phase_m, noise_phase_m,
-            noise_doppler_hz, ambiguity_cycles, orbit_err_m (n,3), az_rad, el_rad, used}  (n,)
+            noise_doppler_hz, ambiguity_cycles, orbit_err_m (n,3), sat_clock_err_m, az_rad,
+            el_rad, used}  (n,)
     fix.R.{fix_type, pos_ecef_m, vel_ecef_mps, clock_bias_m, pdop, hdop, vdop, hacc_m,
            vacc_m} (E, .)
     truth.R.{pos_ecef_m, vel_ecef_mps, q_b2e_wxyz, clock_bias_m, clock_drift_mps} (E, .)
@@ -22,8 +23,10 @@ IMU samples, ``n`` observations of a receiver, ``U`` UWB ranges)::
          anchor_vacc_m, anchor_id, los, range_true_m, bias_m, noise_m, outlier_m} (U, .)
 
 with ``R`` in ``uav``, ``ugv``.  ``gnss.R.used`` marks the satellites the standalone fix
-used.  Per observation ``pseudorange_m - range_m == clock_m[epoch] - sat_clock_m +
-tropo_m + iono_m + mp_code_m + noise_code_m`` (see :mod:`sitl_sim.receiver`).
+used.  Per observation ``pseudorange_m - range_m == clock_m[epoch] - (sat_clock_m -
+sat_clock_err_m) + tropo_m + iono_m + mp_code_m + noise_code_m`` (see
+:mod:`sitl_sim.receiver`): ``sat_clock_m`` is the broadcast clock, ``sat_clock_err_m`` its
+error, ``sat_pos_ecef_m - orbit_err_m`` the true satellite position.
 
 :meth:`Dataset.events` yields the same typed events, in the same order, as
 :meth:`sitl_sim.world.World.events` for the same scenario and seed without commands.
@@ -57,7 +60,7 @@ _PER_OBS = (
     "pseudorange_m", "carrier_cycles", "doppler_hz", "cn0_dbhz", "lock", "slip",
     "sat_pos_ecef_m", "sat_vel_ecef_mps", "sat_clock_m", "range_m", "tropo_m", "iono_m",
     "mp_code_m", "noise_code_m", "mp_phase_m", "noise_phase_m", "noise_doppler_hz",
-    "ambiguity_cycles", "orbit_err_m", "az_rad", "el_rad",
+    "ambiguity_cycles", "orbit_err_m", "sat_clock_err_m", "az_rad", "el_rad",
 )  # fmt: skip
 _FIX = (
     "fix_type",

@@ -17,6 +17,8 @@ Processes:
 * :class:`OrbitErrorModel` -- broadcast-minus-true satellite position (radial/along-track/
   cross-track frame) and clock as sums of sinusoids, as the paper fits broadcast against
   precise (IGS/CODE) orbits.
+* :class:`AhrsModel` -- the autopilot's attitude report: truth plus a per-run constant and
+  a tenth-size white jitter.
 """
 
 from __future__ import annotations
@@ -220,9 +222,16 @@ class OrbitErrorModel:
 
 
 class AhrsModel:
-    """The autopilot's attitude estimate: truth rotated by a per-run constant error (NED
-    roll/pitch/yaw of sigmas ``tilt``, ``heading``) plus white noise of a tenth of them,
-    drawn from the ``ahrs`` stream (one (3,) block per report)."""
+    """The autopilot's attitude estimate (its AHRS, what MAVLink ATTITUDE reports): the true
+    NED Euler angles plus an error per report ``k``::
+
+        e_k = b + w_k,   b ~ N(0, diag(s^2)) once per run,   w_k ~ N(0, diag((s / 10)^2))
+
+    with ``s = (tilt, tilt, heading)`` (rad): a levelling/heading offset that persists over
+    the run and a tenth of it as report-to-report jitter.  ``b`` comes from the ``ahrs``
+    stream's child 0, ``w`` from child 1 (one (3,) block per report, so the errors do not
+    depend on how the run is chunked).  The angles are added to the Euler angles directly
+    (for the small errors here the same as a rotation by them to first order)."""
 
     def __init__(self, tilt_sigma_rad: float, heading_sigma_rad: float, seed: int):
         rng = stream(seed, "ahrs", 0)
@@ -233,3 +242,10 @@ class AhrsModel:
     def errors(self, n: int) -> np.ndarray:
         """(n, 3) roll/pitch/yaw errors (rad) of the next ``n`` reports."""
         return self.bias_rad + 0.1 * self.sigma * self._rng.standard_normal((n, 3))
+
+    def report(self, euler_true_rad: np.ndarray) -> np.ndarray:
+        """(n, 3) reported roll/pitch/yaw of the true ``euler_true_rad`` (n, 3): truth plus
+        :meth:`errors`, the yaw wrapped into ``[-pi, pi)`` (MAVLink ATTITUDE's range)."""
+        eul = np.asarray(euler_true_rad, dtype=float) + self.errors(len(euler_true_rad))
+        eul[:, 2] = np.mod(eul[:, 2] + np.pi, 2.0 * np.pi) - np.pi
+        return eul

@@ -22,6 +22,7 @@ TOML layout (every key optional; unknown keys are an error)::
     [uav_gnss] preset = "challenged" | "open-sky", then any GnssNoiseSpec field
     [ugv_gnss] (same; "open-sky" by default)     [clock] ClockSpec   [uwb] UwbSpec
     [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  nav_tau_s = 5  fs_gcs_enable = true ...
+    [expect]   gnss_only_rms_3d_m = [lo, hi]  pdop_rms = [lo, hi]  runs = 8 ... (ExpectSpec)
     slips = [[120.0, "G05"]]   # (t_rel_s, sat_id) cycle slips injected on the UAV receiver
 """
 
@@ -45,6 +46,7 @@ from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.orbits import nominal_for
 from coopnav_mav.core.sensor_specs import (
     IMU_PRESETS,
+    MULTIPATH_EL_MODELS,
     OPEN_SKY_GNSS,
     ClockSpec,
     GnssNoiseSpec,
@@ -227,6 +229,24 @@ class UgvSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class ExpectSpec:
+    """What the scenario's GNSS-only navigation should give (issue #11), the ``[expect]``
+    table; the formula and the choice of runs are :mod:`sitl_sim.expect`'s, the derivation
+    of each band is in its scenario file, and a slow test checks both.
+
+    ``gnss_only_rms_3d_m``: ``[lo, hi]`` of the pooled 3D RMS error of the navigator
+    without UWB over ``runs`` runs of ``duration_s`` (the first seeds from 0 whose median
+    PDOP is at most ``max_pdop``).  ``pdop_rms``: ``[lo, hi]`` of those runs' RMS PDOP, the
+    geometry the band was derived for.  Both empty (None): no expectation."""
+
+    gnss_only_rms_3d_m: tuple[float, float] | None = None
+    pdop_rms: tuple[float, float] | None = None
+    runs: int = 8
+    duration_s: float = 300.0
+    max_pdop: float = 10.0
+
+
+@dataclass(frozen=True, slots=True)
 class Scenario:
     """A resolved scenario (see the module docstring).  Angles in degrees are config-edge
     values; use the ``*_rad`` properties inside the code."""
@@ -253,6 +273,7 @@ class Scenario:
     clock: ClockSpec = field(default_factory=ClockSpec)
     uwb: UwbSpec = field(default_factory=UwbSpec)
     ugv: UgvSpec = field(default_factory=UgvSpec)
+    expect: ExpectSpec = field(default_factory=ExpectSpec)
     slips: tuple[tuple[float, str], ...] = ()
     ugv_slips: tuple[tuple[float, str], ...] = ()
 
@@ -313,6 +334,7 @@ _NESTED: dict[str, type] = {
     "clock": ClockSpec,
     "uwb": UwbSpec,
     "ugv": UgvSpec,
+    "expect": ExpectSpec,
 }
 
 
@@ -507,8 +529,27 @@ def _validate(sc: Scenario) -> None:
     if sc.ugv.initial_mode not in UGV_MODES:
         bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not one of {', '.join(UGV_MODES)}")
     for what, spec in (("uav_gnss", sc.uav_gnss), ("ugv_gnss", sc.ugv_gnss)):
-        if spec.mp_tau_s <= 0 or spec.mp_sigma_m < 0 or spec.code_sigma_m < 0:
+        sigmas = (spec.mp_sigma_m, spec.code_sigma_m, spec.mp_phase_sigma_m, spec.phase_sigma_m,
+                  spec.sat_clock_error_m, *spec.orbit_error_rac_m)  # fmt: skip
+        if spec.mp_tau_s <= 0 or min(sigmas) < 0:
             bad(f"{what}: sigmas must be >= 0 and mp_tau_s > 0")
+        if spec.mp_el_model not in MULTIPATH_EL_MODELS:
+            bad(f"{what}.mp_el_model: unknown {spec.mp_el_model!r} "
+                f"(choose from {', '.join(MULTIPATH_EL_MODELS)})")  # fmt: skip
+    if sc.uav.ahrs_tilt_sigma_deg < 0 or sc.uav.ahrs_heading_sigma_deg < 0:
+        bad("uav: ahrs_tilt_sigma_deg and ahrs_heading_sigma_deg must be >= 0")
+    _validate_expect(sc.expect, bad)
+
+
+def _validate_expect(ex: ExpectSpec, bad) -> None:
+    for name in ("gnss_only_rms_3d_m", "pdop_rms"):
+        band = getattr(ex, name)
+        if band is not None and not 0 < band[0] < band[1]:
+            bad(f"expect.{name}: expected [lo, hi] with 0 < lo < hi, got {list(band)}")
+    if ex.pdop_rms is not None and ex.pdop_rms[0] < 1.0:
+        bad(f"expect.pdop_rms: a PDOP is at least 1, got {list(ex.pdop_rms)}")
+    if ex.runs < 1 or not ex.duration_s > 0 or not ex.max_pdop >= 1.0:
+        bad("expect: runs must be >= 1, duration_s > 0 and max_pdop >= 1")
 
 
 # --- resolution from the seed ------------------------------------------------------------

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from coopnav_mav.core.frames import LocalFrame, R_ned2ecef
+from coopnav_mav.core.ins import body_rate_from_euler
 
 G0_MPS2 = 9.80665  # only for the cosmetic tilt law, not for the IMU physics
 
@@ -209,16 +210,6 @@ def dcm_b2ned(euler: np.ndarray) -> np.ndarray:
         axis=-1,
     )  # fmt: skip
     return C.reshape(-1, 3, 3)
-
-
-def body_rate_from_euler(euler: np.ndarray, deuler: np.ndarray) -> np.ndarray:
-    """``omega_nb^b`` (N, 3) from Euler angles and their rates (3-2-1 kinematics)."""
-    phi, th = euler[:, 0], euler[:, 1]
-    dphi, dth, dpsi = deuler[:, 0], deuler[:, 1], deuler[:, 2]
-    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th)
-    return np.column_stack(
-        (dphi - dpsi * st, dth * cf + dpsi * sf * ct, -dth * sf + dpsi * cf * ct)
-    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)

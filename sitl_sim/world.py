@@ -246,7 +246,7 @@ def uav_block(w: World, k0: int, k1: int) -> dict:
     }
     kin = w.trajectory.kinematics(t_ep)
     uav_enu = kin.pos_enu_m
-    attitude = {"euler_rad": euler_from_kinematics(kin)[0] + w.ahrs.errors(len(t_ep))}
+    attitude = {"euler_rad": w.ahrs.report(euler_from_kinematics(kin)[0])}
     e0 = int(seq[0]) if len(seq) else int(k1 // w.per)
     del sc
     return {

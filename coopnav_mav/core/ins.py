@@ -175,6 +175,21 @@ def euler_from_q_b2e(q, lat_rad: float, lon_rad: float) -> tuple[float, float, f
     return roll, pitch, yaw
 
 
+def body_rate_from_euler(euler: np.ndarray, deuler: np.ndarray) -> np.ndarray:
+    """Body rate ``omega_nb^b`` (N, 3) (rad/s, FRD, relative to NED) of roll/pitch/yaw
+    ``euler`` (N, 3) changing at ``deuler`` (N, 3), the 3-2-1 kinematics
+    ``p = phi' - psi' sin(theta)``, ``q = theta' cos(phi) + psi' sin(phi) cos(theta)``,
+    ``r = -theta' sin(phi) + psi' cos(phi) cos(theta)``."""
+    euler = np.asarray(euler, dtype=float)
+    deuler = np.asarray(deuler, dtype=float)
+    phi, th = euler[:, 0], euler[:, 1]
+    dphi, dth, dpsi = deuler[:, 0], deuler[:, 1], deuler[:, 2]
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th)
+    return np.column_stack(
+        (dphi - dpsi * st, dth * cf + dpsi * sf * ct, -dth * sf + dpsi * cf * ct)
+    )
+
+
 def attitude_error_rotvec(q_true, q_est) -> np.ndarray:
     """ECEF-frame attitude error ``dpsi`` with ``C_true = exp([dpsi x]) C_est``."""
     return rotvec_from_quat(quat_mul(q_true, quat_conj(q_est)))

@@ -52,6 +52,8 @@ MAX_ALT_M = 1.0e5
 MIN_POS_RADIUS_M = 6.0e6  # an ECEF position must be outside this (Earth's surface ~6.36e6)
 MAX_POS_RADIUS_M = 1.0e8  # and inside this
 MIN_COURSE_SPEED_MPS = 0.1  # below it a course or heading is "unknown"
+ANGLE_TOL_RAD = 1e-6  # float32 rounding of +-pi, +-pi/2 on the wire
+MAX_ATTITUDE_RATE_GAP_S = 2.0  # ATTITUDE rates from reports at most this far apart
 
 # common.xml / development.xml values the codec writes or tests
 MAV_FRAME_GLOBAL_INT = 5  # alt absolute (here: ellipsoidal, see the module doc)
@@ -146,6 +148,22 @@ def lat_lon_e7_ok(lat_e7: int, lon_e7: int) -> bool:
 def alt_ok(h_m: float) -> bool:
     """A height (m) a vehicle can have; False for NaN."""
     return MIN_ALT_M < h_m < MAX_ALT_M
+
+
+def attitude_ok(roll_rad: float, pitch_rad: float, yaw_rad: float) -> bool:
+    """Euler angles in MAVLink ATTITUDE's ranges: roll and yaw in [-pi, pi], pitch in
+    [-pi/2, pi/2] (3-2-1 angles), each to float32 rounding; False for NaN."""
+    lim = math.pi + ANGLE_TOL_RAD
+    return (
+        abs(roll_rad) <= lim
+        and abs(pitch_rad) <= math.pi / 2 + ANGLE_TOL_RAD
+        and abs(yaw_rad) <= lim
+    )
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """An angle (difference) into [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def course_cdeg(east: float, north: float) -> int:

@@ -60,6 +60,7 @@ class Decoder:
         self._imu_interval = session.imu_interval
         self._handlers: dict[int, Callable[[Frame], list]] = {
             L.HIL_SENSOR.msgid: self._imu,
+            L.ATTITUDE.msgid: self._attitude,
             L.COOPNAV_GNSS_EPOCH.msgid: self._epoch,
             L.COOPNAV_GNSS_OBS.msgid: self._obs,
             L.GPS_RAW_INT.msgid: self._fix,
@@ -120,6 +121,20 @@ class Decoder:
                 t, dt, np.array((ax, ay, az)), np.array((gx, gy, gz)), self.vehicle(fr.sysid)
             )
         ]
+
+    def _attitude(self, fr: Frame) -> list:
+        """ATTITUDE -> AttitudeReport of the sender's vehicle (its time from SYSTEM_TIME;
+        the rates are checked but not kept: the report has none).  The report's accuracy
+        is :class:`~coopnav_mav.core.types.AttitudeReport`'s default: ATTITUDE carries none."""
+        boot, roll, pitch, yaw, p, q, r = self.lay.ATTITUDE.read(fr.payload)
+        if not cv.finite(roll, pitch, yaw, p, q, r):
+            return self._bad("nonfinite")
+        if not cv.attitude_ok(roll, pitch, yaw) or max(abs(p), abs(q), abs(r)) > cv.MAX_GYRO_RPS:
+            return self._bad("out_of_range")
+        t = self.session.t_from_boot_ms(fr.sysid, boot)
+        if t is None:
+            return self._bad("no_time_ref")  # SYSTEM_TIME not seen yet from this system
+        return [ct.AttitudeReport(t, self.vehicle(fr.sysid), roll, pitch, yaw)]
 
     def _epoch(self, fr: Frame) -> list:
         t, seq, rx, count = self.lay.COOPNAV_GNSS_EPOCH.read(fr.payload)

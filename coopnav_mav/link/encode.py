@@ -6,6 +6,8 @@ Mapping (precision is what the wire keeps):
 item                 MAVLink                                                     precision
 ===================  ==========================================================  ===========
 ImuSample            HIL_SENSOR (accel m/s^2, gyro rad/s, body FRD)              1 us, f32
+AttitudeReport       ATTITUDE (roll/pitch/yaw rad against NED; body rates from   1 ms, f32
+                     consecutive reports, see ``Encoder._attitude``)
 GnssEpoch            COOPNAV_GNSS_EPOCH header + ``count`` x COOPNAV_GNSS_OBS     exact (f64)
 StandaloneFix        GPS_RAW_INT (lat/lon degE7, alt_ellipsoid mm, eph/epv =     ~1 cm
                      HDOP/VDOP x100, h_acc/v_acc mm, ground speed + course)
@@ -21,8 +23,9 @@ SimStatus            COOPNAV_SIM_STATUS
 ===================  ==========================================================  ===========
 
 The decoder (:mod:`~coopnav_mav.link.decode`) is the inverse; a VehicleState's mode and
-arming travel in the sender's HEARTBEAT, its time through SYSTEM_TIME.  An item that
-cannot be sent (no position yet, a non-finite range) is counted ``tx_invalid`` and skipped.
+arming travel in the sender's HEARTBEAT, its time (and an AttitudeReport's) through
+SYSTEM_TIME.  An item that cannot be sent (no position yet, a non-finite range, an angle
+out of range) is counted ``tx_invalid`` and skipped.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ import numpy as np
 from coopnav_mav.core import frames
 from coopnav_mav.core import types as ct
 from coopnav_mav.core.enums import EPOCH_ACTIONS, RECEIVERS, SIM_CLOCKS, SIM_STATES, STRATEGIES
+from coopnav_mav.core.ins import body_rate_from_euler
 from coopnav_mav.link import convert as cv
 from coopnav_mav.link.layouts import Layouts
 from coopnav_mav.link.messages import EpochAck, SimStatus
@@ -69,8 +73,10 @@ class Encoder:
         self.home_h_m: float | None = None
         self._pmav = module.MAVLink(None)  # generic encoding (payload extraction)
         self._rb_seq = 0  # RANGING_BEACON.sequence
+        self._att_last: dict[str, tuple[float, tuple[float, float, float]]] = {}
         self._encoders: dict[type, Callable[[Any], list[Part]]] = {
             ct.ImuSample: self._imu,
+            ct.AttitudeReport: self._attitude,
             ct.GnssEpoch: self._epoch,
             ct.StandaloneFix: self._fix,
             ct.UwbRange: self._uwb,
@@ -107,6 +113,27 @@ class Encoder:
         vals = (cv.unix_us_from_gps(e.t_gps_s), float(f[0]), float(f[1]), float(f[2]))
         vals += (float(w[0]), float(w[1]), float(w[2]), cv.HIL_SENSOR_ACCEL_GYRO)
         return [self.lay.HIL_SENSOR.write(vals)]
+
+    def _attitude(self, e: ct.AttitudeReport) -> list[Part]:
+        """ATTITUDE of an attitude report.  The report has no rates; ATTITUDE's
+        ``rollspeed``/``pitchspeed``/``yawspeed`` are the body rates (FRD, rad/s) of the
+        change since the previous report of the same vehicle, ``p, q, r`` of
+        ``(euler_k - euler_{k-1}) / dt`` by the 3-2-1 kinematics at ``euler_k`` (yaw change
+        wrapped; a backward difference, so they lag by ``dt / 2``), and zeros for the first
+        report, after a gap of more than ``MAX_ATTITUDE_RATE_GAP_S`` or a time going back.
+        Angles outside ATTITUDE's ranges or non-finite: ``tx_invalid``."""
+        eul = (float(e.roll_rad), float(e.pitch_rad), float(e.yaw_rad))
+        if not cv.finite(*eul) or not cv.attitude_ok(*eul):
+            return self._skip()
+        prev = self._att_last.get(e.vehicle)
+        self._att_last[e.vehicle] = (e.t_gps_s, eul)
+        rates = (0.0, 0.0, 0.0)
+        if prev is not None and 0.0 < e.t_gps_s - prev[0] <= cv.MAX_ATTITUDE_RATE_GAP_S:
+            dt = e.t_gps_s - prev[0]
+            d = [(a - b) / dt for a, b in zip(eul, prev[1], strict=True)]
+            d[2] = cv.wrap_pi(eul[2] - prev[1][2]) / dt
+            rates = tuple(body_rate_from_euler(np.array([eul]), np.array([d]))[0].tolist())
+        return [self.lay.ATTITUDE.write((self.boot_ms(e.t_gps_s), *eul, *rates))]
 
     def _epoch(self, e: ct.GnssEpoch) -> list[Part]:
         rx = RECEIVERS.index(e.receiver)

@@ -26,6 +26,7 @@ from coopnav_mav.link.dialect import DialectError
 
 FIELDS: Mapping[str, str] = {
     "HIL_SENSOR": "time_usec[us] xacc yacc zacc xgyro ygyro zgyro fields_updated",
+    "ATTITUDE": "time_boot_ms[ms] roll pitch yaw rollspeed pitchspeed yawspeed",
     "COOPNAV_GNSS_EPOCH": "t_gps seq receiver count",
     "COOPNAV_GNSS_OBS": "t_gps seq receiver index count gnss_id sv_id flags pseudorange "
     "carrier_phase doppler cn0 wavelength sat_x sat_y sat_z sat_vx sat_vy sat_vz sat_clock",

@@ -1,14 +1,24 @@
 """The simulated UAV as MAVLink system 1: what its sensors give the companion.
 
-HEARTBEAT (MAV_TYPE_QUADROTOR, generic autopilot), HIL_SENSOR at the IMU rate, GPS_RAW_INT
-(its standalone fix), COOPNAV_GNSS_EPOCH/OBS (raw GNSS), RANGING_BEACON (the UWB range to the
-UGV, the beacon's position being the UGV's own fix), SYSTEM_TIME and COOPNAV_TRUTH (marked
-truth, for scoring).  It consumes the companion's COOPNAV_NAV_SOLUTION (lockstep handshake).
+HEARTBEAT (MAV_TYPE_QUADROTOR, generic autopilot), HIL_SENSOR at the IMU rate, ATTITUDE
+(its autopilot's AHRS estimate, each GNSS epoch: ``AttitudeReport``; rates from consecutive
+reports, :meth:`coopnav_mav.link.encode.Encoder._attitude`), GPS_RAW_INT (its standalone
+fix), COOPNAV_GNSS_EPOCH/OBS (raw GNSS), RANGING_BEACON (the UWB range to the UGV, the
+beacon's position being the UGV's own fix), SYSTEM_TIME and COOPNAV_TRUTH (marked truth, for
+scoring).  It consumes the companion's COOPNAV_NAV_SOLUTION (lockstep handshake).
 """
 
 from __future__ import annotations
 
-from coopnav_mav.core.types import GnssEpoch, ImuSample, NavSolution, StandaloneFix, Truth, UwbRange
+from coopnav_mav.core.types import (
+    AttitudeReport,
+    GnssEpoch,
+    ImuSample,
+    NavSolution,
+    StandaloneFix,
+    Truth,
+    UwbRange,
+)
 from coopnav_mav.link.lockstep import EpochGate
 from sitl_sim.endpoints.base import SimEndpoint
 
@@ -36,6 +46,7 @@ class UavEndpoint(SimEndpoint):
                 send(e)
             elif getattr(e, "vehicle", getattr(e, "receiver", None)) == "uav" and tp in (
                 Truth,
+                AttitudeReport,
                 GnssEpoch,
                 StandaloneFix,
             ):

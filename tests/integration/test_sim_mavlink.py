@@ -17,8 +17,9 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from coopnav_mav.core import frames
+from coopnav_mav.core import frames, ins
 from coopnav_mav.core.types import (
+    AttitudeReport,
     GnssEpoch,
     ImuSample,
     StandaloneFix,
@@ -95,8 +96,11 @@ def test_realtime_serves_uav_and_ugv_with_everything_listed(tmp_path):
     parser = FrameParser(c.crc_extra, counters=c.counters)
     out = Counter((fr.sysid, fr.msgid) for _, f in iter_tlog(tlog) for fr in parser.feed(f))
     assert out[(1, 107)] == 300  # HIL_SENSOR from the UAV: 100 Hz for 3 s
+    assert out[(1, 30)] == 3  # ATTITUDE from the UAV: one per GNSS epoch
+    assert out[(2, 30)] == 0  # the UGV reports none
     assert 0.9 * 300 <= uav["ImuSample"] <= 300
-    for kind in ("HEARTBEAT", "SYSTEM_TIME", "GnssEpoch", "StandaloneFix", "Truth", "UwbRange"):
+    for kind in ("HEARTBEAT", "SYSTEM_TIME", "GnssEpoch", "StandaloneFix", "Truth", "UwbRange",
+                 "AttitudeReport"):  # fmt: skip
         assert uav[kind] >= 3, kind
     for kind in ("HEARTBEAT", "SYSTEM_TIME", "GnssEpoch", "StandaloneFix", "Truth", "VehicleState"):
         assert ugv[kind] >= 3, kind
@@ -111,6 +115,19 @@ def test_realtime_serves_uav_and_ugv_with_everything_listed(tmp_path):
     assert hb_ugv.custom_mode == 15 and hb_ugv.base_mode & 128  # GUIDED, armed (scenario)
     assert {i.receiver for i in got["uav"] if isinstance(i, GnssEpoch)} == {"uav"}
     assert {i.vehicle for i in got["uav"] if isinstance(i, Truth)} == {"uav"}
+    # ATTITUDE is the autopilot's estimate: within a few AHRS sigmas (0.5 deg tilt, 2 deg
+    # heading) of the truth of its epoch, never the truth itself
+    truth_at = {round(i.t_gps_s, 2): i for i in got["uav"] if isinstance(i, Truth)}
+    att = [i for i in got["uav"] if isinstance(i, AttitudeReport)]
+    assert {a.vehicle for a in att} == {"uav"}
+    for a in att:
+        tr = truth_at[round(a.t_gps_s, 2)]  # time_boot_ms: the epoch's time to 1 ms
+        lat, lon, _ = frames.ecef2lla(tr.pos_ecef_m)
+        true = ins.euler_from_q_b2e(tr.q_b2e_wxyz, float(lat), float(lon))
+        d = np.array([a.roll_rad, a.pitch_rad, a.yaw_rad]) - true
+        d[2] = (d[2] + np.pi) % (2 * np.pi) - np.pi
+        assert np.all(np.abs(d[:2]) < np.radians(3.0)) and abs(d[2]) < np.radians(10.0), d
+        assert np.any(d != 0.0)
     assert {i.receiver for i in got["ugv"] if isinstance(i, StandaloneFix)} == {"ugv"}
     vs = [i for i in got["ugv"] if isinstance(i, VehicleState)]
     assert vs[-1].mode == "GUIDED" and vs[-1].armed

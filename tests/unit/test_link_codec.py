@@ -13,7 +13,9 @@ from hypothesis import strategies as st
 
 from coopnav_mav.core import frames
 from coopnav_mav.core.enums import STRATEGIES, NavHealth
+from coopnav_mav.core.ins import body_rate_from_euler
 from coopnav_mav.core.types import (
+    AttitudeReport,
     GnssEpoch,
     ImuSample,
     NavSolution,
@@ -223,6 +225,108 @@ def test_vehicle_state_needs_system_time_then_roundtrips():
     assert np.linalg.norm(vs.pos_ecef_m - pos) < 0.02
     assert np.linalg.norm(vs.vel_ecef_mps - e.vel_ecef_mps) < 0.02
     assert np.linalg.norm(vs.target_pos_ecef_m - tgt) < 0.02
+
+
+def _uav_link_with_time(boot_t_gps_s=T0 - 100.0):
+    """A codec, builder and parser of the UAV's link after the UAV's SYSTEM_TIME."""
+    c = Codec(boot_t_gps_s=boot_t_gps_s)
+    b, p = FrameBuilder(1, 1), FrameParser(c.crc_extra, counters=c.counters)
+    st_msg = c.m.MAVLink_system_time_message(unix_us_from_gps(T0), c.boot_ms(T0))
+    for fr in p.feed(b.build(*c.encode_message(st_msg))):
+        c.decode(fr)
+    return c, b, p
+
+
+def _send(c, b, p, item) -> list:
+    """Decoded items of an event (``encode``) or a pymavlink message (``encode_message``)."""
+    out = []
+    parts = [c.encode_message(item)] if hasattr(item, "get_type") else c.encode(item)
+    for part in parts:
+        for fr in p.feed(b.build(*part)):
+            out += c.decode(fr)
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    roll=st.floats(-math.pi, math.pi),
+    pitch=st.floats(-math.pi / 2, math.pi / 2),
+    yaw=st.floats(-math.pi, math.pi),
+    dt_ms=st.integers(0, 10**7),
+)
+def test_attitude_report_roundtrips_as_attitude(roll, pitch, yaw, dt_ms):
+    t = T0 + dt_ms * 1e-3
+    c, b, p = _uav_link_with_time()
+    (a,) = _send(c, b, p, AttitudeReport(t, "uav", roll, pitch, yaw))
+    assert isinstance(a, AttitudeReport) and a.vehicle == "uav"  # by system id
+    assert a.t_gps_s == pytest.approx(t, abs=1e-3)  # time_boot_ms
+    # float32 on the wire (relative 6e-8, and the float32 step near 0)
+    np.testing.assert_allclose((a.roll_rad, a.pitch_rad, a.yaw_rad), (roll, pitch, yaw),
+                               rtol=1e-7, atol=1e-38)  # fmt: skip
+    assert (a.tilt_sigma_rad, a.heading_sigma_rad) == (0.035, 0.087)  # ATTITUDE has none
+
+
+def test_attitude_needs_system_time_and_the_vehicle_is_the_sender():
+    c = Codec(boot_t_gps_s=T0 - 100.0)
+    out, _ = roundtrip(AttitudeReport(T0, "uav", 0.1, 0.2, 0.3), sysid=1, codec=c)
+    assert out == [] and c.counters["no_time_ref"] == 1
+    c, _b, p = _uav_link_with_time()
+    b2 = FrameBuilder(2, 1)  # the same message from system 2 is the UGV's attitude
+    st_msg = c.m.MAVLink_system_time_message(unix_us_from_gps(T0), c.boot_ms(T0))
+    (a,) = [o for o in _send(c, b2, p, st_msg) + _send(c, b2, p, AttitudeReport(T0, "uav", 0.1,
+            0.2, 0.3)) if isinstance(o, AttitudeReport)]  # fmt: skip
+    assert a.vehicle == "ugv"
+
+
+def test_attitude_rates_come_from_consecutive_reports():
+    """rollspeed/pitchspeed/yawspeed: 3-2-1 body rates of the change since the previous
+    report (yaw wrapped across +-pi), zeros for the first report and after a gap."""
+    c, b, p = _uav_link_with_time()
+    mav = c.m.MAVLink(None)
+    r0 = AttitudeReport(T0, "uav", 0.10, -0.05, math.pi - 0.01)
+    r1 = AttitudeReport(T0 + 1.0, "uav", 0.12, -0.04, -math.pi + 0.02)  # yaw +0.03 rad
+    r2 = AttitudeReport(T0 + 4.0, "uav", 0.12, -0.04, -math.pi + 0.02)  # 3 s later: a gap
+    msgs = [mav.parse_buffer(b.build(*c.encode(r)[0]))[0] for r in (r0, r1, r2)]
+    assert all(m.get_type() == "ATTITUDE" for m in msgs)
+    assert (msgs[0].rollspeed, msgs[0].pitchspeed, msgs[0].yawspeed) == (0.0, 0.0, 0.0)
+    expect = body_rate_from_euler(np.array([[0.12, -0.04, -math.pi + 0.02]]),
+                                  np.array([[0.02, 0.01, 0.03]]))[0]  # fmt: skip
+    got = (msgs[1].rollspeed, msgs[1].pitchspeed, msgs[1].yawspeed)
+    np.testing.assert_allclose(got, expect, rtol=1e-6, atol=1e-9)
+    # r = -theta' sin(phi) + psi' cos(phi) cos(theta), the yaw change being +0.03 rad
+    r = -0.01 * math.sin(0.12) + 0.03 * math.cos(0.12) * math.cos(-0.04)
+    assert got[2] == pytest.approx(r, rel=1e-5)
+    assert (msgs[2].rollspeed, msgs[2].pitchspeed, msgs[2].yawspeed) == (0.0, 0.0, 0.0)
+    assert msgs[1].time_boot_ms == 101_000  # booted 100 s before T0
+
+
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        ({"roll": math.nan}, "nonfinite"),
+        ({"yawspeed": math.inf}, "nonfinite"),
+        ({"roll": 3.2}, "out_of_range"),
+        ({"pitch": 1.6}, "out_of_range"),
+        ({"yaw": 2 * math.pi}, "out_of_range"),
+        ({"pitchspeed": 1e3}, "out_of_range"),
+    ],
+)
+def test_bad_attitude_values_are_dropped_and_counted(change, reason):
+    c, b, p = _uav_link_with_time()
+    vals = dict(time_boot_ms=100_000, roll=0.1, pitch=0.2, yaw=-3.1, rollspeed=0.0,
+                pitchspeed=0.0, yawspeed=0.0)  # fmt: skip
+    good = c.m.MAVLink_attitude_message(**vals)
+    (ok,) = _send(c, b, p, good)
+    assert ok.yaw_rad == pytest.approx(-3.1, abs=1e-6)
+    assert _send(c, b, p, c.m.MAVLink_attitude_message(**(vals | change))) == []
+    assert c.counters[reason] == 1
+
+
+def test_unsendable_attitude_is_counted_tx_invalid():
+    c = Codec()
+    for bad in ((math.nan, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 7.0)):
+        assert c.encode(AttitudeReport(T0, "uav", *bad)) == []
+    assert c.counters["tx_invalid"] == 3
 
 
 def test_truth_nav_planner_ack_status_roundtrip():

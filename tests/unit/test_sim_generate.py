@@ -18,7 +18,9 @@ def test_generate_writes_a_data_set(tmp_path, capsys):
     assert "300 IMU samples" in capsys.readouterr().out
     d = load_npz(out)
     assert d.scenario.constellation == "gnss" and d.scenario.imu.name == "tactical" and d.seed == 4
-    assert d["imu.t_gps_s"].shape == (300,) and len(list(d.events())) == 300 + 3 * 8
+    # per GNSS epoch: Truth, AttitudeReport, GnssEpoch, StandaloneFix (UAV), Truth, GnssEpoch,
+    # StandaloneFix, VehicleState (UGV), UwbRange
+    assert d["imu.t_gps_s"].shape == (300,) and len(list(d.events())) == 300 + 3 * 9
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sitl_sim.scenario import PRESETS, Scenario, ScenarioError, load_scenario, scenario_from_dict
+from sitl_sim.scenario import (
+    PRESETS,
+    ExpectSpec,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    scenario_from_dict,
+)
 
 
 def test_presets_and_paper_defaults():
@@ -98,6 +105,17 @@ def test_file_and_values(tmp_path):
         ("duration_s = 'long'", "number"),
         ("[uav]\nheight_agl_m = 1.0", "ground"),
         ("slips = [[1.0]]", "slips"),
+        ("[uav_gnss]\nmp_el_model = 'sin-el'", "mp_el_model"),
+        ("[uav_gnss]\norbit_error_rac_m = [0.3, -1.2, 0.7]", "sigmas"),
+        ("[uav_gnss]\norbit_error_rac_m = [0.3, 1.2]", "3 items"),
+        ("[uav_gnss]\nsat_clock_error_m = -0.5", "sigmas"),
+        ("[uav]\nahrs_heading_sigma_deg = -2", "ahrs"),
+        ("[expect]\ngnss_only_rms_3d_m = [5.0, 2.0]", "lo < hi"),
+        ("[expect]\ngnss_only_rms_3d_m = [0.0, 2.0]", "lo < hi"),
+        ("[expect]\ngnss_only_rms_3d_m = 3.0", "list"),
+        ("[expect]\npdop_rms = [0.5, 2.0]", "at least 1"),
+        ("[expect]\nruns = 0", "runs"),
+        ("[expect]\nseeds = 8", "unknown key"),
     ],
 )
 def test_bad_input_is_a_one_line_scenario_error(tmp_path, text, match):
@@ -113,3 +131,26 @@ def test_unknown_name_and_missing_file():
         load_scenario("canyon")
     with pytest.raises(ScenarioError, match="not found"):
         load_scenario("/nonexistent/x.toml")
+
+
+def test_every_preset_states_its_gnss_only_expectation():
+    """Each preset's [expect] table (issue #11; derivation in its file, check in
+    tests/integration/test_scenario_expectations.py) is loaded, typed and round-trips; a
+    scenario without one has none."""
+    for name in PRESETS:
+        ex = load_scenario(name, seed=3).expect
+        assert isinstance(ex, ExpectSpec) and (ex.runs, ex.duration_s, ex.max_pdop) == (
+            8,
+            300.0,
+            10.0,
+        )
+        lo, hi = ex.gnss_only_rms_3d_m
+        assert 0 < lo < hi and 1.0 <= ex.pdop_rms[0] < ex.pdop_rms[1]
+        sc = load_scenario(name, seed=3)
+        assert scenario_from_dict(sc.to_dict()).expect == ex
+    # open sky: about a metre (broadcast errors); GPS behind walls: tens of metres
+    assert load_scenario("open-sky").expect.gnss_only_rms_3d_m[1] < 2.0
+    assert load_scenario("building").expect.gnss_only_rms_3d_m[0] >= 5.0
+    assert Scenario().expect == ExpectSpec() and ExpectSpec().gnss_only_rms_3d_m is None
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ex.runs = 3

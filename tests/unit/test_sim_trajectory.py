@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from coopnav_mav.core.frames import LocalFrame
+from coopnav_mav.core.ins import body_rate_from_euler
 from sitl_sim.scenario import load_scenario
 from sitl_sim.trajectory import (
     Hover,
     Loiter,
     Racetrack,
-    body_rate_from_euler,
     dcm_b2ned,
     euler_from_kinematics,
     truth_ecef,

@@ -6,8 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from coopnav_mav.core import dop, frames
+from coopnav_mav.core import dop, frames, ins
 from coopnav_mav.core.types import (
+    AttitudeReport,
     GnssEpoch,
     ImuSample,
     StandaloneFix,
@@ -18,10 +19,16 @@ from coopnav_mav.core.types import (
     VehicleState,
 )
 from sitl_sim.dataset import Dataset, DatasetError, load_npz
+from sitl_sim.errors import AhrsModel
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import World, generate, make_sky
 
-ORDER = [Truth, GnssEpoch, StandaloneFix, Truth, GnssEpoch, StandaloneFix, VehicleState, UwbRange]
+ORDER = [
+    Truth, AttitudeReport, GnssEpoch, StandaloneFix,  # the UAV
+    Truth, GnssEpoch, StandaloneFix, VehicleState,  # the UGV
+    UwbRange,
+]  # fmt: skip
+PER_EPOCH = len(ORDER)  # events of a GNSS epoch with a UWB range (9)
 
 
 def _same(a, b, tol=1e-9):
@@ -49,7 +56,8 @@ def test_event_order_and_rates():
     while w.tick < 100:
         evs = w.step()
     assert [type(e) for e in evs] == [ImuSample] + ORDER
-    assert evs[2].receiver == "uav" and evs[5].receiver == "ugv" and evs[2].seq == 1
+    assert evs[1].vehicle == "uav" and evs[2].vehicle == "uav"
+    assert evs[3].receiver == "uav" and evs[6].receiver == "ugv" and evs[3].seq == 1
     assert all(e.t_gps_s == pytest.approx(sc.t_start_gps_s + 1.0, abs=1e-6) for e in evs)
 
 
@@ -57,7 +65,7 @@ def test_world_equals_dataset_and_seeds_behave():
     sc = load_scenario("urban-canyon", seed=3)
     a = list(World(sc).events(12.0))
     b = list(generate(sc, 3, 12.0).events())
-    assert len(a) == len(b) == 1200 + 12 * 8
+    assert len(a) == len(b) == 1200 + 12 * PER_EPOCH
     for x, y in zip(a, b, strict=True):
         _same(x, y)
     c = list(World(sc).events(12.0))
@@ -65,7 +73,8 @@ def test_world_equals_dataset_and_seeds_behave():
         _same(x, y, tol=0.0)
     d = list(World(sc, seed=4).events(2.0))
     assert not np.allclose(a[0].f_b_mps2, d[0].f_b_mps2)
-    assert not np.allclose(a[101].pseudorange_m[:2], d[101].pseudorange_m[:2])
+    assert not np.allclose(a[102].pseudorange_m[:2], d[102].pseudorange_m[:2])
+    assert isinstance(a[101], AttitudeReport) and a[101].roll_rad != d[101].roll_rad
 
 
 def test_npz_round_trip(tmp_path):
@@ -88,6 +97,78 @@ def test_npz_round_trip(tmp_path):
         load_npz(tmp_path / "missing.npz")
     with pytest.raises(DatasetError):
         Dataset({"imu.t_gps_s": np.zeros(1)})
+
+
+def test_saved_data_set_replays_the_worlds_events(tmp_path):
+    """generate -> save_npz -> load_npz -> events() is World.events(), AttitudeReports
+    included (one per GNSS epoch, right after the UAV's Truth)."""
+    sc = load_scenario("building", seed=5)
+    p = tmp_path / "run.npz"
+    generate(sc, 5, 8.0).save_npz(p)
+    d = load_npz(p)
+    assert int(d["meta.version"]) == 2 and d["attitude.uav.euler_rad"].shape == (8, 3)
+    a = list(World(sc).events(8.0))
+    b = list(d.events())
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        _same(x, y)
+    att = [i for i, e in enumerate(b) if isinstance(e, AttitudeReport)]
+    assert len(att) == 8
+    assert all(isinstance(b[i - 1], Truth) and b[i - 1].vehicle == "uav" for i in att)
+
+
+def _euler_errors(sc, evs) -> np.ndarray:
+    """Reported minus true roll/pitch/yaw (NED at the origin, as the truth is) per epoch."""
+    out, truth = [], None
+    for e in evs:
+        if isinstance(e, Truth) and e.vehicle == "uav":
+            truth = e
+        elif isinstance(e, AttitudeReport):
+            assert e.vehicle == "uav" and e.t_gps_s == truth.t_gps_s
+            true = ins.euler_from_q_b2e(truth.q_b2e_wxyz, sc.frame.lat0_rad, sc.frame.lon0_rad)
+            d = np.array([e.roll_rad, e.pitch_rad, e.yaw_rad]) - np.array(true)
+            d[2] = (d[2] + np.pi) % (2 * np.pi) - np.pi
+            out.append(d)
+    return np.array(out)
+
+
+def test_attitude_reports_are_truth_plus_the_ahrs_error():
+    """Each run's reports are the truth plus the AhrsModel's errors for its seed (a per-run
+    constant and a tenth-size jitter), on every trajectory; yaw stays in [-pi, pi)."""
+    for name, seed in (("urban-canyon", 1), ("building", 2), ("open-sky", 3)):
+        sc = load_scenario(name, seed=seed)
+        evs = list(World(sc).events(30.0))
+        err = _euler_errors(sc, evs)
+        u = sc.uav
+        ahrs = AhrsModel(np.radians(u.ahrs_tilt_sigma_deg), np.radians(u.ahrs_heading_sigma_deg),
+                         seed)  # fmt: skip
+        np.testing.assert_allclose(err, ahrs.errors(30), rtol=0, atol=1e-9)
+        yaw = np.array([e.yaw_rad for e in evs if isinstance(e, AttitudeReport)])
+        assert np.all((yaw >= -np.pi) & (yaw < np.pi))
+        # the constant dominates: the reports scatter by a tenth of it about their mean
+        np.testing.assert_allclose(np.mean(err, axis=0), ahrs.bias_rad, rtol=0,
+                                   atol=4 * 0.1 * np.radians(u.ahrs_heading_sigma_deg) / np.sqrt(30))  # fmt: skip
+
+
+def test_attitude_reports_are_within_their_stated_sigmas():
+    """What the report claims (AttitudeReport.tilt_sigma_rad/heading_sigma_rad, the same over
+    MAVLink, which carries no accuracy) bounds the scenario's AHRS error: over 2000 runs the
+    RMS error per axis is below the stated 1-sigma and 99.9 % of reports lie within 3 of
+    them.  The default AHRS (0.5 deg tilt, 2 deg heading) errs by a quarter and 0.4 of what
+    the report states."""
+    u = load_scenario("urban-canyon", seed=0).uav
+    tilt, heading = np.radians(u.ahrs_tilt_sigma_deg), np.radians(u.ahrs_heading_sigma_deg)
+    err = np.array([AhrsModel(tilt, heading, s).errors(1)[0] for s in range(2000)])
+    rep = AttitudeReport(0.0, "uav", 0.0, 0.0, 0.0)
+    stated = np.array([rep.tilt_sigma_rad, rep.tilt_sigma_rad, rep.heading_sigma_rad])
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    assert np.all(rms < stated)
+    np.testing.assert_allclose(rms / stated, [0.25, 0.25, 0.40], rtol=0.06, atol=0)
+    assert np.mean(np.all(np.abs(err) < 3 * stated, axis=1)) >= 0.999
+    # and the reports in a run carry those stated sigmas
+    a = next(e for e in World(load_scenario("open-sky", seed=0)).events(1.0)
+             if isinstance(e, AttitudeReport))  # fmt: skip
+    assert (a.tilt_sigma_rad, a.heading_sigma_rad) == (rep.tilt_sigma_rad, rep.heading_sigma_rad)
 
 
 def test_ugv_guided_commands_step_limit_and_target_persistence():
