@@ -404,7 +404,10 @@ def test_api_contract(files):
     assert e.receiver == "uav" and e.n == len(e.pseudorange_m) == e.sat_pos_ecef_m.shape[0]
     with pytest.raises(ValueError):
         e.pseudorange_m[0] = 0.0  # the event is immutable
-    assert resolve_mode(files["obs0759"].obs_types) == "iono-free"
+    # C1 + P2 (no P1): auto stays on L1, since the combination would carry the P1-C1 bias
+    assert resolve_mode(files["obs0759"].obs_types) == "L1"
+    assert resolve_mode(files["obs0759"].obs_types, "iono-free") == "iono-free"
+    assert resolve_mode(files["arl1"].obs_types) == "iono-free"
     assert resolve_mode(("C1", "L1"), "auto") == "L1"
     with pytest.raises(ValueError, match="iono-free needs an L2 code"):
         resolve_mode(("C1", "L1"), "iono-free")
