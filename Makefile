@@ -21,8 +21,11 @@ $(STAMP): pyproject.toml | $(PY)
 	PYTHONWARNINGS="ignore:Editable installation." $(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The companion against the simulator for about a minute: the building's challenged sky,
+# the UGV driving (strategy feasible), the error and the augmented PDOP falling; the
+# dashboard on a terminal, progress lines without one (CI).  Defaults: coopnav demo --help.
 demo: $(STAMP)
-	$(VENV)/bin/coopnav sky
+	$(VENV)/bin/coopnav demo
 
 test: style
 	MPLBACKEND=Agg $(PY) -m pytest -q

@@ -2,7 +2,7 @@
 
 Two kinds of subcommand:
 
-* the application's own (``sky``), registered by their modules (``register(subparsers)``),
+* the application's own (``run``, ``demo``, ``sky``, ``solve``), registered by their modules (``register(subparsers)``),
   each setting ``func`` on its leaf parser; ``args.func(args)`` returns the exit code;
 * tool subcommands (``experiment``), served by the ``coopnav_tools`` package and listed in
   :data:`TOOL_COMMANDS`.  ``coopnav TOOL ARGS...`` imports the tool's module only then and
@@ -39,6 +39,7 @@ def run_tool(name: str, argv: list[str]) -> int:
 
 def build_parser() -> OneLineParser:
     from coopnav_mav import sky, solve
+    from coopnav_mav.app import cli as app_cli
 
     ap = OneLineParser(
         prog="coopnav",
@@ -47,6 +48,7 @@ def build_parser() -> OneLineParser:
     )
     ap.add_argument("--version", action="version", version=f"coopnav {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    app_cli.register(sub)
     sky.register(sub)
     solve.register(sub)
     for name, (_module, help_text) in TOOL_COMMANDS.items():

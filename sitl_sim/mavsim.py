@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
     p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
     p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
+    p.add_argument("--constellation", default=None,
+                   help="replace the scenario's: gps, gnss or system letters (G,E)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
     p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime")
@@ -111,6 +113,8 @@ def _setup(args) -> Simulation:
     from sitl_sim.world import World
 
     overrides = {} if args.duration is None else {"duration_s": float(args.duration)}
+    if args.constellation is not None:
+        overrides["constellation"] = args.constellation
     try:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
         world = World(scenario, args.seed)

@@ -31,10 +31,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import tomllib
-import types
-import typing
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +42,7 @@ from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.orbits import nominal_for
 from coopnav_mav.core.sensor_specs import (
+    GNSS_PRESETS,
     IMU_PRESETS,
     MULTIPATH_EL_MODELS,
     OPEN_SKY_GNSS,
@@ -53,17 +51,17 @@ from coopnav_mav.core.sensor_specs import (
     ImuSpec,
     UwbSpec,
 )
+from coopnav_mav.tomlconfig import ConfigError, coerce, from_dict, read_toml
 from sitl_sim.errors import stream
 from sitl_sim.sampling import draw_origin_time
 from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PRESETS = ("urban-canyon", "building", "open-sky")
-GNSS_PRESETS: dict[str, GnssNoiseSpec] = {"challenged": GnssNoiseSpec(), "open-sky": OPEN_SKY_GNSS}
 MAX_GNSS_HZ = 10.0
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file or override the user got wrong (one-line message)."""
 
 
@@ -339,66 +337,19 @@ _NESTED: dict[str, type] = {
 
 
 def _coerce(value: Any, tp: Any, where: str) -> Any:
-    """Check/convert a TOML/JSON value against a field's annotation (a small subset of
-    typing: float, int, bool, str, None unions and nested tuples)."""
-    origin = typing.get_origin(tp)
-    if origin in (types.UnionType, typing.Union):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _coerce(value, a, where)
-            except ScenarioError as exc:
-                errors.append(str(exc))
-        raise ScenarioError(errors[0] if errors else f"{where}: bad value {value!r}")
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ScenarioError(f"{where}: expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ScenarioError(f"{where}: expected {len(args)} items, got {len(value)}")
-        return tuple(
-            _coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))
-        )
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ScenarioError(f"{where}: expected a number, got {value!r}")
-        if not np.isfinite(value):
-            raise ScenarioError(f"{where}: must be finite, got {value!r}")
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
-        return int(value)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: expected true/false, got {value!r}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{where}: expected a string, got {value!r}")
-        return value
-    raise ScenarioError(f"{where}: unsupported field type {tp!r}")
+    """:func:`coopnav_mav.tomlconfig.coerce`, raising :class:`ScenarioError`."""
+    try:
+        return coerce(value, tp, where)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def _build(cls: type, data: dict[str, Any], where: str, base: Any = None) -> Any:
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{where}: expected a table, got {data!r}")
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise ScenarioError(f"{where or 'scenario'}: unknown key(s) {', '.join(unknown)}")
-    kwargs = {}
-    hints = typing.get_type_hints(cls)
-    for k, v in data.items():
-        kwargs[k] = _coerce(v, hints[k], f"{where}.{k}" if where else k)
-    return replace(base, **kwargs) if base is not None else cls(**kwargs)
+    """:func:`coopnav_mav.tomlconfig.from_dict`, raising :class:`ScenarioError`."""
+    try:
+        return from_dict(cls, data, where, base)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def _nested_spec(key: str, table: Any) -> Any:
@@ -664,11 +615,9 @@ def load_scenario(name_or_path: str = "urban-canyon", seed: int = 0, **overrides
     name, unreadable or malformed TOML, unknown keys or bad values."""
     path = scenario_path(name_or_path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: bad TOML: {exc}") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc}") from exc
+        data = read_toml(path)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
     for k, v in overrides.items():
         _set_dotted(data, k, v)
     if data.get("nav_file") and not Path(data["nav_file"]).is_absolute():

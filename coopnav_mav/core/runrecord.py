@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -389,6 +389,53 @@ def _match(t_src: np.ndarray, t_query: np.ndarray, tol_s: float, latest: bool) -
     lo = np.clip(hi - 1, 0, len(t_src) - 1)
     best = np.where(np.abs(t_src[lo] - t_query) <= np.abs(t_src[hi] - t_query), lo, hi)
     return np.where(np.abs(t_src[best] - t_query) <= tol_s, best, -1)
+
+
+SKY_FIELDS = ("sat_az_rad", "sat_el_rad", "sat_cn0_dbhz")
+
+
+def concat_records(records: Sequence[RunRecord]) -> RunRecord:
+    """One record of consecutive parts of a run, each built in the same local frame (the
+    live app builds a part every so many epochs, so that what it holds stays arrays, not
+    objects: its memory is flat over a long flight).  Per-epoch arrays are joined; the sky
+    arrays over the union of the parts' satellites (NaN where a part did not see one);
+    the counts summed; origin and mask from the first part, strategy from the last that
+    has one."""
+    if not records:
+        raise ValueError("concat_records: no records")
+    if len(records) == 1:
+        return records[0]
+    first = records[0]
+    ids = tuple(sorted({s for r in records for s in r.sat_ids}))
+    col = {s: j for j, s in enumerate(ids)}
+    kw: dict = {}
+    for f in fields(RunRecord):
+        name = f.name
+        v0 = getattr(first, name)
+        if name in SKY_FIELDS:
+            parts = []
+            for r in records:
+                a = np.full((r.n_epochs, len(ids)), np.nan)
+                a[:, [col[s] for s in r.sat_ids]] = getattr(r, name)
+                parts.append(a)
+            kw[name] = np.concatenate(parts, axis=0)
+        elif isinstance(v0, np.ndarray):
+            kw[name] = np.concatenate([getattr(r, name) for r in records], axis=0)
+        elif name in ("gotos", "holds", "uwb_ranges"):
+            kw[name] = sum(getattr(r, name) for r in records)
+        elif name == "items":
+            kw[name] = dict(sum((Counter(r.items) for r in records), Counter()))
+        elif name == "strategy":
+            kw[name] = next((r.strategy for r in reversed(records) if r.strategy), "")
+        else:  # origin_lla, mask
+            kw[name] = v0
+    kw["sat_ids"] = ids
+    rec = RunRecord(**kw)
+    for name in rec.__slots__:
+        v = getattr(rec, name)
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+    return rec
 
 
 # ----------------------------------------------------------------------------- summary

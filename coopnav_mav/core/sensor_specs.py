@@ -140,6 +140,9 @@ class GnssNoiseSpec:
 
 OPEN_SKY_GNSS = GnssNoiseSpec(mp_sigma_m=0.3, mp_tau_s=30.0, mp_phase_sigma_m=0.002)
 
+GNSS_PRESETS: dict[str, GnssNoiseSpec] = {"challenged": GnssNoiseSpec(), "open-sky": OPEN_SKY_GNSS}
+"""The receivers' skies by name (a ``preset`` in scenario and companion TOML files)."""
+
 
 @dataclass(frozen=True, slots=True)
 class UwbSpec:

@@ -19,6 +19,7 @@ import hashlib
 import importlib.util
 import io
 import os
+import py_compile
 import re
 import shutil
 import sys
@@ -143,10 +144,25 @@ def generated_path(xml_path: Path = XML_PATH) -> Path:
 
 
 @functools.cache
+def _ensure_bytecode(path: Path) -> None:
+    """Compile the generated module once into the cache (PEP 3147 ``__pycache__``), even
+    where Python is told not to write bytecode: compiling its 1.9 MB of source at every
+    start costs a third of a second and, through the compiler's peak, some 65 MB of
+    resident memory in every process (the app's and the simulator's)."""
+    pyc = Path(importlib.util.cache_from_source(str(path)))
+    if pyc.is_file() and pyc.stat().st_mtime >= path.stat().st_mtime:
+        return
+    try:
+        py_compile.compile(str(path), cfile=str(pyc), doraise=True)
+    except (OSError, py_compile.PyCompileError):
+        pass  # a read-only cache: the import compiles it, as before
+
+
 def load(xml_path: Path = XML_PATH) -> ModuleType:
     """The generated dialect module (a pymavlink dialect: ``MAVLink``, ``MAVLink_*_message``,
     ``mavlink_map``, enums and ``MAVLINK_MSG_ID_*`` constants)."""
     path = generated_path(xml_path)
+    _ensure_bytecode(path)
     name = f"coopnav_mav.link._dialect_{xml_path.stem}_{path.parent.name}"
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:

@@ -6,7 +6,10 @@ Everything is keyed by the sender's MAVLink system id:
   an older or equal time is a stale or replayed frame);
 * the GNSS epochs being assembled: a COOPNAV_GNSS_EPOCH header opens one per (sender,
   receiver), its ``count`` COOPNAV_GNSS_OBS fill it, and the last one completes it; a
-  header that arrives while one is open counts the open one ``incomplete_epoch``;
+  header that arrives while one is open counts the open one ``incomplete_epoch`` (the
+  same header again is a ``duplicate`` and one not newer than the open or the last
+  completed epoch is ``stale``, and neither changes anything); an observation seen twice
+  is an ``epoch_mismatch``;
 * each sender's boot-time offset from SYSTEM_TIME (``time_boot_ms`` -> ``t_gps_s``);
 * the UGV's mode and arming (HEARTBEAT) and its guided target (POSITION_TARGET_GLOBAL_INT),
   which the next GLOBAL_POSITION_INT's ``VehicleState`` carries.
@@ -18,6 +21,7 @@ files of a replay (each log starts its own streams).
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import numpy as np
@@ -48,7 +52,7 @@ class ReceiveSession:
     interval given to a stream's first sample; ``counters`` is shared with the codec."""
 
     __slots__ = ("imu_dt_s", "counters", "imu_last", "epochs", "boot_offset", "modes",
-                 "targets")  # fmt: skip
+                 "targets", "done")  # fmt: skip
 
     def __init__(self, imu_dt_s: float = 0.01, counters: Counter | None = None):
         self.imu_dt_s = float(imu_dt_s)
@@ -58,6 +62,7 @@ class ReceiveSession:
         self.boot_offset: dict[int, float] = {}  # sysid -> t_gps_s at its time_boot_ms 0
         self.modes: dict[int, tuple[str, bool]] = {}  # sysid -> (mode, armed)
         self.targets: dict[int, np.ndarray] = {}  # sysid -> guided target, ECEF m
+        self.done: dict[tuple[int, int], tuple[float, int]] = {}  # last completed (t, seq)
 
     def reset(self) -> None:
         """Forget all receive state (counters are kept)."""
@@ -66,6 +71,7 @@ class ReceiveSession:
         self.boot_offset.clear()
         self.modes.clear()
         self.targets.clear()
+        self.done.clear()
 
     # ------------------------------------------------------------------ IMU
     def imu_interval(self, sysid: int, t_gps_s: float) -> float | None:
@@ -86,7 +92,21 @@ class ReceiveSession:
     ) -> GnssEpoch | None:
         """A COOPNAV_GNSS_EPOCH header: opens the epoch (an empty one is complete at once)."""
         key = (sysid, rx)
-        if key in self.epochs:
+        open_ep = self.epochs.get(key)
+        if open_ep is not None and (open_ep.seq, open_ep.count, open_ep.t_gps_s) == (
+            seq,
+            count,
+            t_gps_s,
+        ):
+            self.counters["duplicate"] += 1  # the same header again: keep what arrived
+            return None
+        newest = self.done.get(key, (-math.inf, -1))
+        if open_ep is not None:
+            newest = max(newest, (open_ep.t_gps_s, open_ep.seq))
+        if (t_gps_s, seq) <= newest:
+            self.counters["stale"] += 1  # time going backwards: a replayed or late header
+            return None
+        if open_ep is not None:
             self.counters["incomplete_epoch"] += 1
         ep = _Epoch(t_gps_s, seq, count)
         self.epochs[key] = ep
@@ -120,6 +140,7 @@ class ReceiveSession:
 
     def _finish(self, key: tuple[int, int]) -> GnssEpoch:
         ep = self.epochs.pop(key)
+        self.done[key] = (ep.t_gps_s, ep.seq)
         rows = sorted(ep.rows, key=lambda r: r[0])
         if rows:
             a = np.array([r[3] for r in rows], dtype=float)

@@ -7,13 +7,24 @@ has sent to us), ``udpout:HOST:PORT`` (send to; replies come back to our ephemer
 a serial device ``/dev/ttyX[,BAUD]`` (default 57600).  Only mavutil's socket/serial object
 is used: each UDP datagram is parsed on its own by :class:`framing.FrameParser`, whose
 counters (and the codec's) are in :attr:`Link.counters`.
+
+``lock_peer=True`` (UDP; what a companion wants of its vehicle links) locks the link onto
+the address of the first datagram that carried a valid frame from another system (a
+signed one when a key is set): datagrams from any other address are then dropped and
+counted ``foreign_address``, and replies go to the locked address only (mavutil's
+``udpin`` replies to every address that ever sent to it, a spoofer's included).  The lock
+lapses after ``peer_timeout_s`` without a valid frame from it, so a vehicle that restarts
+on a new port is found again.  On ``udpout`` replies always go to the given address.
 """
 
 from __future__ import annotations
 
+import errno
 import re
 import select
 import socket
+import struct
+import sys
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -28,6 +39,12 @@ from coopnav_mav.link.signing import DEFAULT_ALLOW_UNSIGNED, Signer, Verifier
 from coopnav_mav.link.tlog import TlogWriter
 
 UDP_RCVBUF_BYTES = 4 * 1024 * 1024  # bursts of ~100 datagrams per GNSS epoch in lockstep
+UDP_MAX_DATAGRAM = 65535
+PEER_TIMEOUT_S = 5.0
+_WOULD_BLOCK = (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED)
+# SO_TIMESTAMPNS (== SCM_TIMESTAMPNS) from <asm-generic/socket.h>; Python does not name it
+_SCM_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else 0)
+_TIMESPEC = struct.Struct("@qq")
 DEFAULT_BAUD = 57600
 _HOSTPORT = re.compile(r"^(?P<host>[A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(?P<port>\d{1,5})$")
 _SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")
@@ -96,6 +113,9 @@ class Link:
         tlog: TlogWriter | str | Path | None = None,
         link_id: int = 0,
         retries: int = 3,
+        lock_peer: bool = False,
+        peer_timeout_s: float = PEER_TIMEOUT_S,
+        kernel_timestamps: bool = False,
     ):
         self.endpoint = parse_url(url)
         self.url = url
@@ -113,6 +133,8 @@ class Link:
             verifier=verifier,
             counters=self.counters,
         )
+        if self.endpoint.scheme == "udpin":
+            _check_port_free(self.endpoint, url)
         self._own_tlog = isinstance(tlog, str | Path)
         self.tlog: TlogWriter | None = TlogWriter(tlog) if self._own_tlog else tlog  # type: ignore[arg-type]
         try:
@@ -143,6 +165,19 @@ class Link:
                 pass
         self.peers: dict[int, float] = {}  # sysid -> last time a valid frame came from it
         self.closed = False
+        self._sock = (
+            port if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM else None
+        )
+        self.lock_peer = bool(lock_peer) and self._sock is not None
+        self.peer_timeout_s = float(peer_timeout_s)
+        self.peer_addr: tuple | None = None  # the locked address (lock_peer)
+        self._peer_seen = -1e18
+        # kernel_timestamps (UDP with lock_peer): when the last datagram read reached the
+        # socket (CLOCK_REALTIME ns), for latency measurements that start at the wire
+        self._stamps = bool(kernel_timestamps) and self.lock_peer and _SCM_TIMESTAMPNS > 0
+        self.last_rx_unix_ns = 0
+        if self._stamps:
+            self._sock.setsockopt(socket.SOL_SOCKET, _SCM_TIMESTAMPNS, 1)
 
     # ------------------------------------------------------------------ sending
     @property
@@ -165,7 +200,17 @@ class Link:
 
     def send_raw(self, frame: bytes) -> None:
         """Write bytes as they are (one datagram on UDP) and log them."""
-        self.conn.write(frame)
+        if self.lock_peer and self.endpoint.scheme == "udpin":
+            if self.peer_addr is None:  # no vehicle yet: nobody to send to
+                self.counters["tx_no_peer"] += 1
+                return
+            try:
+                self._sock.sendto(frame, self.peer_addr)
+            except OSError:
+                self.counters["tx_error"] += 1
+                return
+        else:
+            self.conn.write(frame)
         self.counters["tx_frames"] += 1
         if self.tlog is not None:
             self.tlog.write(frame)
@@ -175,11 +220,22 @@ class Link:
         """All frames available now (non-blocking)."""
         out: list[Frame] = []
         conn = self.conn
+        locked = self.lock_peer
         for _ in range(max_reads):
             try:
-                data = conn.recv(4096)
-            except OSError:
-                self.counters["rx_error"] += 1
+                if self._stamps:
+                    data, anc, _flags, addr = self._sock.recvmsg(UDP_MAX_DATAGRAM, 64)
+                    for level, kind, value in anc:
+                        if level == socket.SOL_SOCKET and kind == _SCM_TIMESTAMPNS:
+                            sec, nsec = _TIMESPEC.unpack_from(value)
+                            self.last_rx_unix_ns = sec * 1_000_000_000 + nsec
+                elif locked:
+                    data, addr = self._sock.recvfrom(UDP_MAX_DATAGRAM)
+                else:
+                    data = conn.recv(4096)
+            except OSError as exc:
+                if not (locked and exc.errno in _WOULD_BLOCK):
+                    self.counters["rx_error"] += 1
                 break
             if not data:
                 break
@@ -187,6 +243,8 @@ class Link:
                 data = data.encode("latin-1")
             self.counters["rx_datagrams"] += 1
             frames = self.parser.feed(data)
+            if locked:
+                frames = self._admit(addr, frames)
             if frames:
                 out.extend(frames)
             if self.endpoint.is_stream and len(data) < 4096:
@@ -200,6 +258,25 @@ class Link:
                     tl.write(fr.raw)
             self.counters["rx_frames"] += len(out)
         return out
+
+    def _admit(self, addr: tuple, frames: list[Frame]) -> list[Frame]:
+        """``lock_peer``: the frames of a datagram from ``addr`` that may be used."""
+        now = time.monotonic()
+        if addr == self.peer_addr:
+            if frames:
+                self._peer_seen = now
+            return frames
+        if self.peer_addr is not None and now - self._peer_seen < self.peer_timeout_s:
+            self.counters["foreign_address"] += 1
+            return []
+        good = [f for f in frames if f.sysid != self.sysid and (f.signed or not self.signed)]
+        if not good:
+            return frames if self.peer_addr is None else []
+        if self.peer_addr is not None:
+            self.counters["peer_changed"] += 1
+        self.peer_addr = addr
+        self._peer_seen = now
+        return frames
 
     def recv(self) -> list:
         """Decoded items of all frames available now (see :meth:`Codec.decode`)."""
@@ -239,6 +316,18 @@ class Link:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_port_free(ep: Endpoint, url: str) -> None:
+    """mavutil binds ``udpin`` ports with SO_REUSEADDR, so a second process on the same
+    port would silently share (and steal) its datagrams: bind once without it first."""
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind((ep.host, ep.port))
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise LinkError(f"cannot open {url}: UDP port {ep.port} is in use") from None
+        raise LinkError(f"cannot open {url}: {exc.strerror or exc}") from None
 
 
 def wait_any(links: list[Link], timeout_s: float) -> list[Link]:

@@ -28,6 +28,7 @@ from coopnav_mav.core import frames
 from coopnav_mav.core.enums import UGV_MODES
 from coopnav_mav.core.types import UgvGoto, UgvHold, VehicleState
 from coopnav_mav.link.convert import geodetic, lla_e7, rover_mode
+from coopnav_mav.link.framing import FrameBuilder, FrameParser
 from coopnav_mav.link.messages import EpochAck
 from coopnav_mav.link.transports import Link
 
@@ -135,18 +136,34 @@ class PymavlinkUgvClient:
     ) -> int:
         """Send a COMMAND_LONG (retrying with ``confirmation`` counting up) and return the
         MAV_RESULT of its COMMAND_ACK; :class:`UgvCommandError` if none arrives."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
         for confirmation in range(COMMAND_RETRIES + 1):
-            self.link.send(
-                self.m.MAVLink_command_long_message(
-                    self.target_sysid, self.target_compid, command, confirmation, *p
-                )
-            )
+            self.send_command_long(command, *params, confirmation=confirmation)
             result = self._wait_ack(command, timeout_s)
             if result is not None:
                 return result
         raise UgvCommandError(
             f"no COMMAND_ACK for command {command} from system {self.target_sysid}"
+        )
+
+    def send_command_long(self, command: int, *params: float, confirmation: int = 0) -> None:
+        """Send one COMMAND_LONG and return at once (the caller watches for its COMMAND_ACK:
+        :meth:`command_long` waits for it; the companion app's loop must not)."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        self.link.send(
+            self.m.MAVLink_command_long_message(
+                self.target_sysid, self.target_compid, command, confirmation & 0xFF, *p
+            )
+        )
+
+    def set_mode_message_params(self, mode: str) -> tuple[int, float, float]:
+        """``(command, param1, param2)`` of MAV_CMD_DO_SET_MODE to an ArduPilot Rover mode."""
+        if mode not in UGV_MODES:
+            raise ValueError(f"unknown Rover mode {mode!r} (choose from {', '.join(UGV_MODES)})")
+        m = self.m
+        return (
+            m.MAV_CMD_DO_SET_MODE,
+            float(m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float(UGV_MODES[mode]),
         )
 
     def command_int(self, command: int, frame: int, *params: float, x: int, y: int, z: float,
@@ -177,13 +194,7 @@ class PymavlinkUgvClient:
 
     def set_mode(self, mode: str, timeout_s: float = COMMAND_TIMEOUT_S) -> None:
         """MANUAL | HOLD | GUIDED via MAV_CMD_DO_SET_MODE with ArduPilot's custom modes."""
-        if mode not in UGV_MODES:
-            raise ValueError(f"unknown Rover mode {mode!r} (choose from {', '.join(UGV_MODES)})")
-        m = self.m
-        r = self.command_long(
-            m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, UGV_MODES[mode],
-            timeout_s=timeout_s,
-        )  # fmt: skip
+        r = self.command_long(*self.set_mode_message_params(mode), timeout_s=timeout_s)
         if r != MAV_RESULT_ACCEPTED:
             raise UgvCommandError(f"set_mode({mode}) refused: MAV_RESULT {r}")
 
@@ -274,3 +285,109 @@ class MavsdkUgvClient:
 
 
 UgvClient = PymavlinkUgvClient
+
+
+class MavsdkBridge:
+    """MAVSDK 4 driving the UGV through one of our :class:`Link`\\ s (MAVSDK's ``raw://``
+    connection), so that the app keeps one socket per vehicle: the UGV's telemetry is
+    decoded by our codec as always, and MAVSDK's commands go out through our framing,
+    signing and tlog.
+
+    * :meth:`feed` hands MAVSDK every frame the UGV sent (signatures stripped: MAVSDK
+      checks none; our link already has);
+    * MAVSDK's outgoing bytes are queued from its thread and sent, re-framed by the link's
+      :class:`~coopnav_mav.link.framing.FrameBuilder` (our sequence, our signature), by
+      :meth:`pump`, which the owner calls from its loop (the link is not thread-safe);
+    * :meth:`goto`, :meth:`arm` and :meth:`hold` are MAVSDK's asynchronous actions
+      (``goto_location`` is DO_SET_MODE GUIDED + DO_REPOSITION on ArduPilot); their
+      outcomes land in :attr:`results` as ``(what, ok, text)``.
+
+    MAVSDK speaks as the link's own system and component, so the UGV's COMMAND_ACKs are
+    addressed to it.  Its log lines go to :attr:`log` instead of the terminal."""
+
+    def __init__(self, link: Link):
+        from mavsdk import Configuration, Mavsdk
+        from mavsdk import logging as mavsdk_logging
+
+        self.link = link
+        self.log: deque[str] = deque(maxlen=50)
+        mavsdk_logging.log_subscribe(self._on_log)
+        self.sdk = Mavsdk(Configuration.create_manual(link.sysid, link.builder.compid, False))
+        self.sdk.add_any_connection("raw://")
+        self._out: deque[bytes] = deque()
+        self.sdk.subscribe_raw_bytes_to_be_sent(self._out.append)
+        self._parser = FrameParser(link.codec.crc_extra, counters=link.counters)
+        self._plain = FrameBuilder(0, 0)
+        self.action = None
+        self.results: deque[tuple[str, bool, str]] = deque(maxlen=100)
+        self.issued = 0  # actions sent (this thread) ...
+        self.completed = 0  # ... and outcomes back (MAVSDK's thread): each has one writer
+
+    def _on_log(self, level, message: str, _file, _line) -> bool:
+        self.log.append(f"{level.name}: {message}")
+        return True  # not to the terminal (the dashboard owns it)
+
+    @property
+    def busy(self) -> int:
+        """Actions sent whose outcome has not come back."""
+        return self.issued - self.completed
+
+    @property
+    def ready(self) -> bool:
+        """MAVSDK has discovered the UGV's autopilot."""
+        if self.action is None:
+            from mavsdk.plugins.action import Action
+
+            for system in self.sdk.get_systems():
+                if system.has_autopilot():
+                    self.action = Action(system)
+                    break
+        return self.action is not None
+
+    def feed(self, frame) -> None:
+        raw = frame.raw
+        if frame.signed:  # rebuilt unsigned: same ids and sequence
+            b = self._plain
+            b.sysid, b.compid, b.seq = frame.sysid, frame.compid, frame.seq
+            raw = b.build(frame.msgid, self.link.codec.crc_extra[frame.msgid], frame.payload)
+        self.sdk.pass_received_raw_bytes(raw)
+
+    def pump(self) -> int:
+        """Send what MAVSDK queued; the number of frames sent."""
+        n = 0
+        crc = self.link.codec.crc_extra
+        while self._out:
+            for fr in self._parser.feed(self._out.popleft()):
+                self.link.send_raw(self.link.builder.build(fr.msgid, crc[fr.msgid], fr.payload))
+                n += 1
+        return n
+
+    def _done(self, what: str):
+        from mavsdk.plugins.action import ActionResult
+
+        def callback(result, _user_data) -> None:  # MAVSDK's thread: no shared writes
+            self.completed += 1
+            self.results.append((what, result == ActionResult.SUCCESS, str(result.name)))
+
+        return callback
+
+    def goto(self, target_pos_ecef_m) -> None:
+        lat, lon, h = geodetic(np.asarray(target_pos_ecef_m, dtype=float))
+        self.issued += 1
+        self.action.goto_location_async(
+            math.degrees(lat), math.degrees(lon), h, math.nan, self._done("goto")
+        )
+
+    def arm(self) -> None:
+        self.issued += 1
+        self.action.arm_async(self._done("arm"))
+
+    def hold(self) -> None:
+        self.issued += 1
+        self.action.hold_async(self._done("hold"))
+
+    def close(self) -> None:
+        from mavsdk import logging as mavsdk_logging
+
+        self.sdk.destroy()
+        mavsdk_logging.log_unsubscribe()

@@ -132,14 +132,31 @@ def test_flight_path_never_imports_the_simulator_or_the_tools():
     assert not bad, bad
 
 
+def _child_process_modules(tree: ast.AST) -> set[int]:
+    """Ids of the string constants that follow ``"-m"`` in a list literal: the module a
+    child process runs (``coopnav demo`` starts ``python -m sitl_sim``, never importing it)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.List):
+            for a, b in zip(node.elts, node.elts[1:], strict=False):
+                if isinstance(a, ast.Constant) and a.value == "-m" and isinstance(b, ast.Constant):
+                    out.add(id(b))
+    return out
+
+
 def test_the_tools_are_reached_only_through_the_cli_table():
     """The one place coopnav_mav names a tools module is ``cli.TOOL_COMMANDS``; each entry
-    names a module of the tools package that has ``main`` (checked without importing it)."""
+    names a module of the tools package that has ``main`` (checked without importing it).
+    The simulator is named only as a child process's ``-m`` module."""
     dotted = re.compile(r"^(coopnav_tools|tools|sitl_sim)(\.\w+)*$")
     mentions = []
     for path in _files(REPO / "coopnav_mav"):
-        for node in ast.walk(ast.parse(path.read_text())):
+        tree = ast.parse(path.read_text())
+        children = _child_process_modules(tree)
+        for node in ast.walk(tree):
             if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                if node.value == "sitl_sim" and id(node) in children:
+                    continue
                 if dotted.match(node.value):
                     mentions.append((path.relative_to(REPO).as_posix(), node.value))
     from coopnav_mav.cli import TOOL_COMMANDS

@@ -9,6 +9,9 @@ def test_cases_are_discovered():
     cases, _ = bench.discover()
     for name in ("pdop_grid_2601", "pdop_grid_40401", "pdop_grid_2601_naive"):
         assert name in cases
+    for name in ("pipeline_udp_600s", "pipeline_udp_600s_dashboard", "pipeline_udp_600s_null",
+                 "epoch_to_waypoint_latency", "companion_rss_1h"):  # fmt: skip
+        assert name in cases  # the companion app's (tools/benchcases/app.py)
 
 
 def test_bench_writes_json(tmp_path, capsys):

@@ -1,0 +1,535 @@
+"""The companion application's loop: two MAVLink links in, ``Companion.step`` in the middle,
+the solution, the planner status and the UGV's commands out.
+
+Threads: this loop (the main thread under ``coopnav run``: it reads both links, feeds the
+companion, answers the lockstep handshake and commands the UGV), the dashboard's render
+thread (:class:`~coopnav_mav.ui.live.LiveDashboard`: it only reads the latest view), the
+tlog's flush thread, and with ``--ugv-backend mavsdk`` MAVSDK's own threads (they only
+queue bytes; the loop sends them).  Nothing here blocks longer than :data:`WAIT_S`.
+
+One pass of the loop:
+
+1. HEARTBEATs as an onboard computer (component 191) on both links, at 1 Hz;
+2. every frame available on both links is decoded (``link.codec``); the core's events and
+   COOPNAV_SIM_STATUS go to the :class:`~coopnav_mav.app.epochs.EpochAssembler`, the
+   UGV's HEARTBEAT / COMMAND_ACK / STATUSTEXT / POSITION_TARGET_GLOBAL_INT to the
+   :class:`~coopnav_mav.app.ugvctl.UgvSupervisor`;
+3. what the assembler releases is fed to ``Companion.step`` in order, and each epoch's
+   end (lockstep: WAITING on both links; realtime: both links past it, or a deadline)
+   gives the epoch's outputs: COOPNAV_NAV_SOLUTION and COOPNAV_PLANNER_STATUS on the UAV
+   link (and GPS_INPUT with ``inject_gps_input``), the waypoint on the UGV link and, in
+   lockstep, COOPNAV_EPOCH_ACK after it;
+4. the supervisor's retries and mode keeping; the links' health: a UAV link silent for
+   :data:`UAV_LOST_S` makes the solution stale -- the app coasts on its last solution
+   (published once a second, DEGRADED, its covariance growing), stops the UGV and sends
+   no GPS_INPUT until the UAV is back; a silent UGV link is reported (the UGV holds on
+   its own failsafe, and the supervisor restores GUIDED when it is back).
+
+It ends on ``duration_s`` (of the vehicles' time, from the first epoch; wall time until
+there is one), on :meth:`CompanionApp.stop`, or when the simulator says FINISHED; closing
+writes the summary (``run_summary``: exactly the keys of issue #12) and closes the tlog.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coopnav_mav.app.config import build_companion
+from coopnav_mav.app.epochs import EVENT_TYPES, EpochAssembler, Release
+from coopnav_mav.app.record import RollingRecord
+from coopnav_mav.app.ugvctl import UgvSupervisor
+from coopnav_mav.app.viewmodel import ViewBuilder
+from coopnav_mav.core.companion import CompanionConfig, EpochEnd
+from coopnav_mav.core.enums import NavHealth
+from coopnav_mav.core.runrecord import RunCounters, run_summary
+from coopnav_mav.core.types import (
+    GnssEpoch,
+    NavSolution,
+    PlannerStatus,
+    StandaloneFix,
+    UgvGoto,
+    UgvHold,
+    VehicleState,
+)
+from coopnav_mav.link.codec import Codec
+from coopnav_mav.link.gpsinput import gps_input_message, usable
+from coopnav_mav.link.messages import EpochAck, SimStatus
+from coopnav_mav.link.tlog import TlogWriter
+from coopnav_mav.link.transports import Link, wait_any
+from coopnav_mav.ui.view import LinkView
+
+COMPANION_SYSID = 250
+COMPANION_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+HEARTBEAT_PERIOD_S = 1.0
+WAIT_S = 0.02
+UAV_LOST_S = 2.0
+UGV_LOST_S = 2.0
+COAST_PERIOD_S = 1.0
+COAST_SIGMA_MPS = 1.0
+"""While coasting, the position's 1-sigma grows by this much per second (each axis)."""
+ACK_WAIT_S = 3.0  # lockstep with MAVSDK: the ack goes at the latest this long after
+PLACEHOLDER_SIGMA_M = 1000.0
+RATE_WINDOW_S = 3.0  # the links' message rates: over the last few seconds
+RATE_SAMPLE_S = 0.1
+PROGRESS_EVERY = 30  # headless progress lines: one every this many epochs
+TRAFFIC = ("tx_", "rx_")
+NOT_REJECTIONS = frozenset({"v1", "peer_changed"})
+
+
+def rejections(counters: Counter) -> dict[str, int]:
+    """The counters that count something dropped (all but traffic)."""
+    return {
+        k: int(v)
+        for k, v in counters.items()
+        if v and not k.startswith(TRAFFIC) and k not in NOT_REJECTIONS
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class AppOptions:
+    """What ``coopnav run`` was asked to do (the CLI's flags, checked)."""
+
+    uav_url: str
+    ugv_url: str
+    ugv_backend: str = "pymavlink"
+    tlog: str | None = None
+    signing_key: bytes | None = None
+    inject_gps_input: bool = False
+    summary_json: str | None = None
+    duration_s: float | None = None
+    progress: bool = False  # headless: a line of progress now and then (the demo)
+
+
+class LinkStats:
+    """One link's receive statistics for the dashboard: rate, last seen, sequence gaps."""
+
+    def __init__(self, name: str, link: Link):
+        self.name = name
+        self.link = link
+        self.frames = 0
+        self.last_s = -math.inf
+        self.lost = 0
+        self._seq: dict[tuple[int, int], int] = {}
+        self._samples: deque[tuple[float, int]] = deque()  # (time, frames) for the rate
+
+    def note(self, frames, now_s: float) -> None:
+        seqs = self._seq
+        for fr in frames:
+            key = (fr.sysid, fr.compid)
+            last = seqs.get(key)
+            if last is not None:
+                gap = (fr.seq - last - 1) & 0xFF
+                if 0 < gap < 128:  # a duplicate or a reorder looks like a huge gap
+                    self.lost += gap
+            seqs[key] = fr.seq
+        self.frames += len(frames)
+        self.last_s = now_s
+        smp = self._samples
+        if not smp or now_s - smp[-1][0] >= RATE_SAMPLE_S:
+            smp.append((now_s, self.frames))
+            while now_s - smp[0][0] > RATE_WINDOW_S:
+                smp.popleft()
+
+    def view(self, now_s: float) -> LinkView:
+        rate = math.nan
+        if self._samples and now_s - self._samples[0][0] > RATE_SAMPLE_S:
+            t0, n0 = self._samples[0]
+            rate = (self.frames - n0) / (now_s - t0)
+        bad = sum(rejections(self.link.counters).values())
+        age = now_s - self.last_s if math.isfinite(self.last_s) else math.nan
+        return LinkView(self.name, rate_hz=rate, last_seen_age_s=age, bad=bad, lost=self.lost)
+
+
+class CompanionApp:
+    """The app (module docstring).  ``companion_config``: the companion's settings;
+    ``console``: a rich Console to draw the dashboard on (None: headless);
+    ``clock``: the wall clock (``time.monotonic``); ``record_latency``: keep each epoch's
+    time from the arrival of its last datagram (the kernel's receive time stamp) to its
+    waypoint's send in :attr:`latencies_s`; ``keep_outputs``: keep every
+    output of the companion in :attr:`outputs` (tests)."""
+
+    def __init__(
+        self,
+        options: AppOptions,
+        companion_config: CompanionConfig,
+        *,
+        console=None,
+        clock: Callable[[], float] = time.monotonic,
+        record_latency: bool = False,
+        keep_outputs: bool = False,
+    ):
+        self.opts = options
+        self.cfg = companion_config
+        self.clock = clock
+        self.receiver = companion_config.nav.receiver
+        self.companion = build_companion(companion_config)
+        self.asm = EpochAssembler(self.receiver)
+        self.record = RollingRecord()
+        self.counters: Counter[str] = Counter()
+        self.status = "waiting for the vehicles"
+        self.child = None  # a process whose exit ends the run (coopnav demo's simulator)
+        self.latencies_s: list[float] | None = [] if record_latency else None
+        self.outputs: list | None = [] if keep_outputs else None  # every companion output
+        self._stop = threading.Event()
+        self.tlog: TlogWriter | None = None
+        self.links: list[Link] = []
+        self.sup: UgvSupervisor | None = None
+        self.dashboard = None
+        try:
+            if options.tlog is not None:
+                self.tlog = TlogWriter(options.tlog)
+            for url in (options.uav_url, options.ugv_url):
+                self.links.append(
+                    Link(url, sysid=COMPANION_SYSID, compid=COMPANION_COMPID,
+                         codec=Codec(vehicles={1: "uav", 2: "ugv"}),
+                         signing_key=options.signing_key, tlog=self.tlog, lock_peer=True,
+                         kernel_timestamps=record_latency)
+                )  # fmt: skip
+            self.uav_link, self.ugv_link = self.links
+            plans = companion_config.plan and companion_config.planner.strategy != "none"
+            self.sup = UgvSupervisor(self.ugv_link, backend=options.ugv_backend,
+                                     keep_guided=plans)  # fmt: skip
+        except BaseException:
+            self._close_io()
+            raise
+        self.stats = {
+            "uav": LinkStats("UAV", self.uav_link),
+            "ugv": LinkStats("UGV", self.ugv_link),
+        }
+        self.views = ViewBuilder(companion_config.planner.strategy)
+        if console is not None:
+            from coopnav_mav.ui.live import LiveDashboard
+
+            self.dashboard = LiveDashboard(console)
+        self._hb_m = self.uav_link.codec.m
+        self._next_hb = -math.inf
+        self._t0 = clock()
+        self._first_epoch_t: float | None = None
+        self._last_epoch_t: float | None = None
+        self._last_uav_epoch: GnssEpoch | None = None
+        self._last_fix_pos: np.ndarray | None = None
+        self._last_solution: NavSolution | None = None
+        self._pending_ack: tuple[EpochAck, float] | None = None
+        self.uav_lost = False
+        self.ugv_lost = False
+        self._lost_since = 0.0
+        self._next_coast = 0.0
+        self.epochs = 0
+        self.summary: dict | None = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ lifecycle
+    def stop(self) -> None:
+        """Ask the loop to end (any thread, a signal handler included)."""
+        self._stop.set()
+
+    def run(self) -> int:
+        """Run until told to stop, the duration is over or the simulator finished; close
+        (summary, tlog); exit status 0."""
+        try:
+            if self.dashboard is not None:
+                self.dashboard.start()
+            while not self._stop.is_set():
+                if self.step():
+                    break
+        finally:
+            self.close()
+        return 0
+
+    def step(self) -> bool:
+        """One pass of the loop (module docstring); True when the run is over."""
+        now = self.clock()
+        if now >= self._next_hb:
+            self._heartbeats()
+            self._next_hb = now + HEARTBEAT_PERIOD_S
+        wait_any(self.links, WAIT_S)
+        now = self.clock()
+        for name, link in (("uav", self.uav_link), ("ugv", self.ugv_link)):
+            # one link at a time: the UAV's epoch is fused while the UGV's is on its way
+            self._read(name, link, now)
+            for rel in self.asm.flush() if self.uav_lost else self.asm.pop():
+                self._release(rel, now)
+        self.sup.tick(now)
+        if self._pending_ack is not None:
+            ack, since = self._pending_ack
+            if self.sup.lockstep_ack_ready() or now - since > ACK_WAIT_S:
+                self.ugv_link.send(ack)
+                self._pending_ack = None
+        self._watch_links(now)
+        return self._over(now)
+
+    def _over(self, now: float) -> bool:
+        if self.asm.finished:
+            for rel in self.asm.flush():  # realtime: the last epoch may still be open
+                self._release(rel, now)
+            self.status = "the simulator finished"
+            return True
+        if self.child is not None and self.child.poll() is not None:
+            self.status = "the simulator stopped"
+            return True
+        d = self.opts.duration_s
+        if d is None:
+            return False
+        if self._first_epoch_t is not None:
+            return self._last_epoch_t - self._first_epoch_t >= d - 1e-6
+        return now - self._t0 >= d
+
+    def close(self) -> None:
+        """Stop the dashboard, write the summary, close MAVSDK, the links and the tlog."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.dashboard is not None:
+                self.dashboard.update(self._view(self.clock()))
+                self.dashboard.stop()
+            self.summary = self.make_summary()
+            if self.opts.summary_json is not None:
+                Path(self.opts.summary_json).write_text(json.dumps(self.summary, indent=1) + "\n")
+        finally:
+            self._close_io()
+
+    def _close_io(self) -> None:
+        if self.sup is not None:
+            self.sup.close()
+        for lk in self.links:
+            lk.close()
+        if self.tlog is not None:
+            self.tlog.close()
+
+    # ------------------------------------------------------------------ input
+    def _heartbeats(self) -> None:
+        m = self._hb_m
+        self.sup.send_heartbeat()
+        self.uav_link.send(
+            m.MAVLink_heartbeat_message(
+                m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE, 3
+            )
+        )
+
+    def _read(self, name: str, link: Link, now: float) -> None:
+        frames = link.recv_frames()
+        if not frames:
+            return
+        self.stats[name].note(frames, now)
+        decode = link.codec.decode
+        push = self.asm.push
+        ugv = name == "ugv"
+        sup = self.sup
+        target_id = link.codec.layouts.POSITION_TARGET_GLOBAL_INT.msgid
+        for fr in frames:
+            if ugv:
+                sup.on_frame(fr)
+            for it in decode(fr):
+                if isinstance(it, EVENT_TYPES):
+                    if ugv and type(it) is VehicleState and it.vehicle != self.receiver:
+                        sup.on_state(it)
+                    push(name, it)
+                elif isinstance(it, SimStatus):
+                    push(name, it)
+                elif ugv and hasattr(it, "get_type"):
+                    sup.on_message(it, now)
+            if ugv and fr.msgid == target_id:
+                tgt = link.codec.session.target(fr.sysid)
+                if tgt is not None:
+                    sup.on_target_report(tgt)
+
+    def _step(self, item) -> list:
+        """``Companion.step``, kept alive: a failure on one input is counted and shown, and
+        the app goes on (heartbeats, the UGV's supervision, the next epoch)."""
+        try:
+            return self.companion.step(item)
+        except Exception as exc:  # a bug in the core must not take the companion down
+            self.counters["companion_error"] += 1
+            self.status = f"companion error: {type(exc).__name__}: {exc}"[:120]
+            return []
+
+    def _release(self, rel: Release, now: float) -> None:
+        step = self._step
+        add = self.record.add
+        for ev in rel.events:
+            step(ev)
+            add(ev)
+            tp = type(ev)
+            if tp is GnssEpoch and ev.receiver == self.receiver:
+                self._last_uav_epoch = ev
+            elif tp is StandaloneFix and ev.receiver == self.receiver and ev.fix_type >= 2:
+                if np.all(np.isfinite(ev.pos_ecef_m)):
+                    self._last_fix_pos = ev.pos_ecef_m
+        if rel.end is not None:
+            self._end_epoch(rel.end, now)
+
+    # ------------------------------------------------------------------ output
+    def _end_epoch(self, end: EpochEnd, now: float) -> None:
+        outs = self._step(end)
+        reason = end.reason
+        if reason != "lockstep":
+            reason = "complete" if self.companion.epoch_complete() else "deadline"
+        self.counters[f"epoch_{reason}"] += 1
+        self.epochs += 1
+        if self._first_epoch_t is None:
+            self._first_epoch_t = end.t_gps_s
+        self._last_epoch_t = end.t_gps_s
+        sol = next((o for o in outs if isinstance(o, NavSolution)), None)
+        status = next((o for o in outs if isinstance(o, PlannerStatus)), None)
+        cmd = next((o for o in outs if isinstance(o, UgvGoto | UgvHold)), None)
+        for o in outs:
+            self.record.add(o)
+        self.record.epoch_done()
+        if self.outputs is not None:
+            self.outputs.extend(outs)
+        lockstep = self.asm.lockstep
+        sent = False  # the UGV's command first: it is the output that moves something
+        if cmd is not None:
+            sent = self.sup.command(cmd, lockstep=lockstep)
+        if sent and self.latencies_s is not None:  # from the epoch's last datagram's arrival
+            last = max(lk.last_rx_unix_ns for lk in self.links)
+            self.latencies_s.append((time.time_ns() - last) * 1e-9)
+        wire = sol if sol is not None else (self._placeholder(end) if lockstep else None)
+        if sol is not None:
+            self._last_solution = sol
+        if wire is not None:
+            self.uav_link.send(wire)
+        if status is not None:
+            self.uav_link.send(status)
+        if sol is not None and self.opts.inject_gps_input and usable(sol):
+            self.uav_link.send(gps_input_message(self.uav_link.codec.m, sol))
+            self.counters["gps_input"] += 1
+        if lockstep:
+            ack = EpochAck(end.t_gps_s, end.epoch_seq, "goto" if sent else "hold")
+            if self.sup.lockstep_ack_ready():
+                self.ugv_link.send(ack)
+            else:
+                self._pending_ack = (ack, now)
+        if not self.uav_lost:
+            self.status = self._status_line(lockstep, sol)
+        if self.dashboard is not None:
+            self.dashboard.update(self._view(now))
+        elif self.opts.progress and self.epochs % PROGRESS_EVERY == 0:
+            print(self._progress_line(), file=sys.stderr, flush=True)
+
+    def _placeholder(self, end: EpochEnd) -> NavSolution | None:
+        """Lockstep before the filter has started: the handshake still wants a
+        COOPNAV_NAV_SOLUTION for the epoch; one flagged not initialised, at the UAV's
+        standalone fix (or the UGV's position), with a 1 km sigma."""
+        pos = self._last_fix_pos
+        ugv = self.companion.ugv
+        if pos is None and ugv is not None and np.all(np.isfinite(ugv.pos_ecef_m)):
+            pos = ugv.pos_ecef_m
+        if pos is None:
+            return None
+        cov = np.eye(3) * PLACEHOLDER_SIGMA_M**2
+        return NavSolution(end.t_gps_s, end.epoch_seq, np.asarray(pos, float), np.zeros(3), cov)
+
+    # ------------------------------------------------------------------ link health
+    def _watch_links(self, now: float) -> None:
+        uav_silent = now - self.stats["uav"].last_s > UAV_LOST_S
+        if uav_silent and not self.uav_lost and math.isfinite(self.stats["uav"].last_s):
+            self.uav_lost = True
+            self._lost_since = now
+            self._next_coast = now
+            self.counters["uav_link_lost"] += 1
+            self.status = "UAV link lost: coasting on the last solution"
+            if self.sup.state is not None and not self.asm.lockstep:
+                self.sup.command(UgvHold(self._last_epoch_t or 0.0), lockstep=False)
+        elif self.uav_lost and not uav_silent:
+            self.uav_lost = False
+            self.counters["uav_link_restored"] += 1
+            self.status = "UAV link back"
+        if self.uav_lost and now >= self._next_coast:
+            self._coast(now)
+            self._next_coast = now + COAST_PERIOD_S
+        ugv_silent = now - self.stats["ugv"].last_s > UGV_LOST_S
+        if ugv_silent and not self.ugv_lost and math.isfinite(self.stats["ugv"].last_s):
+            self.ugv_lost = True
+            self.counters["ugv_link_lost"] += 1
+            self.status = "UGV link lost: it holds on its failsafe"
+        elif self.ugv_lost and not ugv_silent:
+            self.ugv_lost = False
+            self.counters["ugv_link_restored"] += 1
+            self.status = "UGV link back: restoring GUIDED"
+
+    def _coast(self, now: float) -> None:
+        """The last solution carried on by its velocity, DEGRADED, its sigma growing."""
+        last = self._last_solution
+        if last is None:
+            return
+        dt = now - self._lost_since
+        vel = np.asarray(last.vel_ecef_mps, float)
+        cov = np.asarray(last.pos_cov_enu_m2, float) + np.eye(3) * (COAST_SIGMA_MPS * dt) ** 2
+        sol = NavSolution(
+            last.t_gps_s + dt, last.epoch_seq, np.asarray(last.pos_ecef_m, float) + vel * dt,
+            vel, cov, last.clock_bias_m, health=NavHealth.INITIALISED | NavHealth.DEGRADED,
+        )  # fmt: skip
+        self.uav_link.send(sol)
+        self.counters["coasting_solutions"] += 1
+        if self.dashboard is not None:
+            self.dashboard.update(self._view(now, stale=True, solution=sol))
+
+    # ------------------------------------------------------------------ reporting
+    def _status_line(self, lockstep: bool, sol: NavSolution | None) -> str:
+        sup = self.sup
+        if sol is None:
+            return "starting the filter"
+        if self.ugv_lost:
+            return "UGV link lost: it holds on its failsafe"
+        if sup.mode is not None and not sup.ready and sup.keep_guided:
+            return f"UGV in {sup.mode}{'' if sup.armed else ', disarmed'}: restoring GUIDED"
+        clock = "lockstep" if lockstep else "realtime"
+        return f"running ({clock}), epoch {sol.epoch_seq}"
+
+    def _view(self, now: float, stale: bool = False, solution: NavSolution | None = None):
+        links = tuple(s.view(now) for s in self.stats.values())
+        sup = self.sup
+        return self.views.build(
+            self.companion, epoch=self._last_uav_epoch, links=links, ugv_mode=sup.mode or "",
+            ugv_armed=bool(sup.armed), status=self.status, elapsed_s=now - self._t0,
+            stale=stale or self.uav_lost, solution=solution,
+        )  # fmt: skip
+
+    def _progress_line(self) -> str:
+        sol = self._last_solution
+        if sol is None:
+            return f"coopnav: epoch {self.epochs}: filter not started"
+        sig = float(np.sqrt(max(np.trace(np.asarray(sol.pos_cov_enu_m2, float)), 0.0)))
+        tr = self.companion.truth
+        err = ""
+        if tr is not None:
+            err = f"error {np.linalg.norm(np.asarray(sol.pos_ecef_m) - tr.pos_ecef_m):6.2f} m, "
+        return (
+            f"coopnav: t+{sol.t_gps_s - (self._first_epoch_t or sol.t_gps_s):5.0f} s: {err}"
+            f"sigma {sig:6.2f} m, PDOP {sol.pdop_gnss:5.2f} GNSS / {sol.pdop_aug:5.2f} with UWB, "
+            f"{self.sup.waypoints_sent} waypoints"
+        )
+
+    def make_summary(self) -> dict:
+        """The run's summary (``run_summary``: exactly issue #12's keys)."""
+        rejected: Counter[str] = Counter()
+        n_in = n_out = 0
+        for lk in self.links:
+            rejected.update(rejections(lk.counters))
+            n_in += lk.counters.get("rx_frames", 0)
+            n_out += lk.counters.get("tx_frames", 0)
+        rejected.update({k: v for k, v in self.asm.counters.items() if not k.startswith("closed")})
+        rejected.update(self.companion.rejected)
+        if self.counters["companion_error"]:
+            rejected["companion_error"] = self.counters["companion_error"]
+        counters = RunCounters(
+            messages_in=n_in,
+            messages_out=n_out,
+            acks=self.sup.acks if self.sup is not None else 0,
+            rejected=dict(rejected),
+            waypoints_sent=self.sup.waypoints_sent if self.sup is not None else 0,
+            strategy=self.cfg.planner.strategy,
+        )
+        return run_summary(self.record.build(), counters)

@@ -1,0 +1,62 @@
+"""``coopnav run`` / ``coopnav demo``: a user's mistake is one line on stderr and exit
+status 2, never a traceback (checked before any socket is opened)."""
+
+from __future__ import annotations
+
+import pytest
+
+from coopnav_mav.cli import main
+
+OK_LINKS = ["--uav", "udpin:127.0.0.1:14550", "--ugv", "udpin:127.0.0.1:14551"]
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--uav", "udpin:nowhere", "--ugv", "udpin:127.0.0.1:1"], "bad connection string"),
+        (["--uav", "carrier-pigeon:1:2", "--ugv", "udpin:127.0.0.1:1"], "bad connection string"),
+        ([*OK_LINKS, "--config", "/nonexistent/c.toml"], "config file not found"),
+        ([*OK_LINKS, "--signing-key", "zz"], "signing key"),
+        ([*OK_LINKS, "--summary-json", "/nonexistent/dir/s.json"], "no such directory"),
+        ([*OK_LINKS, "--tlog", "/"], "is a directory"),
+    ],
+)
+def test_run_user_mistakes_are_one_line_exit_2(capsys, argv, match):
+    assert main(["run", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("coopnav run: error: ") and match in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_bad_config_key(tmp_path, capsys):
+    p = tmp_path / "c.toml"
+    p.write_text("[planner]\nstrategy = 'feasible'\nspeed = 3\n")
+    assert main(["run", *OK_LINKS, "--config", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key(s) speed in [planner]" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", *OK_LINKS, "--duration", "-3"],
+        ["run", *OK_LINKS, "--strategy", "best"],
+        ["run", "--uav", "udpin:127.0.0.1:1"],
+        ["demo", "--speed", "0"],
+        ["demo", "--clock", "sundial"],
+        ["run", *OK_LINKS, "--bogus"],
+    ],
+)
+def test_bad_flags(capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err
+
+
+def test_help_lists_run_and_demo(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert " run " in out and " demo " in out

@@ -1,0 +1,78 @@
+"""The companion's state as the dashboard's view: plain values in the companion's ENU
+frame, the error against truth beside the sigma, C/N0 from the epoch, the keep-out
+clearance, the histories; and the pure renderer draws it."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+from rich.console import Console
+
+from coopnav_mav.app.config import build_companion, companion_config
+from coopnav_mav.app.viewmodel import ViewBuilder
+from coopnav_mav.core.companion import EpochEnd
+from coopnav_mav.core.types import GnssEpoch, UgvGoto, UgvHold
+from coopnav_mav.ui.dashboard import render
+from coopnav_mav.ui.view import LinkView
+
+
+@pytest.fixture(scope="module")
+def run():
+    """Twelve epochs of the building scenario through the companion, views built at each."""
+    from sitl_sim.scenario import load_scenario
+    from sitl_sim.world import World
+
+    sc = load_scenario("building", seed=4, duration_s=12.0)
+    w, comp, vb = World(sc, 4), build_companion(companion_config()), ViewBuilder("feasible")
+    views, epoch = [], None
+    while w.tick < w.n_ticks:
+        events = w.step()
+        for e in events:
+            comp.step(e)
+            if type(e) is GnssEpoch and e.receiver == "uav":
+                epoch = e
+        if len(events) > 1:
+            outs = comp.step(EpochEnd(epoch.t_gps_s, epoch.seq))
+            for o in outs:
+                if isinstance(o, UgvGoto | UgvHold):
+                    w.command(o)
+            views.append(vb.build(comp, epoch=epoch, links=(LinkView("UAV", 130.0),),
+                                  ugv_mode="GUIDED", ugv_armed=True, status="running",
+                                  elapsed_s=float(len(views))))  # fmt: skip
+    return comp, epoch, views
+
+
+def test_the_view_holds_plain_values_in_the_companions_frame(run):
+    comp, epoch, views = run
+    v = views[-1]
+    sol, frame = comp.last_solution, comp.frame
+    np.testing.assert_allclose(v.uav.pos_enu_m, frame.ecef2enu(sol.pos_ecef_m), rtol=0, atol=1e-9)
+    err = frame.ecef2enu(sol.pos_ecef_m) - frame.ecef2enu(comp.truth.pos_ecef_m)
+    np.testing.assert_allclose(v.uav.err_enu_m, err, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.square(v.uav.sigma_enu_m), np.diag(sol.pos_cov_enu_m2),
+                               rtol=1e-12, atol=0)  # fmt: skip
+    assert all(isinstance(x, float) for x in v.uav.pos_enu_m)
+    cn0 = dict(zip(epoch.sat_ids, epoch.cn0_dbhz.tolist(), strict=True))
+    assert v.sats and all(s.cn0_dbhz == cn0[s.sat_id] for s in v.sats)
+    assert {s.state for s in v.sats} <= {"used", "gated", "unused"}
+    ugv = frame.ecef2enu(comp.ugv.pos_ecef_m)
+    radius = comp.last_status.keepout_radius_m
+    assert v.keepout_radius_m == radius
+    clear = math.hypot(ugv[0] - v.uav.pos_enu_m[0], ugv[1] - v.uav.pos_enu_m[1]) - radius
+    assert v.ugv.keepout_clearance_m == pytest.approx(clear, abs=1e-9)
+    assert v.ugv.target_enu_m is not None and v.ugv.mode == "GUIDED"
+    assert len(v.dop.pdop_aug_history) == len(views) and len(v.ugv.path_enu_m) == len(views)
+    assert v.health.initialised and not v.health.stale and v.strategy == "feasible"
+
+
+def test_the_renderer_draws_it(run):
+    _comp, _epoch, views = run
+    console = Console(file=io.StringIO(), width=120, color_system=None)
+    console.print(render(views[-1]))
+    text = console.file.getvalue()
+    for title in ("Status", "Map", "UAV estimate", "PDOP", "UWB", "UGV", "Satellites", "Links"):
+        assert title in text
+    assert "GUIDED" in text and "feasible" in text
