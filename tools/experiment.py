@@ -8,6 +8,9 @@ exit code; bad flags or values give one line on stderr and exit code 2.
 
 * ``pdop-reduction`` (paper section 2.2, Fig. 2): how much one ranging source on the ground
   below a UAV can cut its PDOP, against the GNSS-only PDOP, over random places and times.
+* ``uwb-gain``, ``uwb-indoor``: the UWB range's gain with a parked UGV; the indoor data set.
+* ``table`` (Tables 1-2, Figs. 9-13): the strategies in closed loop (:mod:`coopnav_tools.table`).
+* ``all``: every table and figure of the README (:mod:`coopnav_tools.experiment_all`).
 """
 
 from __future__ import annotations
@@ -379,6 +382,56 @@ def _add_uwb_indoor(p: argparse.ArgumentParser) -> None:
     uwb_indoor.add_args(p)
 
 
+def _add_table(p: argparse.ArgumentParser) -> None:
+    from coopnav_tools import table
+
+    table.add_args(p, _positive_int, _positive_float)
+
+
+def _cmd_table(args: argparse.Namespace) -> int:
+    from coopnav_tools import table, table_plots
+
+    from .outputs import check_dir_writable
+
+    _check_writable(args.json)
+    check_dir_writable(args.plots)
+    try:
+        cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
+                                args.duration, args.strategies)  # fmt: skip
+        res, results = table.run_table(
+            cfg,
+            workers=args.workers,
+            dask=args.dask,
+            progress=not args.no_progress,
+            record_seed=args.seed if args.plots else None,
+        )
+    except table.TableError as exc:
+        raise ExperimentError(str(exc)) from None
+    table.print_table(res)
+    if args.json:
+        _write_json(args.json, res)
+    if args.plots:
+        records = {r["strategy"]: r["record"] for r in results if r["record"] is not None}
+        table_plots.write_plots(res, records, args.plots)
+    return 0
+
+
+def _add_all(p: argparse.ArgumentParser) -> None:
+    from coopnav_tools import experiment_all
+
+    experiment_all.add_args(p, _positive_int, _positive_float)
+
+
+def _cmd_all(args: argparse.Namespace) -> int:
+    from coopnav_tools import experiment_all
+
+    try:
+        experiment_all.run_all(args)
+    except experiment_all.AllError as exc:
+        raise ExperimentError(str(exc)) from None
+    return 0
+
+
 EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Handler]] = {
     "pdop-reduction": (
         "paper Fig. 2: PDOP cut by one ranging source vs GNSS-only PDOP",
@@ -394,6 +447,16 @@ EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Han
         "the TU Chemnitz indoor UWB data set through the navigator's range update",
         _add_uwb_indoor,
         _cmd_uwb_indoor,
+    ),
+    "table": (
+        "paper Tables 1-2, Figs. 9-13: the UGV strategies in closed loop, Monte Carlo",
+        _add_table,
+        _cmd_table,
+    ),
+    "all": (
+        "regenerate every table and figure of the README (JSON and PNG) into one folder",
+        _add_all,
+        _cmd_all,
     ),
 }
 

@@ -33,7 +33,7 @@ the UAV (the UGV's height when known), or at ``CompanionConfig.origin_lla``.
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -58,6 +58,13 @@ from coopnav_mav.core.types import (
 
 DEGRADED_SIGMA_M = 50.0
 """A solution whose horizontal sigma exceeds this is flagged DEGRADED."""
+STALE_RANGE_S = 5.0
+"""The last range's anchor accuracy describes the UGV for this long."""
+LOS_MEMORY_S = 120.0
+"""The planner counts the lines of sight of this long past as already in the filter: the
+correlation time of the UGV's GNSS error (the paper's multipath tau)."""
+LOS_SPACING_M = 2.0
+"""...one per this much of the UGV's travel (a parked UGV: one)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +113,9 @@ class Companion:
         self.truth: Truth | None = None  # the simulator's, for the summary only
         self._epoch: GnssEpoch | None = None
         self._range_t: float | None = None
+        self._range: UwbRange | None = None
+        self._target: np.ndarray | None = None  # the planner's last target, local ENU
+        self._los: deque[tuple[float, np.ndarray]] = deque()  # (t, anchor ENU) of fused ranges
         self._ugv_t: float | None = None
         self._uwb_expected = False
         self._last_counters = dict(self.nav.counters)
@@ -133,6 +143,7 @@ class Companion:
             self._epoch = event
         elif isinstance(event, UwbRange):
             self._range_t = event.t_gps_s
+            self._range = event
             self._uwb_expected = True
         self.nav.on_event(event)
         return []
@@ -229,13 +240,17 @@ class Companion:
         G = self.nav.geometry_enu()
         radius = self.keepout_radius_m(sig_h)
         cfg = replace(pc, keepout_radius_m=radius) if radius != pc.keepout_radius_m else pc
+        anchor_cov, prev_anchor = self._anchor_terms(frame, t)
         try:
             res = plan_step(cfg, G, uav, ugv_enu, P_pos_enu_m2=s.pos_cov_enu_m2,
-                            sigma_uwb_m=self.cfg.nav.uwb.filter_sigma_m)  # fmt: skip
+                            sigma_uwb_m=self.cfg.nav.uwb.filter_sigma_m,
+                            anchor_cov_enu_m2=anchor_cov, prev_anchor_enu_m=prev_anchor,
+                            prev_target_enu_m=self._target)  # fmt: skip
         except ValueError:
             self.rejected["planner_input"] += 1
             return [PlannerStatus(t, seq, pc.strategy, None, radius), hold]
         nxt = res.next_pos_ugv_enu_m
+        self._target = res.target_enu_m if np.all(np.isfinite(res.target_enu_m)) else None
         inside = radius > 0 and float(np.hypot(*(nxt[:2] - uav[:2]))) < radius - 1e-6
         # the step may start inside (a UGV backing out): refuse only a step that goes deeper
         deeper = inside and np.hypot(*(nxt[:2] - uav[:2])) < np.hypot(*(ugv_enu[:2] - uav[:2]))
@@ -253,6 +268,29 @@ class Companion:
             return [status, hold]
         target = np.array([nxt[0], nxt[1], ugv_enu[2]])
         return [status, UgvGoto(t, frame.enu2ecef(target), seq)]
+
+    def _anchor_terms(self, frame: LocalFrame, t: float):
+        """For the ``filter`` objective: the UGV's reported position covariance (ENU, from
+        the last range's hacc/vacc) and where the UGV stood for the ranges the filter
+        fused over the last ``LOS_MEMORY_S`` (their lines of sight are in the filter's P),
+        one point per ``LOS_SPACING_M`` of the UGV's travel."""
+        u = self._range
+        if u is None or abs(u.t_gps_s - t) > STALE_RANGE_S:
+            self._los.clear()
+            return None, None
+        h = u.anchor_hacc_m if math.isfinite(u.anchor_hacc_m) else math.nan
+        v = u.anchor_vacc_m if math.isfinite(u.anchor_vacc_m) else h
+        cov = np.diag([h * h, h * h, v * v]) if math.isfinite(h) and math.isfinite(v) else None
+        used = self.last_solution is not None and bool(
+            self.last_solution.health & NavHealth.UWB_USED
+        )
+        if used and abs(u.t_gps_s - t) < 1e-3 and np.all(np.isfinite(u.anchor_pos_ecef_m)):
+            a = frame.ecef2enu(u.anchor_pos_ecef_m)
+            if not self._los or np.linalg.norm(a - self._los[-1][1]) >= LOS_SPACING_M:
+                self._los.append((t, a))
+        while self._los and t - self._los[0][0] > LOS_MEMORY_S:
+            self._los.popleft()
+        return cov, np.array([a for _, a in self._los]) if self._los else None
 
 
 def _pdop(G: np.ndarray, uav_enu: np.ndarray, ugv_enu: np.ndarray) -> float:

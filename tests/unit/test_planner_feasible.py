@@ -84,7 +84,7 @@ def test_candidates_are_legal_and_reachable():
 
 def test_horizon_averages_over_the_future_geometries():
     uav, ugv = np.array([0.0, 0.0, 30.0]), np.array([60.0, 60.0, 0.0])
-    cfg = PlannerConfig(strategy="feasible", reach_epochs=25)
+    cfg = PlannerConfig(strategy="feasible", objective="pdop", reach_epochs=25)
     G_now, G_next = G_with_variances(30.0, 1.0, 1.0), G_with_variances(1.0, 30.0, 1.0)
     now = plan_step(cfg, G_now, uav, ugv)
     ahead = plan_step(cfg, G_now, uav, ugv, G_future=[G_next] * 4)
@@ -127,7 +127,7 @@ def test_feasible_beats_the_papers_strategies_in_the_papers_configuration():
     for G, ang in _building_geometries(6, seed=7):
         start = np.array([100 * np.cos(ang), 100 * np.sin(ang), 0.0])
         for strategy in mean:
-            cfg, pos, vals = PlannerConfig(strategy=strategy), start.copy(), []
+            cfg, pos, vals = PlannerConfig(strategy=strategy, objective="pdop"), start.copy(), []
             for _ in range(120):
                 r = plan_step(cfg, G, uav, pos)
                 pos = r.next_pos_ugv_enu_m

@@ -74,7 +74,10 @@ def test_result_fields_are_consistent(strategy):
     ugv = np.array([75.0, -20.0, -1.0])
     r = plan_step(cfg, _G(), UAV, ugv)
     obj = make_objective(cfg, _G())
-    assert r.strategy == strategy and r.objective == "pdop"
+    # the paper's strategies keep the paper's PDOP; ours defaults to the filter's covariance
+    assert r.strategy == strategy and r.objective == (
+        "filter" if strategy == "feasible" else "pdop"
+    )
     assert r.candidates_enu_m.shape == (r.candidate_values.size, 3)
     if strategy == "greedy":
         assert r.candidates_enu_m.shape == (10, 3)

@@ -5,7 +5,10 @@
 * ``planner_regional_step_naive``: the same step with one ``np.linalg.inv`` per cell (the
   baseline the batched form replaces), run beside it.
 * ``planner_feasible_step``: ``feasible`` with its default reach (60 steps of 1 m, 2 m
-  lattice, ~2900 candidates) and a horizon of three future geometries (one minute apart).
+  lattice, ~2900 candidates) and its default objective ``filter``, given what the
+  companion gives it: the filter's position covariance, the anchor's accuracy and the
+  previous range's anchor (and three future geometries, one minute apart, which
+  ``filter`` checks and does not use).
 """
 
 from __future__ import annotations
@@ -54,10 +57,15 @@ def _regional_naive_setup():
     return lambda: naive_regional_step(cfg, G, UAV, UGV)
 
 
+P_POS = np.array([[7.8, 6.7, -9.6], [6.7, 33.9, 21.8], [-9.6, 21.8, 68.9]])
+"""A filter covariance of the building scenario (seed 0, 10 s in), ENU m^2."""
+ANCHOR_COV = np.diag([0.66, 0.66, 1.3])
+
+
 def _feasible_setup():
     cfg, G = PlannerConfig(strategy="feasible"), _building_G()
     future = [_building_G(T0_GPS_S + 60.0 * k) for k in (1, 2, 3)]
-    return lambda: plan_step(cfg, G, UAV, UGV, G_future=future)
+    return lambda: plan_step(cfg, G, UAV, UGV, P_POS, 0.05, future, ANCHOR_COV, UGV)
 
 
 CASES = {

@@ -15,7 +15,9 @@ import numpy as np
 from coopnav_mav.core.enums import STRATEGIES
 from coopnav_mav.core.sensor_specs import GnssNoiseSpec, UwbSpec
 
-OBJECTIVES = ("pdop", "weighted-pdop", "covariance")
+OBJECTIVES = ("pdop", "weighted-pdop", "covariance", "filter")
+DEFAULT_OBJECTIVE = {"feasible": "filter"}
+"""Each strategy's objective when none is named (``pdop``, the paper's, for the others)."""
 
 _GNSS = GnssNoiseSpec()
 DEFAULT_SIGMA_URE_M = _GNSS.ure_m
@@ -24,6 +26,12 @@ multipath at 45 deg and the broadcast orbit/clock error (SISRE) in quadrature (~
 
 DEFAULT_SIGMA_UWB_M = UwbSpec().filter_sigma_m
 """The UWB range sigma the paper's filter assumes (5 cm)."""
+
+
+DEFAULT_ANCHOR_WHITE_M = 0.3
+"""The UGV's epoch-to-epoch position noise: open-sky code noise (~0.3-0.5 m) times a PDOP
+near 2, low-passed by a Rover-like navigation filter (5 s against 1 s epochs keeps about
+a tenth of the variance): about 0.3 m per axis."""
 
 
 def _is_number(value) -> bool:
@@ -46,7 +54,10 @@ class PlannerConfig:
       the geofence are still enforced).
     * ``objective``: ``pdop`` (the paper: UWB row weighted like a satellite),
       ``weighted-pdop`` (UWB row weighted by ``sigma_URE / sigma_uwb``), ``covariance``
-      (trace of the filter's position covariance after the range update, m^2).
+      (trace of the filter's position covariance after the range update, m^2), ``filter``
+      (the same with the anchor's own error, the linearisation penalty and the change of
+      line of sight: :mod:`.information`); None (the default): ``filter`` for
+      ``feasible``, ``pdop`` (the paper's) for the others.
     * ``d_m``: largest move per step; ``n_headings``: greedy candidates on [0, 2 pi).
     * ``grid_size_m``/``grid_step_m``: the regional grid, centred on the UAV.
     * ``keepout_radius_m``: no UGV within this horizontal distance of the UAV's best-known
@@ -60,10 +71,14 @@ class PlannerConfig:
       (60, a minute at 1 Hz: a shorter reach gets stuck in local optima along the zone's
       boundary, a longer one spends the run travelling); ``feasible_step_m`` is the
       spacing of its candidate lattice.
+    * ``anchor_white_m``: for ``filter``, the part of the UGV's reported-position error that
+      changes from one range to the next (per axis, m; :data:`DEFAULT_ANCHOR_WHITE_M`).
+    * ``feasible_commit``: ``feasible`` keeps its previous target unless the best candidate
+      beats it by more than this share of the best's gain over staying (0: no commitment).
     """
 
     strategy: str = "regional"
-    objective: str = "pdop"
+    objective: str | None = None
     d_m: float = 1.0
     n_headings: int = 10
     grid_size_m: float = 50.0
@@ -74,12 +89,16 @@ class PlannerConfig:
     sigma_ure_m: float = DEFAULT_SIGMA_URE_M
     reach_epochs: int = 60
     feasible_step_m: float = 2.0
+    anchor_white_m: float = DEFAULT_ANCHOR_WHITE_M
+    feasible_commit: float = 0.2
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(
                 f"planner: unknown strategy {self.strategy!r} (choose from {', '.join(STRATEGIES)})"
             )
+        if self.objective is None:
+            object.__setattr__(self, "objective", DEFAULT_OBJECTIVE.get(self.strategy, "pdop"))
         if self.objective not in OBJECTIVES:
             raise ValueError(
                 f"planner: unknown objective {self.objective!r} "
@@ -91,6 +110,8 @@ class PlannerConfig:
         _positive("keepout_radius_m", self.keepout_radius_m, allow_zero=True)
         _positive("sigma_ure_m", self.sigma_ure_m)
         _positive("feasible_step_m", self.feasible_step_m)
+        _positive("anchor_white_m", self.anchor_white_m, allow_zero=True)
+        _positive("feasible_commit", self.feasible_commit, allow_zero=True)
         if self.grid_step_m > self.grid_size_m:
             raise ValueError("planner: grid_step_m must not exceed grid_size_m")
         if (

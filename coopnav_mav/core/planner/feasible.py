@@ -14,6 +14,10 @@ move beats one that is good only now.  The UAV is taken to stay where it is.
 
 The UGV then steps toward the best candidate along the first leg of the shortest path
 around the zone (:func:`.keepout.heading_around`); the step rules of :mod:`.motion` apply.
+Commitment: given the previous step's target (still legal and within reach), the UGV keeps
+it unless the best candidate improves on it by more than ``feasible_commit`` of the best's
+gain over staying -- two near-equal optima (either way round the circle) would otherwise
+take turns and the UGV would dither between them.
 """
 
 from __future__ import annotations
@@ -39,6 +43,22 @@ def lattice_offsets(reach_m: float, step_m: float) -> np.ndarray:
     return off
 
 
+def reachable(
+    cfg: PlannerConfig, pos_uav_enu_m: np.ndarray, pos_ugv_enu_m: np.ndarray, pts_en_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which points ``(M, 2)`` are legal (outside the zone, inside the fence) and within
+    ``reach`` along the shortest path around the zone; and those path lengths."""
+    p = np.asarray(pos_ugv_enu_m, dtype=float)
+    c = np.asarray(pos_uav_enu_m, dtype=float)[:2]
+    R = cfg.keepout_radius_m
+    keep = keepout.outside_keepout(pts_en_m, c, R) >= -TOL_M
+    if cfg.geofence_enu_m is not None:
+        keep &= geofence.inside_polygon(pts_en_m, cfg.geofence_enu_m)
+    length = np.full(len(pts_en_m), np.inf)
+    length[keep] = keepout.path_length_around(p, pts_en_m[keep], c, R)
+    return length <= cfg.reach_epochs * cfg.d_m + TOL_M, length
+
+
 def feasible_candidates(
     cfg: PlannerConfig, pos_uav_enu_m: np.ndarray, pos_ugv_enu_m: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -46,20 +66,14 @@ def feasible_candidates(
     p = np.asarray(pos_ugv_enu_m, dtype=float)
     c = np.asarray(pos_uav_enu_m, dtype=float)[:2]
     reach = cfg.reach_epochs * cfg.d_m
-    R = cfg.keepout_radius_m
     pts = np.vstack(
         (
             p[None, :2],
             p[:2] + lattice_offsets(float(reach), float(cfg.feasible_step_m)),
-            keepout.arc_points_within(p, c, R, reach, cfg.feasible_step_m),
+            keepout.arc_points_within(p, c, cfg.keepout_radius_m, reach, cfg.feasible_step_m),
         )
     )
-    keep = keepout.outside_keepout(pts, c, R) >= -TOL_M
-    if cfg.geofence_enu_m is not None:
-        keep &= geofence.inside_polygon(pts, cfg.geofence_enu_m)
-    pts = pts[keep]
-    length = keepout.path_length_around(p, pts, c, R)
-    ok = length <= reach + TOL_M
+    ok, length = reachable(cfg, pos_uav_enu_m, p, pts)
     pts, length = pts[ok], length[ok]
     cands = np.empty((pts.shape[0], 3))
     cands[:, :2] = pts

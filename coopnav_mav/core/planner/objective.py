@@ -11,6 +11,9 @@ With ``h = (r_uav - r_ugv) / ||r_uav - r_ugv||`` (paper Eq. 13, ENU):
   predicted ENU position covariance.  Without one, ``P = sigma_URE^2 (G^T G)^-1_pos``: the
   marginal of that rank-1 update is then exactly ``sigma_URE^2 * weighted_pdop^2``, which
   is how it is computed (so a singular ``G`` that the range repairs is still handled).
+* ``filter``: the trace after the range on the joint (UAV position, anchor error) state,
+  with the anchor's reported accuracy, the linearisation penalty and the previous range's
+  line of sight already in (:mod:`.information`), m^2.
 
 Every objective evaluates all candidates in one batched call (the Sherman-Morrison form in
 :mod:`coopnav_mav.core.dop`); lower is better; inf marks a singular geometry.
@@ -18,11 +21,12 @@ Every objective evaluates all candidates in one batched call (the Sherman-Morris
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from coopnav_mav.core import dop
+from coopnav_mav.core.planner import information
 from coopnav_mav.core.planner.config import DEFAULT_SIGMA_UWB_M, PlannerConfig
 
 
@@ -31,8 +35,9 @@ class Objective:
     """A prepared objective: ``evaluate(pos_uav_enu_m, cands_enu_m) -> (M,)``.
 
     ``G`` is the UAV's geometry matrix (ENU position columns); ``P_pos_enu_m2`` the filter
-    covariance used by ``covariance`` (None: the GNSS-only covariance); ``note`` records a
-    fallback taken while preparing."""
+    covariance used by ``covariance`` (None: the GNSS-only covariance); ``Z0`` the joint
+    prior of ``filter`` (:func:`.information.joint_prior`); ``note`` records a fallback
+    taken while preparing."""
 
     kind: str
     G: np.ndarray
@@ -41,9 +46,17 @@ class Objective:
     sigma_uwb_m: float
     sigma_ure_m: float
     note: str = ""
+    Z0: np.ndarray | None = None
+    sigma_range_m: float = 0.0  # filter: the white part of a range (radio and anchor)
 
     def evaluate(self, pos_uav_enu_m: np.ndarray, cands_enu_m: np.ndarray) -> np.ndarray:
         cands = np.atleast_2d(np.asarray(cands_enu_m, dtype=float))
+        if self.kind == "filter":
+            d = np.asarray(pos_uav_enu_m, dtype=float) - cands
+            rho = np.linalg.norm(d, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                u = d / rho[:, None]
+            return information.trace_after_range(self.Z0, u, rho, self.sigma_range_m)
         if self.kind == "covariance" and self.P_pos_enu_m2 is not None:
             return covariance_trace_after_range(
                 self.P_pos_enu_m2,
@@ -57,15 +70,7 @@ class Objective:
 
     def with_geometry(self, G: np.ndarray) -> Objective:
         """The same objective for another epoch's geometry (the planning horizon)."""
-        return Objective(
-            self.kind,
-            _check_G(G),
-            self.uwb_sigma_ratio,
-            self.P_pos_enu_m2,
-            self.sigma_uwb_m,
-            self.sigma_ure_m,
-            self.note,
-        )
+        return replace(self, G=_check_G(G))
 
 
 def covariance_trace_after_range(
@@ -98,8 +103,14 @@ def make_objective(
     G: np.ndarray,
     P_pos_enu_m2: np.ndarray | None = None,
     sigma_uwb_m: float | None = None,
+    anchor_cov_enu_m2: np.ndarray | None = None,
+    prev_los: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Objective:
-    """Prepare ``cfg.objective`` for one epoch's geometry ``G``."""
+    """Prepare ``cfg.objective`` for one epoch's geometry ``G``.
+
+    ``filter`` only: ``anchor_cov_enu_m2`` the anchor's reported-position covariance (None:
+    exact), ``prev_los`` the recent ranges' (unit lines of sight UGV -> UAV ``(K, 3)``,
+    ranges ``(K,)`` m)."""
     G = _check_G(G)
     s_uwb = DEFAULT_SIGMA_UWB_M if sigma_uwb_m is None else float(sigma_uwb_m)
     if not (np.isfinite(s_uwb) and s_uwb > 0):
@@ -109,15 +120,39 @@ def make_objective(
     ratio = cfg.weighted_ratio(s_uwb)
     if cfg.objective == "weighted-pdop":
         return Objective("weighted-pdop", G, ratio, None, s_uwb, cfg.sigma_ure_m)
-    P, note = None, ""
+    P, note = _filter_cov(P_pos_enu_m2)
+    if cfg.objective == "covariance":
+        return Objective("covariance", G, ratio, P, s_uwb, cfg.sigma_ure_m, note)
+    if P is None:
+        P = _gnss_cov(G, cfg.sigma_ure_m)
+    A = None if anchor_cov_enu_m2 is None else _sym33("anchor_cov_enu_m2", anchor_cov_enu_m2)
+    u0, rho0 = (None, None) if prev_los is None else prev_los
+    s_range = float(np.hypot(s_uwb, cfg.anchor_white_m))
+    Z0 = information.joint_prior(P, A, u0, rho0, s_range)
+    return Objective("filter", G, ratio, P, s_uwb, cfg.sigma_ure_m, note, Z0, s_range)
+
+
+def _sym33(name: str, M) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    if M.shape != (3, 3):
+        raise ValueError(f"planner: {name} must be (3, 3) (got shape {M.shape})")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"planner: {name} has non-finite entries")
+    return 0.5 * (M + M.T)  # a filter's P drifts from symmetry by round-off
+
+
+def _filter_cov(P_pos_enu_m2) -> tuple[np.ndarray | None, str]:
     if P_pos_enu_m2 is None:
-        note = "no filter covariance: GNSS-only covariance used"
-    else:
-        P = np.asarray(P_pos_enu_m2, dtype=float)
-        if P.shape != (3, 3):
-            raise ValueError(f"planner: P_pos_enu_m2 must be (3, 3) (got shape {P.shape})")
-        if not np.all(np.isfinite(P)):
-            P, note = None, "non-finite filter covariance: GNSS-only covariance used"
-        else:
-            P = 0.5 * (P + P.T)  # a filter's P drifts from symmetry by round-off
-    return Objective("covariance", G, ratio, P, s_uwb, cfg.sigma_ure_m, note)
+        return None, "no filter covariance: GNSS-only covariance used"
+    P = np.asarray(P_pos_enu_m2, dtype=float)
+    if P.shape == (3, 3) and not np.all(np.isfinite(P)):
+        return None, "non-finite filter covariance: GNSS-only covariance used"
+    return _sym33("P_pos_enu_m2", P), ""
+
+
+def _gnss_cov(G: np.ndarray, sigma_ure_m: float) -> np.ndarray:
+    """``sigma_URE^2 (G^T G)^-1`` position block, or a wide prior where ``G`` is singular."""
+    H, _ = dop.normal_inverse(G)
+    if H is None:
+        return information.DEGENERATE_VAR_M2 * np.eye(3)
+    return sigma_ure_m**2 * H[:3, :3]

@@ -44,19 +44,38 @@ def plan_step(
     P_pos_enu_m2: np.ndarray | None = None,
     sigma_uwb_m: float | None = None,
     G_future: Sequence[np.ndarray] | None = None,
+    anchor_cov_enu_m2: np.ndarray | None = None,
+    prev_anchor_enu_m=None,
+    prev_target_enu_m=None,
 ) -> PlanResult:
     """Choose the UGV's next position.
 
-    ``P_pos_enu_m2``: the filter's ENU position covariance (``covariance`` objective);
+    ``P_pos_enu_m2``: the filter's ENU position covariance (``covariance``, ``filter``);
     ``sigma_uwb_m``: the range sigma (default: the paper's filter value, 5 cm);
-    ``G_future``: geometry matrices of the next epochs (``feasible`` only; others ignore it).
+    ``G_future``: geometry matrices of the next epochs (``feasible`` only; others ignore it);
+    ``anchor_cov_enu_m2``: the UGV's reported position covariance, ENU (``filter``; None:
+    exact); ``prev_anchor_enu_m``: where the UGV stood for the recent ranges the filter
+    fused, ``(3,)`` or ``(K, 3)`` (``filter``: those lines of sight are already in ``P``;
+    None: no recent range);
+    ``prev_target_enu_m``: the previous step's target (``feasible``: kept unless clearly
+    beaten, :mod:`.feasible`).
     Raises ValueError on malformed input (wrong shapes, non-finite positions)."""
     uav = _pos3("pos_uav_enu_m", pos_uav_enu_m)
     ugv = _pos3("pos_ugv_enu_m", pos_ugv_enu_m)
-    obj = make_objective(cfg, G_uav, P_pos_enu_m2, sigma_uwb_m)
+    prev_los = None
+    if prev_anchor_enu_m is not None:
+        A = np.asarray(prev_anchor_enu_m, dtype=float).reshape(-1, 3)
+        if not np.all(np.isfinite(A)):
+            raise ValueError("planner: prev_anchor_enu_m must be finite ENU metres")
+        d = uav - A
+        rho = np.linalg.norm(d, axis=1)
+        ok = rho > 0
+        prev_los = (d[ok] / rho[ok, None], rho[ok]) if ok.any() else None
+    obj = make_objective(cfg, G_uav, P_pos_enu_m2, sigma_uwb_m, anchor_cov_enu_m2, prev_los)
     p = ugv[:2]
     note = obj.note
     empty = np.zeros((0, 3))
+    kept_idx: int | None = None
 
     if cfg.strategy == "greedy":
         cands = greedy.greedy_candidates(ugv, cfg.d_m, cfg.n_headings)
@@ -66,11 +85,18 @@ def plan_step(
         vals = obj.evaluate(uav, cands)
     elif cfg.strategy == "feasible":
         cands, _ = feasible.feasible_candidates(cfg, uav, ugv)
+        if prev_target_enu_m is not None:
+            kept = _pos3("prev_target_enu_m", prev_target_enu_m)
+            kept[2] = ugv[2]
+            if feasible.reachable(cfg, uav, ugv, kept[None, :2])[0][0]:
+                cands, kept_idx = np.vstack((cands, kept)), len(cands)
         vals = _horizon_values(obj, uav, cands, G_future)
     else:
         cands, vals = empty, np.zeros(0)
 
     best = _argmin_finite(vals)
+    if best is not None and kept_idx is not None:
+        best = _committed(vals, best, kept_idx, cfg.feasible_commit)
     if cfg.strategy == "none":
         target, goal = ugv.copy(), p
     elif best is None:
@@ -108,14 +134,31 @@ def plan_step(
     )
 
 
+def _committed(vals: np.ndarray, best: int, kept: int, commit: float) -> int:
+    """The kept target's index unless the best beats it by more than ``commit`` of the
+    best's gain over staying (``vals[0]``, the UGV's own position)."""
+    if not np.isfinite(vals[kept]):
+        return best
+    gain = max(float(vals[0] - vals[best]), 0.0)
+    return kept if vals[kept] - vals[best] <= commit * gain else best
+
+
 def _horizon_values(
     obj: Objective,
     pos_uav_enu_m: np.ndarray,
     cands: np.ndarray,
     G_future: Sequence[np.ndarray] | None,
 ) -> np.ndarray:
-    """Mean objective over the current and future geometries (inf if singular at any)."""
+    """Mean objective over the current and future geometries (inf if singular at any).
+
+    ``filter`` scores the filter's covariance, which already holds the satellites; its
+    horizon is the line of sight it remembers (:mod:`.information`), so the future
+    geometries are checked and not used."""
     vals = obj.evaluate(pos_uav_enu_m, cands)
+    if obj.kind == "filter":
+        for G in G_future or ():
+            obj.with_geometry(G)  # the same validation as the other objectives
+        return vals
     if not G_future:
         return vals
     for G in G_future:

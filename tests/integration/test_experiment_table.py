@@ -1,0 +1,132 @@
+"""``coopnav experiment table`` (issue #11): the JSON's keys on a tiny run, the figures, the
+same world seed through every strategy, the vectorised twin of a parked run, the Dask path
+on a LocalCluster, ``all`` and the one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from coopnav_mav import cli
+from coopnav_tools import table
+from coopnav_tools.table_plots import PLANNED
+
+pytestmark = pytest.mark.integration
+
+STRATEGY_KEYS = {
+    "rms_e_m", "rms_n_m", "rms_v_m", "rms_3d_m", "median_3d_m", "nees_in_band", "uwb_used",
+    "pdop_gnss_median", "pdop_aug_median", "per_run",
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """2 runs x 30 s x the five strategies through the command line, two processes."""
+    d = tmp_path_factory.mktemp("table")
+    argv = ["experiment", "table", "--runs", "2", "--duration", "30", "--seed", "4",
+            "--workers", "2", "--json", str(d / "t.json"), "--plots", str(d / "plots"),
+            "--no-progress"]  # fmt: skip
+    assert cli.main(argv) == 0
+    return json.loads((d / "t.json").read_text()), d / "plots"
+
+
+def test_json_has_exactly_the_issues_keys(tiny):
+    res, _ = tiny
+    assert set(res) == {"constellation", "scenario", "runs", "duration_s", "strategies"}
+    assert (res["constellation"], res["scenario"], res["runs"], res["duration_s"]) == (
+        "gps", "building", 2, 30.0,
+    )  # fmt: skip
+    assert list(res["strategies"]) == list(table.STRATEGIES)
+    for name, s in res["strategies"].items():
+        assert set(s) == STRATEGY_KEYS, name
+        assert [p["seed"] for p in s["per_run"]] == [4, 5]
+        assert s["rms_3d_m"] > 0 and 0.0 <= s["nees_in_band"] <= 1.0
+        # the table's RMS is the mean of the runs' RMS (the paper's "average RMS")
+        per = [p["rms_3d_m"] for p in s["per_run"] if p["rms_3d_m"] is not None]
+        assert s["rms_3d_m"] == pytest.approx(np.mean(per), abs=1e-12)
+
+
+def test_every_strategy_flies_the_same_worlds(tiny):
+    res, _ = tiny
+    s = res["strategies"]
+    for i in range(2):
+        runs = [s[name]["per_run"][i] for name in s]
+        assert len({(p["lat_deg"], p["lon_deg"], p["t_start_gps_s"]) for p in runs}) == 1
+        assert len({p["epochs_compared"] for p in runs}) == 1  # common epochs
+    none, parked = s["none"], s["parked"]
+    assert none["uwb_used"] == 0 and none["pdop_aug_median"] == none["pdop_gnss_median"]
+    assert all(p["ugv_path_m"] is None for p in none["per_run"])
+    assert parked["uwb_used"] > 0 and all(p["ugv_path_m"] < 1.0 for p in parked["per_run"])
+    for name in PLANNED:
+        assert all(p["ugv_path_m"] > 10.0 for p in s[name]["per_run"]), name
+
+
+def test_figures_are_written(tiny):
+    _, plots = tiny
+    for name in table.PLOT_FILES:
+        f = plots / name
+        assert f.is_file() and f.stat().st_size > 10_000, name
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_vectorised_twin_of_a_parked_run_gives_the_same_numbers():
+    """``parked`` flies ``sitl_sim.world.generate``'s events; through the stepped world
+    (the path of the moving strategies) every epoch's error is the same."""
+    job = table.Job("building", "gps", 6, 20.0, "parked")
+    a = table.fly(job)
+    b = table.fly(table.Job("building", "gps", 6, 20.0, "parked", world=True))
+    np.testing.assert_array_equal(a["seq"], b["seq"])
+    np.testing.assert_allclose(a["err_enu_m"], b["err_enu_m"], rtol=0, atol=1e-9)
+    assert a["uwb_used"] == b["uwb_used"] > 0
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_local_numbers():
+    distributed = pytest.importorskip("distributed")
+    cfg = table.TableConfig("gps", "building", 1, 8, 20.0, ("none", "greedy"))
+    local, _ = table.run_table(cfg, workers=1)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        with distributed.Client(cluster) as client:
+            remote, results = table.run_table(cfg, dask=client)
+    assert remote == local
+    assert {r["strategy"] for r in results} == {"none", "greedy"}
+
+
+def test_all_writes_its_results(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["experiment", "all", "--out", str(out), "--only", "fig2,uwb-indoor",
+            "--fig2-runs", "20", "--no-progress"]  # fmt: skip
+    assert cli.main(argv) == 0
+    for f in ("results/fig2_pdop_reduction.json", "results/uwb_indoor.json",
+              "results/all.json", "img/fig2_pdop_reduction.png", "img/uwb_indoor.png"):  # fmt: skip
+        assert (out / f).is_file(), f
+    timing = json.loads((out / "results" / "all.json").read_text())
+    assert set(timing["steps"]) == {"fig2", "uwb-indoor"}
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["table", "--strategies", "none,fast"],
+        ["table", "--runs", "0"],
+        ["table", "--duration", "5"],
+        ["table", "--constellation", "glonass"],
+        ["table", "--workers", "3", "--dask", "tcp://127.0.0.1:1"],
+        ["table", "--dask", "tcp://127.0.0.1:1"],
+        ["all"],
+        ["all", "--out", "/nonexistent/dir/x"],
+        ["all", "--out", "OUT", "--only", "uwb-indoor", "--data", "/nonexistent"],
+    ],
+)
+def test_bad_flags_give_one_line_and_exit_2(flags, capsys, tmp_path):
+    flags = [str(tmp_path / "o") if f == "OUT" else f for f in flags]
+    try:
+        code = cli.main(["experiment", *flags])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error" in err[0], err

@@ -1,0 +1,148 @@
+"""``coopnav experiment all --out DIR``: every table and figure of the README, regenerated.
+
+Writes ``DIR/results/*.json`` and ``DIR/img/*.png`` (``--out docs`` rewrites the README's
+own: ``docs/img`` is where it shows them from):
+
+=========================================  =====================================  ==============
+step                                       JSON                                   figures
+=========================================  =====================================  ==============
+``fig2``: pdop-reduction, 1000 runs        ``fig2_pdop_reduction.json``           ``fig2_pdop_reduction.png``
+``uwb-gain``: parked UGV, with/without     ``uwb_gain.json``                      --
+``uwb-indoor``: the TU Chemnitz data       ``uwb_indoor.json``                    ``uwb_indoor.png``
+``tables``: Tables 1-2, GPS and GNSS,      ``table_{gps,gnss}_{building,urban-    ``table_<c>_<s>_<figure>.png``
+building and urban canyon                  canyon}.json``                         (Figs. 9-13)
+=========================================  =====================================  ==============
+
+and ``all.json``: the options and each step's wall time.  ``--only`` runs a subset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .outputs import check_dir_writable, make_dir, write_json
+
+STEPS = ("fig2", "uwb-gain", "uwb-indoor", "tables")
+DEFAULT_DATA = os.path.join("tests", "data", "uwb")
+
+
+class AllError(ValueError):
+    """A user's mistake (missing data folder, unwritable output): one line, exit 2."""
+
+
+def _steps(text: str) -> tuple[str, ...]:
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in names if s not in STEPS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"choose from {', '.join(STEPS)} (got {text!r})")
+    return names
+
+
+def add_args(p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable) -> None:
+    from .table import add_run_args
+
+    p.add_argument("--out", required=True, metavar="DIR", help="results/ and img/ go here")
+    add_run_args(p, positive_int, positive_float)  # runs: per table, and uwb-gain's seeds
+    p.add_argument(
+        "--fig2-runs",
+        type=positive_int,
+        default=1000,
+        metavar="N",
+        help="pdop-reduction geometries (1000)",
+    )
+    p.add_argument(
+        "--data", default=DEFAULT_DATA, metavar="DIR", help=f"indoor UWB data ({DEFAULT_DATA})"
+    )
+    p.add_argument(
+        "--only", type=_steps, default=STEPS, metavar="LIST", help=f"a subset of {','.join(STEPS)}"
+    )
+    p.add_argument("--no-progress", action="store_true")  # fmt: skip
+
+
+def run_all(args: argparse.Namespace) -> dict:
+    """Run the chosen steps (module docstring); returns what ``all.json`` holds."""
+    check_dir_writable(args.out)
+    if "uwb-indoor" in args.only and not Path(args.data, "Indoor_UWB_Input.txt").is_file():
+        raise AllError(
+            f"no indoor UWB data in {args.data} (give --data DIR, or --only without uwb-indoor)"
+        )
+    res_dir, img_dir = os.path.join(args.out, "results"), os.path.join(args.out, "img")
+    make_dir(res_dir)
+    make_dir(img_dir)
+    prog = not args.no_progress
+    timing: dict[str, float] = {}
+
+    def step(name: str, fn: Callable[[], None]) -> None:
+        t0 = time.perf_counter()
+        fn()
+        timing[name] = round(time.perf_counter() - t0, 1)
+        print(f"all: {name} done in {timing[name]:.0f} s", flush=True)
+
+    if "fig2" in args.only:
+        step("fig2", lambda: _fig2(args, res_dir, img_dir, prog))
+    if "uwb-gain" in args.only:
+        step("uwb-gain", lambda: _uwb_gain(args, res_dir))
+    if "uwb-indoor" in args.only:
+        step("uwb-indoor", lambda: _uwb_indoor(args, res_dir, img_dir))
+    if "tables" in args.only:
+        from .table import CONSTELLATIONS, SCENARIOS
+
+        for c in CONSTELLATIONS:
+            for s in SCENARIOS:
+                step(f"table_{c}_{s}", lambda c=c, s=s: _table(args, c, s, res_dir, img_dir, prog))
+    out = {
+        "steps": timing,
+        "total_s": round(sum(timing.values()), 1),
+        "runs": args.runs,
+        "duration_s": args.duration,
+        "seed": args.seed,
+        "workers": None if args.dask else args.workers,
+        "dask": args.dask,
+    }
+    write_json(os.path.join(res_dir, "all.json"), out)
+    return out
+
+
+def _fig2(args, res_dir: str, img_dir: str, prog: bool) -> None:
+    from .experiment import plot_pdop_reduction, run_pdop_reduction
+
+    res = run_pdop_reduction(args.fig2_runs, seed=args.seed, progress=prog)
+    write_json(os.path.join(res_dir, "fig2_pdop_reduction.json"), res)
+    plot_pdop_reduction(res, os.path.join(img_dir, "fig2_pdop_reduction.png"))
+
+
+def _uwb_gain(args, res_dir: str) -> None:
+    from .uwb_gain import run_uwb_gain
+
+    seeds = range(args.seed, args.seed + args.runs)
+    res = run_uwb_gain(seeds, args.duration, workers=args.workers if not args.dask else 2)
+    write_json(os.path.join(res_dir, "uwb_gain.json"), res)
+
+
+def _uwb_indoor(args, res_dir: str, img_dir: str) -> None:
+    from .uwb_indoor import plot_indoor, run_indoor
+
+    res = run_indoor(args.data)
+    write_json(os.path.join(res_dir, "uwb_indoor.json"),
+               {k: v for k, v in res.items() if not k.startswith("_")})  # fmt: skip
+    plot_indoor(res, os.path.join(img_dir, "uwb_indoor.png"))
+
+
+def _table(args, constellation: str, scenario: str, res_dir: str, img_dir: str, prog: bool):
+    from . import table, table_plots
+
+    cfg = table.TableConfig(constellation, scenario, args.runs, args.seed, args.duration)
+    res, results = table.run_table(cfg, workers=args.workers, dask=args.dask, progress=prog,
+                                   record_seed=args.seed)  # fmt: skip
+    name = f"table_{constellation}_{scenario}"
+    write_json(os.path.join(res_dir, f"{name}.json"), res)
+    records = {r["strategy"]: r["record"] for r in results if r["record"] is not None}
+    tmp = os.path.join(img_dir, f".{name}")
+    for path in table_plots.write_plots(res, records, tmp):
+        os.replace(path, os.path.join(img_dir, f"{name}_{os.path.basename(path)}"))
+    os.rmdir(tmp)
+    table.print_table(res)

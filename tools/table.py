@@ -1,0 +1,498 @@
+"""The paper's Tables 1-2 in closed loop: ``coopnav experiment table``.
+
+Each run flies one seeded world (:class:`sitl_sim.world.World`: origin, GPS time, wall or
+street heading, UGV start drawn from the seed) through one :class:`~coopnav_mav.core.companion.Companion`
+per strategy -- the same seed through every strategy, so they differ only in what the UGV
+does:
+
+* ``none``: no UGV at all (its events never reach the companion; the filter has no UWB);
+* ``parked``: the UGV stays where the scenario puts it (strategy ``none``: a hold each
+  epoch), its range fused;
+* ``greedy``, ``regional``: the paper's strategies (3.3.1, 3.3.2), ``feasible``: ours.
+
+At every GNSS epoch the driver ends the epoch (:class:`~coopnav_mav.core.companion.EpochEnd`)
+once the world has given every event of it, the companion plans on the navigator's
+estimate, and its ``UgvGoto``/``UgvHold`` goes back into ``World.command`` (applied at the
+next epoch) -- the code path of the live app and the replay.  Runs whose UGV never moves
+(``none``, ``parked``) take the world's vectorised twin (:func:`sitl_sim.world.generate`,
+the same events, a third faster).
+
+Per strategy (JSON, issue #11)::
+
+    rms_e_m, rms_n_m, rms_v_m, rms_3d_m   mean over runs of each run's RMS ("average RMS of
+                                          10 data sets", the paper's Tables 1-2)
+    median_3d_m                           median 3D error over every epoch of every run
+    nees_in_band                          share of epochs whose 3-dof NEES < 11.34 (99 %)
+    uwb_used                              ranges fused, all runs
+    pdop_gnss_median, pdop_aug_median     medians over every epoch (the navigator's)
+    per_run                               one dict per run (seed, origin, the figures above,
+                                          the UGV's path length and its closest true
+                                          approach to the UAV)
+
+Errors are solution minus truth in the scenario's ENU frame, at every epoch with a solution.
+Local processes by default (``concurrent.futures``); ``--dask ADDRESS`` sends the runs to an
+existing Dask cluster (``pip install coopnav[cluster]``; its workers need coopnav installed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+NEES_P99_3DOF = 11.34
+"""99 % quantile of chi-square with 3 degrees of freedom."""
+STRATEGIES = ("none", "parked", "greedy", "regional", "feasible")
+MOVING = ("greedy", "regional", "feasible")
+CONSTELLATIONS = ("gps", "gnss")
+SCENARIOS = ("building", "urban-canyon")
+DASK_CONNECT_S = 5.0
+"""How long ``--dask`` waits for the scheduler."""
+PLOT_FILES = ("error_enu.png", "ugv_path.png", "pdop.png", "pdop_planned.png", "rms_runs.png")
+
+
+class TableError(ValueError):
+    """A user's mistake in the table's options (one line, exit code 2)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Job:
+    """One run: a scenario drawn from ``seed``, flown with ``strategy`` for ``duration_s``.
+    ``record``: also return the run's :class:`~coopnav_mav.core.runrecord.RunRecord`;
+    ``world``: step the interactive world even when the UGV never moves."""
+
+    scenario: str
+    constellation: str
+    seed: int
+    duration_s: float
+    strategy: str
+    record: bool = False
+    world: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class TableConfig:
+    constellation: str = "gps"
+    scenario: str = "building"
+    runs: int = 10
+    seed: int = 0
+    duration_s: float = 300.0
+    strategies: tuple[str, ...] = STRATEGIES
+
+    def __post_init__(self) -> None:
+        if self.constellation not in CONSTELLATIONS:
+            raise TableError(f"constellation must be one of {', '.join(CONSTELLATIONS)}")
+        if self.scenario not in SCENARIOS:
+            raise TableError(f"scenario must be one of {', '.join(SCENARIOS)}")
+        if int(self.runs) != self.runs or self.runs < 1:
+            raise TableError(f"runs must be an integer >= 1 (got {self.runs!r})")
+        if not (math.isfinite(self.duration_s) and self.duration_s >= 10.0):
+            raise TableError(f"duration must be at least 10 s (got {self.duration_s!r})")
+        bad = [s for s in self.strategies if s not in STRATEGIES]
+        if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
+            raise TableError(
+                f"strategies: a comma-separated list of distinct names from {', '.join(STRATEGIES)}"
+                + (f" (unknown: {', '.join(bad)})" if bad else "")
+            )
+
+    @property
+    def seeds(self) -> list[int]:
+        return [self.seed + i for i in range(self.runs)]
+
+    def jobs(self, record_seed: int | None = None) -> list[Job]:
+        """Every (seed, strategy) pair; the run of ``record_seed`` keeps its record."""
+        return [
+            Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed)
+            for s in self.seeds
+            for name in self.strategies
+        ]
+
+
+# ----------------------------------------------------------------------------- one run
+
+
+def _is_ugv_event(ev) -> bool:
+    from coopnav_mav.core.types import GnssEpoch, StandaloneFix, Truth, UwbRange, VehicleState
+
+    if isinstance(ev, UwbRange | VehicleState):
+        return True
+    if isinstance(ev, Truth):
+        return ev.vehicle == "ugv"
+    if isinstance(ev, GnssEpoch | StandaloneFix):
+        return ev.receiver == "ugv"
+    return False
+
+
+def _grouped(events: Iterable) -> Iterator[list]:
+    """A stream in World order cut into one list per instant (one ``World.step``)."""
+    group: list = []
+    t = None
+    for ev in events:
+        if group and ev.t_gps_s != t:
+            yield group
+            group = []
+        t = ev.t_gps_s
+        group.append(ev)
+    if group:
+        yield group
+
+
+def companion_config(sc, strategy: str):
+    """The companion of a run: the scenario's sensors; no UWB for ``none``; the planner's
+    strategy (``parked`` and ``none`` plan nothing)."""
+    from coopnav_mav.core.companion import CompanionConfig
+    from coopnav_mav.core.nav.config import NavConfig
+    from coopnav_mav.core.planner.config import PlannerConfig
+
+    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
+                    ugv_gnss=sc.ugv_gnss, use_uwb=strategy != "none")  # fmt: skip
+    planner = PlannerConfig(strategy=strategy if strategy in MOVING else "none")
+    return CompanionConfig(nav=nav, planner=planner, plan=strategy != "none")
+
+
+def fly(job: Job) -> dict:
+    """One run through a fresh companion: per-epoch errors (ENU, m), NEES, PDOPs and the
+    UGV's true track; plus the run's record when ``job.record``."""
+    from coopnav_mav.core.companion import Companion, EpochEnd
+    from coopnav_mav.core.runrecord import RecordBuilder
+    from coopnav_mav.core.types import GnssEpoch, NavSolution, Truth, UgvGoto, UgvHold
+    from sitl_sim.scenario import load_scenario
+    from sitl_sim.world import World, generate
+
+    sc = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s,
+                       constellation=job.constellation)  # fmt: skip
+    comp = Companion(companion_config(sc, job.strategy))
+    frame = sc.frame
+    rec = RecordBuilder(frame, mask=sc.mask) if job.record else None
+    world = World(sc, job.seed) if job.strategy in MOVING or job.world else None
+    if world is not None:
+        source: Iterable = (world.step() for _ in range(world.n_ticks))
+    else:
+        source = _grouped(generate(sc, job.seed, job.duration_s).events())
+    drop_ugv = job.strategy == "none"
+    rows: list[tuple] = []
+    truth = {"uav": None, "ugv": None}
+    for group in source:
+        epoch = None
+        for ev in group:
+            if isinstance(ev, Truth):
+                truth[ev.vehicle] = ev
+            if drop_ugv and _is_ugv_event(ev):
+                continue
+            if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
+                epoch = ev
+            comp.step(ev)
+            if rec is not None:
+                rec.add(ev)
+        if epoch is None:
+            continue
+        for out in comp.step(EpochEnd(epoch.t_gps_s, epoch.seq)):
+            if rec is not None:
+                rec.add(out)
+            if isinstance(out, UgvGoto | UgvHold) and world is not None:
+                world.command(out)
+            elif isinstance(out, NavSolution):
+                rows.append(_row(frame, out, truth["uav"], truth["ugv"]))
+    return _result(job, sc, comp, rows, rec.build() if rec is not None else None)
+
+
+def _row(frame, sol, truth_uav, truth_ugv) -> tuple:
+    e_ecef = np.asarray(sol.pos_ecef_m) - truth_uav.pos_ecef_m
+    e = frame.vec_ecef2enu(e_ecef)
+    P = np.asarray(sol.pos_cov_enu_m2, dtype=float)
+    try:
+        nees = float(e @ np.linalg.solve(P, e))
+    except np.linalg.LinAlgError:
+        nees = math.inf
+    uav = frame.ecef2enu(truth_uav.pos_ecef_m)
+    ugv = frame.ecef2enu(truth_ugv.pos_ecef_m) if truth_ugv is not None else np.full(3, np.nan)
+    sigma = np.sqrt(np.clip(np.diag(P), 0.0, None))
+    return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugv, sigma)
+
+
+def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
+    k = len(rows)
+    col = lambda i, w=None: np.array([r[i] for r in rows], dtype=float).reshape(  # noqa: E731
+        (k, w) if w else (k,)
+    )
+    c = comp.nav.counters
+    return {
+        "job": job,
+        "seed": job.seed,
+        "strategy": job.strategy,
+        "lat_deg": math.degrees(sc.frame.lat0_rad),
+        "lon_deg": math.degrees(sc.frame.lon0_rad),
+        "t_start_gps_s": float(sc.t_start_gps_s),
+        "epochs": int(round(job.duration_s * sc.gnss_hz)),
+        "seq": np.array([r[0] for r in rows], dtype=np.int64),
+        "err_enu_m": col(1, 3),
+        "nees": col(2),
+        "pdop_gnss": col(3),
+        "pdop_aug": col(4),
+        "uav_true_enu_m": col(5, 3),
+        "ugv_true_enu_m": col(6, 3),
+        "sigma_enu_m": col(7, 3),
+        "uwb_used": int(c["uwb_used"]),
+        "uwb_rejected": int(c["uwb_rejected"]),
+        "uwb_total": int(c["uwb"]),
+        "rejected": dict(comp.rejected),
+        "record": record,
+    }
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+def _median(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if x.size else None
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def _on(r: dict, seqs: np.ndarray) -> dict:
+    """The run's per-epoch arrays restricted to the epochs ``seqs`` (a subset of its own)."""
+    i = np.searchsorted(r["seq"], seqs)
+    return {k: r[k][i] for k in ("err_enu_m", "nees", "pdop_gnss", "pdop_aug",
+                                 "uav_true_enu_m", "ugv_true_enu_m")}  # fmt: skip
+
+
+def run_summary(r: dict, seqs: np.ndarray) -> dict:
+    """One run's figures over the epochs ``seqs`` (the ``per_run`` entry)."""
+    a = _on(r, seqs)
+    e = a["err_enu_m"]
+    moved = r["strategy"] != "none"
+    ugv = r["ugv_true_enu_m"]  # the whole run's track for the path
+    ok = np.isfinite(ugv).all(axis=1)
+    path = (
+        float(np.linalg.norm(np.diff(ugv[ok, :2], axis=0), axis=1).sum()) if ok.sum() > 1 else 0.0
+    )
+    horiz = np.hypot(*(ugv[ok, :2] - r["uav_true_enu_m"][ok, :2]).T)
+    d3 = np.linalg.norm(e, axis=1)
+    return {
+        "seed": r["seed"],
+        "lat_deg": r["lat_deg"],
+        "lon_deg": r["lon_deg"],
+        "t_start_gps_s": r["t_start_gps_s"],
+        "epochs": r["epochs"],
+        "epochs_with_solution": int(len(r["seq"])),
+        "epochs_compared": int(len(seqs)),
+        "rms_e_m": _num(_rms(e[:, 0])),
+        "rms_n_m": _num(_rms(e[:, 1])),
+        "rms_v_m": _num(_rms(e[:, 2])),
+        "rms_3d_m": _num(_rms(d3)),
+        "median_3d_m": _median(d3),
+        "nees_in_band": _num(float(np.mean(a["nees"] < NEES_P99_3DOF))) if len(seqs) else None,
+        "uwb_used": r["uwb_used"],
+        "uwb_rejected": r["uwb_rejected"],
+        "pdop_gnss_median": _median(a["pdop_gnss"]),
+        "pdop_aug_median": _median(a["pdop_aug"]),
+        "ugv_path_m": path if moved else None,
+        "ugv_min_distance_m": _num(float(horiz.min())) if horiz.size and moved else None,
+        "ugv_final_distance_m": _num(float(horiz[-1])) if horiz.size and moved else None,
+        "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
+    }  # fmt: skip
+
+
+def _mean(values: list) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def common_epochs(results: Sequence[dict]) -> dict[int, np.ndarray]:
+    """Per seed, the epochs at which every strategy flown on it has a solution (without UWB
+    a three-satellite sky never starts: comparing over each run's own epochs would credit
+    ``none`` with the easy end of the run only)."""
+    out: dict[int, np.ndarray] = {}
+    for r in results:
+        s = r["seed"]
+        out[s] = r["seq"] if s not in out else np.intersect1d(out[s], r["seq"])
+    return out
+
+
+def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
+    """The table's JSON (module docstring) from every run's :func:`fly` result."""
+    common = common_epochs(results)
+    by = {name: sorted((r for r in results if r["strategy"] == name), key=lambda r: r["seed"])
+          for name in cfg.strategies}  # fmt: skip
+    out: dict = {
+        "constellation": cfg.constellation,
+        "scenario": cfg.scenario,
+        "runs": cfg.runs,
+        "duration_s": cfg.duration_s,
+        "strategies": {},
+    }
+    for name, rr in by.items():
+        per = [run_summary(r, common[r["seed"]]) for r in rr]
+        on = [_on(r, common[r["seed"]]) for r in rr]
+
+        def cat(k: str, on=on) -> np.ndarray:
+            return np.concatenate([a[k] for a in on]) if on else np.zeros(0)
+
+        err = cat("err_enu_m").reshape(-1, 3)
+        nees = cat("nees")
+        out["strategies"][name] = {
+            "rms_e_m": _mean([p["rms_e_m"] for p in per]),
+            "rms_n_m": _mean([p["rms_n_m"] for p in per]),
+            "rms_v_m": _mean([p["rms_v_m"] for p in per]),
+            "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
+            "median_3d_m": _median(np.linalg.norm(err, axis=1)),
+            "nees_in_band": _num(float(np.mean(nees < NEES_P99_3DOF))) if nees.size else None,
+            "uwb_used": int(sum(r["uwb_used"] for r in rr)),
+            "pdop_gnss_median": _median(cat("pdop_gnss")),
+            "pdop_aug_median": _median(cat("pdop_aug")),
+            "per_run": per,
+        }
+    return out
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def _map_local(jobs: list[Job], workers: int) -> Iterator[dict]:
+    if workers <= 1:
+        yield from map(fly, jobs)
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(workers) as ex:
+        futures = [ex.submit(fly, j) for j in jobs]
+        for f in as_completed(futures):
+            yield f.result()
+
+
+def _dask_client(address):
+    """``(client, owned)``: a ``distributed.Client`` given as such, or one connected now to
+    the scheduler at ``address`` (before any run starts, so a wrong address fails first)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise TableError(
+            "--dask needs the distributed package: pip install 'coopnav[cluster]'"
+        ) from None
+    if isinstance(address, Client):
+        return address, False
+    try:
+        return Client(address, timeout=DASK_CONNECT_S), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise TableError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+
+
+def _map_dask(jobs: list[Job], client, owned: bool) -> Iterator[dict]:
+    from distributed import as_completed
+
+    try:
+        for f in as_completed(client.map(fly, jobs, pure=False)):
+            yield f.result()
+    finally:
+        if owned:
+            client.close()
+
+
+def run_table(
+    cfg: TableConfig,
+    *,
+    workers: int = 2,
+    dask=None,
+    progress: bool = False,
+    record_seed: int | None = None,
+) -> tuple[dict, list[dict]]:
+    """Fly every run; ``(summary, results)`` (the results keep the arrays and records)."""
+    from .progress import progress as _progress
+
+    jobs = cfg.jobs(record_seed)
+    runs = _map_dask(jobs, *_dask_client(dask)) if dask is not None else _map_local(jobs, workers)
+    results: list[dict] = []
+    label = f"table {cfg.constellation} {cfg.scenario}"
+    with _progress(progress, len(jobs), label) as advance:
+        for r in runs:
+            results.append(r)
+            advance()
+    return summarise(cfg, results), results
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def parse_strategies(text: str) -> tuple[str, ...]:
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in names if s not in STRATEGIES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown strategy {', '.join(bad) or '(none given)'} (choose from {', '.join(STRATEGIES)})"
+        )
+    return names
+
+
+def add_run_args(
+    p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable
+) -> None:
+    """``--runs --seed --duration`` and ``--workers | --dask`` (shared with ``all``)."""
+    p.add_argument("--runs", type=positive_int, default=10, metavar="N", help="runs (default 10)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="first world seed (runs use S..S+N-1; default 0)",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        default=300.0,
+        metavar="S",
+        help="seconds per run (default 300)",
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=positive_int,
+        default=min(2, os.cpu_count() or 1),
+        metavar="N",
+        help="local worker processes (default 2)",
+    )
+    where.add_argument("--dask", metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://host:8786")  # fmt: skip
+
+
+def add_args(p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable) -> None:
+    p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps")
+    p.add_argument("--scenario", choices=SCENARIOS, default="building")
+    add_run_args(p, positive_int, positive_float)
+    p.add_argument(
+        "--strategies",
+        type=parse_strategies,
+        default=STRATEGIES,
+        metavar="LIST",
+        help=f"comma-separated, from {','.join(STRATEGIES)} (default all)",
+    )
+    p.add_argument("--json", metavar="FILE", help="write the table as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write the figures (Figs. 9-13) of the first run")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
+
+
+def print_table(res: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
+                    f"{res['duration_s']:g} s (mean of the runs' RMS)")  # fmt: skip
+    for c in ("strategy", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "NEES in band",
+              "PDOP gnss", "PDOP aug"):  # fmt: skip
+        t.add_column(c, justify="right")
+    f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
+    for name, s in res["strategies"].items():
+        t.add_row(name, f(s["rms_e_m"]), f(s["rms_n_m"]), f(s["rms_v_m"]), f(s["rms_3d_m"]),
+                  f(s["median_3d_m"]), f"{s['nees_in_band']:.1%}" if s["nees_in_band"] is not None else "-",
+                  f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1))  # fmt: skip
+    Console().print(t)
