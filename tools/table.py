@@ -14,22 +14,23 @@ At every GNSS epoch the driver ends the epoch (:class:`~coopnav_mav.core.compani
 once the world has given every event of it, the companion plans on the navigator's
 estimate, and its ``UgvGoto``/``UgvHold`` goes back into ``World.command`` (applied at the
 next epoch) -- the code path of the live app and the replay.  Runs whose UGV never moves
-(``none``, ``parked``) take the world's vectorised twin (:func:`sitl_sim.world.generate`,
-the same events, a third faster).
+(``none``, ``parked``) take the world's vectorised twin (:func:`sitl_sim.world.generate`:
+the same events, computed six times faster; a test holds them equal).
 
 Per strategy (JSON, issue #11)::
 
     rms_e_m, rms_n_m, rms_v_m, rms_3d_m   mean over runs of each run's RMS ("average RMS of
                                           10 data sets", the paper's Tables 1-2)
-    median_3d_m                           median 3D error over every epoch of every run
+    median_3d_m                           median 3D error over the epochs of every run
     nees_in_band                          share of epochs whose 3-dof NEES < 11.34 (99 %)
     uwb_used                              ranges fused, all runs
-    pdop_gnss_median, pdop_aug_median     medians over every epoch (the navigator's)
+    pdop_gnss_median, pdop_aug_median     medians over the epochs (the navigator's)
     per_run                               one dict per run (seed, origin, the figures above,
-                                          the UGV's path length and its closest true
-                                          approach to the UAV)
+                                          epochs with a solution and compared, the UGV's
+                                          path length and its closest true approach)
 
-Errors are solution minus truth in the scenario's ENU frame, at every epoch with a solution.
+Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
+strategy flown on that seed has a solution (:func:`common_epochs`).
 Local processes by default (``concurrent.futures``); ``--dask ADDRESS`` sends the runs to an
 existing Dask cluster (``pip install coopnav[cluster]``; its workers need coopnav installed).
 """
@@ -104,12 +105,15 @@ class TableConfig:
         return [self.seed + i for i in range(self.runs)]
 
     def jobs(self, record_seed: int | None = None) -> list[Job]:
-        """Every (seed, strategy) pair; the run of ``record_seed`` keeps its record."""
-        return [
+        """Every (seed, strategy) pair, the dearest first (a stepped world costs twice a
+        vectorised one: the workers then finish together); the run of ``record_seed``
+        keeps its record."""
+        jobs = [
             Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed)
             for s in self.seeds
             for name in self.strategies
         ]
+        return sorted(jobs, key=lambda j: (j.strategy not in MOVING, j.strategy == "none"))
 
 
 # ----------------------------------------------------------------------------- one run

@@ -130,3 +130,39 @@ def test_bad_flags_give_one_line_and_exit_2(flags, capsys, tmp_path):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error" in err[0], err
+
+
+def test_regional_drives_toward_its_target_in_closed_loop():
+    """Eq. 19-20 as printed step away from the grid's best point; ours toward it: over 20
+    epochs the UGV's reported position closes on the planner's target by about 1 m each
+    (seed 0 starts the UGV ~110 m out, clear of the ~80 m keep-out radius in force)."""
+    r = table.fly(table.Job("building", "gps", 0, 21.0, "regional", record=True))["record"]
+    ok = np.isfinite(r.planner_target_enu_m).all(axis=1) & np.isfinite(r.ugv_pos_enu_m).all(axis=1)
+    d = np.hypot(*(r.planner_target_enu_m[ok, :2] - r.ugv_pos_enu_m[ok, :2]).T)
+    assert ok.sum() >= 15
+    assert d[-1] < d[0] - 0.7 * (ok.sum() - 1)
+
+
+def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
+    """``feasible`` plans on the filter's P, the anchor's reported accuracy and the lines of
+    sight of the ranges fused so far (one per 2 m of the UGV's travel)."""
+    import coopnav_mav.core.companion as companion
+
+    seen = []
+    real = companion.plan_step
+
+    def spy(*args, **kw):
+        seen.append(kw)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(companion, "plan_step", spy)
+    table.fly(table.Job("building", "gps", 4, 15.0, "feasible"))
+    assert len(seen) >= 10
+    last = seen[-1]
+    assert last["P_pos_enu_m2"].shape == (3, 3)
+    A = last["anchor_cov_enu_m2"]
+    assert A.shape == (3, 3) and 0.0 < A[0, 0] == A[1, 1] < 100.0 and A[2, 2] > 0.0
+    hist = np.atleast_2d(last["prev_anchor_enu_m"])
+    assert 2 <= len(hist) <= 10  # ~14 m of travel at 1 m per epoch, one point per 2 m
+    assert np.all(np.linalg.norm(np.diff(hist, axis=0), axis=1) >= 2.0)
+    assert last["prev_target_enu_m"] is not None
