@@ -26,6 +26,11 @@ real UAV is outside it with that many sigmas.  A planned point inside the radius
 or outside the geofence is never sent: the UGV holds and ``rejected["unsafe_plan"]``
 counts it.
 
+What the planner is given besides the geometry: the filter's ENU position covariance, the
+anchor's reported accuracy (the last range's hacc/vacc), where the UGV stood for the ranges
+the filter fused over the last ``LOS_MEMORY_S`` (their lines of sight are in the filter
+already) and its own previous target (``feasible``'s ``filter`` objective uses them all).
+
 The local ENU frame (the planner's) is fixed at the first solution, on the ground below
 the UAV (the UGV's height when known), or at ``CompanionConfig.origin_lla``.
 """
