@@ -369,6 +369,9 @@ def _map_local(jobs: list[Job], workers: int) -> Iterator[dict]:
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    import coopnav_mav.core.companion  # noqa: F401 -- imported once here, forked workers
+    import sitl_sim.world  # noqa: F401 -- inherit it (1-2 s each otherwise)
+
     with ProcessPoolExecutor(workers) as ex:
         futures = [ex.submit(fly, j) for j in jobs]
         for f in as_completed(futures):
