@@ -334,8 +334,8 @@ class Navigator:
 
     def _rank(self, t_gps_s: float) -> None:
         """With several hypotheses: the best-scoring first; drop those the data rule out
-        (a normalised-innovation sum ``HYPOTHESIS_MARGIN`` above the best: odds of about
-        ``exp(margin / 2)`` to one), and keep only the best after ``HYPOTHESIS_WINDOW_S``."""
+        (a score, -2 log-likelihood of their codes and ranges, ``HYPOTHESIS_MARGIN`` above
+        the best: odds of about ``exp(margin / 2)`` to one), and keep only the best after ``HYPOTHESIS_WINDOW_S``."""
         if len(self._hyps) < 2:
             return
         self._hyps.sort(key=lambda h: h.score)
@@ -522,7 +522,7 @@ class _Hypothesis:
 
     @property
     def score(self) -> float:
-        return self.fs.nis_sum + self.prior
+        return self.fs.score_sum + self.prior
 
 
 def run(config: NavConfig, events: Sequence) -> Navigator:

@@ -157,3 +157,27 @@ def test_config_is_validated():
         NavConfig(multipath_mode="bogus")
     with pytest.raises(ValueError, match="cov_step_s"):
         NavConfig(cov_step_s=0.0)
+
+
+def test_hypothesis_score_is_the_gaussian_log_likelihood():
+    """The score of a hypothesis is -2 log N(y; 0, S) without the 2 pi constant: the wider
+    of two covariances that see the same small innovation scores worse (the log-det),
+    which the normalised innovations alone would reverse."""
+    from scipy.stats import multivariate_normal
+
+    from coopnav_mav.core.nav.state import FilterState
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 3))
+    S = A @ A.T + np.eye(3)
+    y = rng.normal(size=3)
+    fs = FilterState(None, None, None, {})
+    fs.score(y, S)
+    ref = -2.0 * multivariate_normal(np.zeros(3), S).logpdf(y) - 3 * np.log(2 * np.pi)
+    np.testing.assert_allclose(fs.score_sum, ref, rtol=1e-12)
+    fs.score(np.array([np.nan, 0.5]), np.diag([1.0, 4.0]))  # a NaN row is not scored
+    np.testing.assert_allclose(fs.score_sum - ref, 0.25 / 4.0 + np.log(4.0), rtol=1e-12)
+    tight, wide = FilterState(None, None, None, {}), FilterState(None, None, None, {})
+    tight.score(np.array([0.5]), np.array([[1.0]]))
+    wide.score(np.array([0.5]), np.array([[100.0]]))
+    assert tight.score_sum < wide.score_sum

@@ -220,8 +220,9 @@ class GnssFusion:
         if c.orbit_mode == "white":
             rvar += c.gnss.sisre_m**2
         gate = np.concatenate((np.full(m_c, c.gate_code_chi2), np.full(m_p, c.gate_phase_chi2)))
+        Hcc = Hc[:, cols_c]
+        fs.score(y_code, Hcc @ es.P[np.ix_(cols_c, cols_c)] @ Hcc.T + np.diag(rvar[:m_c]))
         res = joseph_update(es.P, H, y, rvar, gate, cols)
-        fs.score(res)
         es.P = res.P
         # ambiguity-free phase residuals for next epoch's slip test, kept at the latest
         # state: the feedback hook moves them with every correction (this one and any UWB)

@@ -52,7 +52,7 @@ reports that show it: the range update never defers)."""
 class FilterState:
     """The running filter: ``es`` (covariance and nominals), ``motion``, ``counters``."""
 
-    __slots__ = ("cfg", "es", "motion", "counters", "pos_corr_total_m", "nis_sum", "_hooks")
+    __slots__ = ("cfg", "es", "motion", "counters", "pos_corr_total_m", "score_sum", "_hooks")
 
     def __init__(self, cfg, es: ErrorState, motion, counters: dict[str, int]) -> None:
         self.cfg = cfg
@@ -60,14 +60,28 @@ class FilterState:
         self.motion = motion
         self.counters = counters
         self.pos_corr_total_m = np.zeros(3)
-        self.nis_sum = 0.0  # sum of y^2 / S of every row fused or gated: a hypothesis' score
+        # -2 log-likelihood of the code and UWB rows (innovation form): a hypothesis' score
+        self.score_sum = 0.0
         self._hooks: list[Callable[[np.ndarray], None]] = []
 
-    def score(self, res) -> None:
-        """Add an update's normalised innovations squared to :attr:`nis_sum`."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            q = res.innovation**2 / res.s_diag
-        self.nis_sum += float(np.sum(q[np.isfinite(q)]))
+    def score(self, y: np.ndarray, S: np.ndarray) -> None:
+        """Add ``y^T S^-1 y + ln det S`` of one update's rows (``y`` (m,), their prior
+        innovation covariance ``S`` (m, m)) to :attr:`score_sum`.
+
+        The log-determinant is what makes hypotheses comparable: without it the one with
+        the wider covariance (a mirror whose correlations were dropped) wins on smaller
+        normalised innovations alone.  Only rows every hypothesis has are scored (codes and
+        ranges; not phases, whose ambiguities restart in a mirror and whose first rows are
+        diffuse)."""
+        y = np.asarray(y, dtype=float)
+        ok = np.isfinite(y)
+        if not np.any(ok):
+            return
+        S = np.atleast_2d(np.asarray(S, dtype=float))[np.ix_(ok, ok)]
+        sign, logdet = np.linalg.slogdet(S)
+        if sign <= 0:
+            return
+        self.score_sum += float(y[ok] @ np.linalg.solve(S, y[ok])) + float(logdet)
 
     def on_feedback(self, hook: Callable[[np.ndarray], None]) -> None:
         self._hooks.append(hook)

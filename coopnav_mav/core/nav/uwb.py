@@ -145,7 +145,7 @@ class UwbFusion:
         res = scalar_update(es.P, h, u.range_m - pred, rvar, c.gate_uwb_chi2)
         self.residual_m = float(res.innovation[0])
         self.test_ratio = float(res.test_ratio[0])
-        fs.score(res)
+        fs.score(res.innovation, res.s_diag.reshape(1, 1))
         if res.accepted[0]:
             es.P = res.P
             fs.feedback(res.dx)
