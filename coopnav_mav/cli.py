@@ -4,7 +4,7 @@ Two kinds of subcommand:
 
 * the application's own (``run``, ``demo``, ``sky``, ``solve``), registered by their modules (``register(subparsers)``),
   each setting ``func`` on its leaf parser; ``args.func(args)`` returns the exit code;
-* tool subcommands (``experiment``), served by the ``coopnav_tools`` package and listed in
+* tool subcommands (``experiment``, ``replay``), served by the ``coopnav_tools`` package and listed in
   :data:`TOOL_COMMANDS`.  ``coopnav TOOL ARGS...`` imports the tool's module only then and
   hands ``ARGS`` to its ``main(argv) -> int``, which parses them itself.  Importing this
   module or building its parser therefore imports neither ``coopnav_tools`` nor
@@ -28,6 +28,7 @@ TOOL_COMMANDS: dict[str, tuple[str, str]] = {
     # name: (module whose main(argv: list[str]) -> int runs it, one line for --help).
     # A tool parses its own argv; its parser's prog should read "coopnav NAME".
     "experiment": ("coopnav_tools.experiment", "the paper's experiments (Fig. 2: PDOP reduction)"),
+    "replay": ("coopnav_tools.replay", "summarise logs and replay them through the companion"),
 }
 
 

@@ -1,24 +1,26 @@
 """``coopnav replay LOG [LOG ...] [--report DIR] [--json FILE] [--speed X|max] [--dashboard]
-[--strategy S]``: look again at a flight.
+[--strategy S] [--config FILE.toml]``: look again at a flight.
 
 For each LOG it prints what the log holds (:mod:`.logsummary`: messages, span, corrupt
 chunks, which of the filter's inputs are missing and what can still be done).  A log the
-companion can run on (IMU and raw GNSS present: our own tlogs) is then replayed record by
-record, each file with a fresh receive session, through :func:`run_companion` -- paced by
-``--speed`` (default ``max``), with a progress bar over the bytes read when stderr is a
-terminal -- into a :class:`~coopnav_mav.core.runrecord.RunRecord`, whose figures and
-summary go to ``--report DIR`` (one sub-directory per log when there are several) and
-``--json FILE``.
+companion can run on (IMU and raw GNSS present: our own tlogs) is then replayed frame by
+frame, each file with a fresh receive session and a fresh companion, through the live
+app's own input path (:func:`run_companion`: the app's epoch assembler, then
+``Companion.step`` built by the app's ``build_companion``) -- paced by ``--speed``
+(default ``max``), with a progress bar over the bytes read when stderr is a terminal and
+the live dashboard with ``--dashboard`` -- into a
+:class:`~coopnav_mav.core.runrecord.RunRecord`, whose figures and summary go to
+``--report DIR`` (one sub-directory per log when there are several) and ``--json FILE``.
 
-Until the companion core exists (``Companion(config).step``, the lead's), the replay
-builds the record from what the log itself recorded of the live run (its
-COOPNAV_NAV_SOLUTION / COOPNAV_PLANNER_STATUS frames): ``mode`` "recorded" in the JSON.
-:func:`make_step` is the one place to plug the companion in; with it, ``mode`` becomes
-"replayed" and ``--strategy``/``--dashboard`` take effect.
+The companion runs the strategy the log's own planner status reports (so our own log
+reproduces its live run) unless ``--strategy`` says otherwise, with the settings of
+``--config`` (as ``coopnav run --config``).  A recorded UGV cannot be moved after the fact:
+with another strategy the planner's targets are its own, but the ranges and the UGV's
+positions are the recorded ones (:func:`strategy_note`).
 
 Exit status: 0 when every log was read (whether or not the companion can run on it); 2 for
-a bad flag, a missing, unreadable, empty or unknown file, or an output that cannot be
-written, with one line on stderr each.
+a bad flag, a missing, unreadable, empty or unknown file, a bad config file, or an output
+that cannot be written, with one line on stderr each.
 """
 
 from __future__ import annotations
@@ -28,15 +30,13 @@ import os
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from coopnav_mav.cliutil import OneLineParser, UserError
 from coopnav_mav.core.enums import STRATEGIES
-from coopnav_mav.core.frames import LocalFrame
-from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RecordBuilder, RunCounters, RunRecord, run_summary
-from coopnav_mav.core.types import NavSolution, PlannerStatus, UgvGoto, UgvHold
+from coopnav_mav.core.types import PlannerStatus, UgvGoto
 
 from .logread import LogError, TlogReader, file_size
 from .logsummary import LogSummary, render, summarize
@@ -44,15 +44,10 @@ from .outputs import check_dir_writable, check_writable, write_json
 from .progress import Pacer, paced, parse_speed, progress, track_bytes
 
 PROG = "coopnav replay"
+COMPANION_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: what a companion sent, not an input
+RECORDED_SCAN_FRAMES = 20_000  # the recorded strategy is looked for in the first frames
 
 Record = tuple[float, bytes]
-Step = Callable[[object], list]
-"""``Companion(config).step``: one input event -> the outputs it caused."""
-
-RECORDED_OUTPUTS = (NavSolution, PlannerStatus, UgvGoto, UgvHold)
-"""What a live run sent and its tlog recorded: a re-run makes its own, so these are not
-fed to it as inputs."""
-
 REJECTION_COUNTERS = frozenset({
     "bad_prefix", "truncated", "bad_incompat", "unknown_id", "bad_crc", "unsigned",
     "bad_signature", "replayed", "nonfinite", "out_of_range", "no_time_ref", "epoch_mismatch",
@@ -61,88 +56,181 @@ REJECTION_COUNTERS = frozenset({
 """The framer's and the codec's counters that are rejections (the others count traffic)."""
 
 
-class CompanionUnavailable(Exception):
-    """The companion core is not plugged in yet (:func:`make_step`)."""
-
-
-# ------------------------------------------------------------------------------ the hook
-
-
-def make_step(strategy: str | None, *, dashboard: bool = False) -> Step:
-    """HOOK (lead): return ``Companion(config).step`` for ``strategy`` (None: the
-    configuration's own), with the dashboard fed when ``dashboard``.
-
-    The replay calls it once per log (a fresh companion per file, like the fresh receive
-    session).  Events arrive in the log's order; the end of each epoch is in the log as
-    COOPNAV_SIM_STATUS(WAITING, k) (lockstep runs) or must come from the companion's own
-    deadline rule -- whatever ``Companion.step`` does live, so that a replay of our own
-    log reproduces the live solution.  Until then it raises :class:`CompanionUnavailable`,
-    and :func:`run_companion` builds the record from the log's recorded outputs."""
-    raise CompanionUnavailable("the companion core (Companion.step) is not plugged in yet")
+# ------------------------------------------------------------------------- the replay
 
 
 @dataclass
 class ReplayResult:
-    """One log replayed: the record, the counters for the summary, and how it was made."""
+    """One log replayed: the record, the counters for the summary, and how it was made.
+    ``outputs``: every output of the companion, in order (with ``keep_outputs``)."""
 
     record: RunRecord
     counters: RunCounters
     mode: str  # "replayed" (through Companion.step) | "recorded" (the log's own outputs)
     recorded_strategy: str = ""  # the strategy the log's own planner status reported
     traffic: Counter = field(default_factory=Counter)  # every codec counter
+    outputs: list | None = None
+
+
+def _source(fr, vehicles: dict[int, str]) -> str | None:
+    """The link a logged frame came in on: "uav" or "ugv" by its system id (the vehicles'
+    ids, as the live app's codec maps them), None for a companion's own frame (component
+    191, MAV_COMP_ID_ONBOARD_COMPUTER: what the live run sent)."""
+    if fr.compid == COMPANION_COMPID:
+        return None
+    return vehicles.get(fr.sysid, "uav")
+
+
+def recorded_strategy(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAMES) -> str:
+    """The strategy the log's first COOPNAV_PLANNER_STATUS reports ("" if none within the
+    first ``limit`` frames): the strategy a replay runs by default, to reproduce the run."""
+    from coopnav_mav.link.codec import Codec
+    from coopnav_mav.link.framing import FrameParser
+
+    codec = Codec()
+    parser = FrameParser(codec.crc_extra, counters=codec.counters)
+    n = 0
+    for _t, raw in records:
+        for fr in parser.feed(raw):
+            n += 1
+            if fr.compid == COMPANION_COMPID:
+                for item in codec.decode(fr):
+                    if isinstance(item, PlannerStatus):
+                        return item.strategy
+            if n >= limit:
+                return ""
+    return ""
 
 
 def run_companion(
     records: Iterable[Record],
     strategy: str | None = None,
     *,
-    step: Step | None = None,
-    frame: LocalFrame | None = None,
-    mask: Mask | None = None,
+    config=None,
+    replay: bool = True,
     signing_key: bytes | None = None,
+    keep_outputs: bool = False,
+    on_epoch: Callable[[object], None] | None = None,
 ) -> ReplayResult:
     """Replay one log's records: frames -> our codec (a fresh receive session) -> items.
 
-    With ``step`` (``Companion.step``, :func:`make_step`) every item that is not a recorded
-    output goes to it and to the record, and so does every output it returns.  Without,
-    every item goes to the record: the run as the log recorded it.  ``frame``/``mask``:
-    the record's local frame and sky mask (default: at the first solution; none)."""
+    ``replay`` (the default): the live app's input path without its sockets -- each item of
+    a vehicle's frame goes to an :class:`~coopnav_mav.app.epochs.EpochAssembler` under the
+    link it came in on (:func:`_source`), and what it releases, in order, to a fresh
+    ``Companion.step`` built by the app's :func:`~coopnav_mav.app.config.build_companion`
+    from ``config`` (a :class:`CompanionConfig`; default the app's) with ``strategy``
+    (None: the config's), each epoch's end (COOPNAV_SIM_STATUS WAITING on both links in a
+    lockstep log; the realtime rules otherwise) included.  The record gets what the live
+    app's record gets (the released events, the outputs) in the same order, so our own
+    lockstep log gives the live run's solution and summary exactly.  What the live
+    companion sent (component 191) is never an input.  ``on_epoch(companion)`` after each
+    epoch's end (the dashboard).
+
+    ``replay=False``: every item goes to the record: the run as the log recorded it."""
+    from coopnav_mav.app.config import build_companion, companion_config
+    from coopnav_mav.app.epochs import EVENT_TYPES, EpochAssembler
+    from coopnav_mav.app.record import RollingRecord
     from coopnav_mav.link.codec import Codec
     from coopnav_mav.link.framing import FrameParser
+    from coopnav_mav.link.messages import SimStatus
     from coopnav_mav.link.signing import Verifier
 
     codec = Codec()
+    vehicles = codec.vehicles
     verifier = Verifier(signing_key) if signing_key is not None else None
     parser = FrameParser(codec.crc_extra, verifier=verifier, counters=codec.counters)
-    builder = RecordBuilder(frame, mask=mask)
-    add = builder.add
-    n_in = acks = targets = 0  # targets: the guided targets the live run sent
+    n_in = n_out = acks = targets = 0  # targets: the guided targets the live run sent
     recorded = ""
+    outputs: list | None = [] if keep_outputs else None
+    if not replay:
+        builder = RecordBuilder()
+        for _t, raw in records:
+            for fr in parser.feed(raw):
+                n_in += 1
+                for item in codec.decode(fr):
+                    if isinstance(item, PlannerStatus):
+                        recorded = item.strategy
+                    builder.add(item)
+                    kind = item.get_type() if hasattr(item, "get_type") else ""
+                    acks += kind == "COMMAND_ACK"
+                    targets += kind == "SET_POSITION_TARGET_GLOBAL_INT"
+        rejected = {k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v}
+        counters = RunCounters(messages_in=n_in, acks=acks, rejected=rejected,
+                               waypoints_sent=targets)  # fmt: skip
+        return ReplayResult(builder.build(), counters, "recorded", recorded,
+                            Counter(codec.counters))  # fmt: skip
+
+    if config is None:
+        cfg = companion_config(strategy=strategy)
+    elif strategy is None:
+        cfg = config
+    else:
+        cfg = replace(config, planner=replace(config.planner, strategy=strategy))
+    companion = build_companion(cfg)
+    asm = EpochAssembler(cfg.nav.receiver)
+    record = RollingRecord()
+    add = record.add
+    failures = Counter()
+    gotos = 0
+
+    def step(item) -> list:
+        # as the live app's CompanionApp._step: a failure on one input is counted, not fatal
+        try:
+            return companion.step(item)
+        except Exception:
+            failures["companion_error"] += 1
+            return []
+
+    def release(rels) -> None:
+        nonlocal gotos
+        for rel in rels:
+            for ev in rel.events:
+                step(ev)
+                add(ev)
+            if rel.end is None:
+                continue
+            outs = step(rel.end)
+            for o in outs:
+                add(o)
+                gotos += type(o) is UgvGoto
+            record.epoch_done()
+            if outputs is not None:
+                outputs.extend(outs)
+            if on_epoch is not None:
+                on_epoch(companion)
+
     for _t, raw in records:
         for fr in parser.feed(raw):
-            n_in += 1
+            link = _source(fr, vehicles)
+            if link is None:
+                n_out += 1
+            else:
+                n_in += 1
             for item in codec.decode(fr):
-                if isinstance(item, PlannerStatus):
-                    recorded = item.strategy
-                if step is not None and isinstance(item, RECORDED_OUTPUTS):
+                if link is None:
+                    if isinstance(item, PlannerStatus):
+                        recorded = item.strategy
                     continue
-                add(item)
-                kind = item.get_type() if hasattr(item, "get_type") else ""
-                acks += kind == "COMMAND_ACK"
-                targets += kind == "SET_POSITION_TARGET_GLOBAL_INT"
-                if step is not None:
-                    for out in step(item):
-                        add(out)
-    rejected = {k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v}
+                if isinstance(item, EVENT_TYPES) or isinstance(item, SimStatus):
+                    asm.push(link, item)
+                elif hasattr(item, "get_type") and item.get_type() == "COMMAND_ACK":
+                    acks += 1
+            release(asm.pop())
+    release(asm.flush())  # realtime: the last epoch may still be open
+    rejected = Counter({k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v})
+    rejected.update({k: v for k, v in asm.counters.items() if not k.startswith("closed") and v})
+    rejected.update(companion.rejected)
+    rejected.update(failures)
     counters = RunCounters(
         messages_in=n_in,
+        messages_out=n_out,
         acks=acks,
-        rejected=rejected,
-        waypoints_sent=None if step else targets,
-        strategy=strategy if step else None,
+        rejected=dict(rejected),
+        waypoints_sent=gotos,
+        strategy=cfg.planner.strategy,
     )
-    mode = "replayed" if step else "recorded"
-    return ReplayResult(builder.build(), counters, mode, recorded, Counter(codec.counters))
+    return ReplayResult(record.build(), counters, "replayed", recorded, Counter(codec.counters),
+                        outputs)  # fmt: skip
 
 
 def strategy_note(strategy: str, recorded: str) -> str:
@@ -177,7 +265,10 @@ def _add_args(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument("--dashboard", action="store_true", help="show the live dashboard")
     p.add_argument("--strategy", choices=STRATEGIES, default=None, metavar="S",
-                   help=f"replan with another strategy ({', '.join(STRATEGIES)})")  # fmt: skip
+                   help=f"replan with another strategy ({', '.join(STRATEGIES)}; "
+                   "default: the log's own)")  # fmt: skip
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="filter, planner, companion settings (as coopnav run --config)")  # fmt: skip
 
 
 DESCRIPTION = "Summarise logs and replay them through the companion."
@@ -241,48 +332,81 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
+    from coopnav_mav.app.config import companion_config
+    from coopnav_mav.tomlconfig import ConfigError
+
     try:
+        base = companion_config(args.config) if args.config else None
         total = sum(file_size(s.path) for s in ready)
+    except ConfigError as exc:
+        raise UserError(f"{args.config}: {exc}") from None
     except LogError as exc:  # a file that went away since it was summarised
         raise UserError(str(exc)) from None
-    bar = progress(sys.stderr.isatty(), total, "replay", unit="bytes")
-    with bar as advance:
-        for s in ready:
-            e = by_path[s.path]
-            step = None
-            try:
-                step = make_step(args.strategy, dashboard=args.dashboard)
-            except CompanionUnavailable as why:
-                e["notes"].append(f"{why}: the record is the run as the log recorded it")
-                if args.strategy or args.dashboard:
-                    e["notes"].append("--strategy and --dashboard need the companion: ignored")
-            reader = TlogReader(s.path)
-            records: Iterator[Record] = track_bytes(
-                iter(reader), lambda r=reader: r.stats.pos_bytes, advance
-            )
-            res = run_companion(paced(records, Pacer(args.speed)), args.strategy, step=step)
-            rec = res.record
-            if step is not None and args.strategy:
-                e["notes"].append(strategy_note(args.strategy, res.recorded_strategy))
-            if rec.n_epochs == 0:
-                e["notes"].append("no navigation solution in this run: nothing to report")
-            e["mode"] = res.mode
-            e["run"] = run_summary(rec, res.counters) if rec.n_epochs else None
-            if args.report and rec.n_epochs:
-                from .report import write_report
+    dash = _Dashboard(out) if args.dashboard else None
+    bar = progress(sys.stderr.isatty() and dash is None, total, "replay", unit="bytes")
+    try:
+        with bar as advance:
+            for s in ready:
+                _replay_one(args, s, by_path[s.path], base, dash, advance, out, len(ready) > 1)
+    finally:
+        if dash is not None:
+            dash.stop()
 
-                d = args.report
-                if len(ready) > 1:
-                    d = os.path.join(d, Path(s.path).stem)
-                files = write_report(rec, d, summary=e["run"])
-                e["report"] = list(files.written)
-                e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
-            if e["run"] is not None:
-                out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}")
-            for note in e["notes"]:
-                out.print(f"{s.path}: {note}")
-            if e["report"]:
-                out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+
+def _replay_one(args, s: LogSummary, e: dict, base, dash, advance, out, several: bool) -> None:
+    recorded = recorded_strategy(TlogReader(s.path))
+    strategy = args.strategy or recorded or None
+    reader = TlogReader(s.path)
+    records: Iterator[Record] = track_bytes(
+        iter(reader), lambda r=reader: r.stats.pos_bytes, advance
+    )
+    on_epoch = dash.epoch if dash is not None else None
+    res = run_companion(paced(records, Pacer(args.speed)), strategy, config=base,
+                        on_epoch=on_epoch)  # fmt: skip
+    rec = res.record
+    if args.strategy:
+        e["notes"].append(strategy_note(args.strategy, res.recorded_strategy))
+    if rec.n_epochs == 0:
+        e["notes"].append("no navigation solution in this run: nothing to report")
+    e["mode"] = res.mode
+    e["run"] = run_summary(rec, res.counters) if rec.n_epochs else None
+    if args.report and rec.n_epochs:
+        from .report import write_report
+
+        d = os.path.join(args.report, Path(s.path).stem) if several else args.report
+        files = write_report(rec, d, summary=e["run"])
+        e["report"] = list(files.written)
+        e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
+    if e["run"] is not None:
+        out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}")
+    for note in e["notes"]:
+        out.print(f"{s.path}: {note}")
+    if e["report"]:
+        out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+
+
+class _Dashboard:
+    """``--dashboard``: the live app's dashboard, fed at each replayed epoch's end."""
+
+    def __init__(self, console):
+        from coopnav_mav.app.viewmodel import ViewBuilder
+        from coopnav_mav.ui.live import LiveDashboard
+
+        self.views = ViewBuilder()
+        self.live = LiveDashboard(console)
+        self.live.start()
+        self.epochs = 0
+
+    def epoch(self, companion) -> None:
+        self.epochs += 1
+        view = self.views.build(
+            companion, epoch=None, links=(), ugv_mode="(recorded)", ugv_armed=True,
+            status=f"replay: epoch {self.epochs}", elapsed_s=0.0,
+        )  # fmt: skip
+        self.live.update(view)
+
+    def stop(self) -> None:
+        self.live.stop()
 
 
 def run_line(summary: dict, n_epochs: int) -> str:

@@ -10,7 +10,7 @@ import pytest
 
 from coopnav_mav.cliutil import OneLineParser
 from coopnav_mav.core.runrecord import SUMMARY_KEYS
-from coopnav_mav.core.types import GnssEpoch, NavSolution, PlannerStatus, UgvGoto
+from coopnav_mav.core.types import NavSolution, PlannerStatus
 from coopnav_tools import replay
 from coopnav_tools.logread import TlogReader
 from coopnav_tools.progress import Pacer, paced, parse_speed, progress, track_bytes
@@ -37,18 +37,16 @@ def _cli(argv, capsys):
 def test_own_log_replays_into_report_and_json(own, tmp_path, capsys):
     rc, out, err = _cli([own, "--report", tmp_path / "rep", "--json", tmp_path / "r.json"], capsys)
     assert rc == 0 and err == "", err
-    assert "the companion can run on this log" in out and "recorded run: 20 epochs" in out
+    assert "the companion can run on this log" in out and "replayed run: 20 epochs" in out
     j = json.loads((tmp_path / "r.json").read_text())
     (e,) = j["logs"]
-    assert e["mode"] == "recorded" and e["summary"]["companion_ready"]
+    assert e["mode"] == "replayed" and e["summary"]["companion_ready"] and e["notes"] == []
     run = e["run"]
     assert tuple(run) == SUMMARY_KEYS
-    np.testing.assert_allclose(run["rms_enu_m"], np.abs(OFFSET_ENU_M), rtol=0, atol=1e-5)
-    assert (run["pdop_gnss_median"], run["pdop_aug_median"]) == (PDOP_GNSS, PDOP_AUG)
-    assert run["strategy"] == "greedy" and run["uwb_used"] == 20
-    assert run["messages_in"] == e["summary"]["messages_total"]
-    assert run["waypoints_sent"] == 20  # the live run's SET_POSITION_TARGET_GLOBAL_INT
-    assert run["ugv_path_m"] == pytest.approx(19.0, abs=1.5)  # 1 m an epoch, fix noise
+    assert run["strategy"] == "greedy"  # the log's own planner's, by default
+    assert run["uwb_used"] == 20 and run["rms_3d_m"] is not None  # the log's truth
+    assert run["messages_in"] + run["messages_out"] == e["summary"]["messages_total"]
+    assert run["messages_out"] == 20 * 3  # what the live run sent: never an input
     on_disk = json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert on_disk == run
     assert {p.rsplit("/", 1)[-1] for p in e["report"]} == {
@@ -102,43 +100,62 @@ def test_registers_under_a_one_line_parser(own, capsys):
     assert "GPS_RAW_INT" in capsys.readouterr().out
 
 
-# ------------------------------------------------------------------------ the hook's seam
+# ----------------------------------------------------------------- the companion's input
 
 
-def test_run_companion_feeds_inputs_to_step_and_outputs_to_the_record(own):
-    """A stand-in for Companion.step answering each UAV GNSS epoch with a solution: the
-    record's epochs are the step's, and the log's recorded outputs never reach it."""
-    seen: list[type] = []
-
-    def step(item):
-        seen.append(type(item))
-        if isinstance(item, GnssEpoch) and item.receiver == "uav":
-            pos = np.array([4.0e6, 6.0e5, 4.9e6])
-            return [NavSolution(item.t_gps_s, item.seq, pos, np.zeros(3), np.eye(3),
-                                pdop_gnss=4.0)]  # fmt: skip
-        return []
-
-    res = replay.run_companion(TlogReader(own), "regional", step=step)
+def test_the_companion_makes_its_own_solutions_not_the_recorded_ones(own):
+    """The log's recorded solutions sit at truth + OFFSET_ENU_M exactly; the replayed
+    ones are the filter's, one per epoch, and the recorded outputs never reach it."""
+    res = replay.run_companion(TlogReader(own), keep_outputs=True)
     assert res.mode == "replayed" and res.recorded_strategy == "greedy"
-    assert not {NavSolution, PlannerStatus, UgvGoto} & set(seen)
-    assert seen.count(GnssEpoch) == 40  # UAV and UGV receivers, 20 epochs each
-    rec = res.record
-    assert rec.n_epochs == 20 and np.all(rec.pdop_gnss == 4.0)
-    assert res.counters.strategy == "regional" and res.counters.rejected == {}
-    assert res.counters.waypoints_sent is None  # the record's own (none: the step sent none)
+    sols = [o for o in res.outputs if isinstance(o, NavSolution)]
+    assert len(sols) == 20 == res.record.n_epochs
+    err = res.record.error_enu_m
+    assert np.all(np.isfinite(err))
+    assert np.abs(err - OFFSET_ENU_M).max() > 1.0  # not the recorded offset
+    assert not np.any(res.record.pdop_gnss == PDOP_GNSS)  # nor the recorded PDOP
+    # run_companion's own default is the app's (feasible); the CLI passes the log's
+    assert res.counters.strategy == "feasible" and res.counters.messages_out == 60
+    assert res.counters.rejected == {}
+
+
+def test_the_strategy_and_config_reach_the_companion(own, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[planner]\nstrategy = "regional"\nkeepout_radius_m = 55.0\n')
+    from coopnav_mav.app.config import companion_config
+
+    res = replay.run_companion(TlogReader(own), config=companion_config(cfg), keep_outputs=True)
+    st = [o for o in res.outputs if isinstance(o, PlannerStatus)]
+    assert {s.strategy for s in st} == {"regional"} and res.counters.strategy == "regional"
+    assert min(s.keepout_radius_m for s in st) >= 55.0
+    res = replay.run_companion(TlogReader(own), "none", config=companion_config(cfg))
+    assert res.counters.strategy == "none" and res.counters.waypoints_sent == 0
+
+
+def test_a_bad_config_file_is_one_line_exit_2(own, tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[planner]\nstrategy = 3\n")
+    rc, _out, err = _cli([own, "--config", bad], capsys)
+    assert rc == 2 and err.startswith("coopnav replay: error: ") and err.count("\n") == 1
+    rc, _out, err = _cli([own, "--config", tmp_path / "missing.toml"], capsys)
+    assert rc == 2 and err.count("\n") == 1
 
 
 def test_recorded_mode_reads_the_live_runs_outputs(own):
-    res = replay.run_companion(TlogReader(own))
+    res = replay.run_companion(TlogReader(own), replay=False)
     assert res.mode == "recorded" and res.record.n_epochs == 20
     np.testing.assert_allclose(res.record.error_enu_m, np.tile(OFFSET_ENU_M, (20, 1)), rtol=0,
                                atol=1e-5)  # fmt: skip
     assert np.all(res.record.keepout_radius_m == KEEPOUT_M)
+    assert (np.median(res.record.pdop_gnss), np.median(res.record.pdop_aug)) == (
+        PDOP_GNSS, PDOP_AUG,
+    )  # fmt: skip
+    assert res.counters.waypoints_sent == 20  # the live run's SET_POSITION_TARGET_GLOBAL_INT
 
 
-def test_the_hook_says_it_is_not_plugged_in_yet():
-    with pytest.raises(replay.CompanionUnavailable):
-        replay.make_step("greedy")
+def test_the_dashboard_draws_the_replay(own, capsys):
+    rc = replay.main([str(own), "--dashboard"])
+    assert rc == 0 and "replayed run: 20 epochs" in capsys.readouterr().out
 
 
 def test_strategy_note_says_what_a_recorded_ugv_means():
