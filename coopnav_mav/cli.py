@@ -2,9 +2,9 @@
 
 Two kinds of subcommand:
 
-* the application's own (``sky``), registered by their modules (``register(subparsers)``),
+* the application's own (``run``, ``demo``, ``sky``, ``solve``), registered by their modules (``register(subparsers)``),
   each setting ``func`` on its leaf parser; ``args.func(args)`` returns the exit code;
-* tool subcommands (``experiment``), served by the ``coopnav_tools`` package and listed in
+* tool subcommands (``experiment``, ``replay``), served by the ``coopnav_tools`` package and listed in
   :data:`TOOL_COMMANDS`.  ``coopnav TOOL ARGS...`` imports the tool's module only then and
   hands ``ARGS`` to its ``main(argv) -> int``, which parses them itself.  Importing this
   module or building its parser therefore imports neither ``coopnav_tools`` nor
@@ -28,6 +28,7 @@ TOOL_COMMANDS: dict[str, tuple[str, str]] = {
     # name: (module whose main(argv: list[str]) -> int runs it, one line for --help).
     # A tool parses its own argv; its parser's prog should read "coopnav NAME".
     "experiment": ("coopnav_tools.experiment", "the paper's experiments (Fig. 2: PDOP reduction)"),
+    "replay": ("coopnav_tools.replay", "summarise logs and replay them through the companion"),
 }
 
 
@@ -39,6 +40,7 @@ def run_tool(name: str, argv: list[str]) -> int:
 
 def build_parser() -> OneLineParser:
     from coopnav_mav import sky, solve
+    from coopnav_mav.app import cli as app_cli
 
     ap = OneLineParser(
         prog="coopnav",
@@ -47,6 +49,7 @@ def build_parser() -> OneLineParser:
     )
     ap.add_argument("--version", action="version", version=f"coopnav {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+    app_cli.register(sub)
     sky.register(sub)
     solve.register(sub)
     for name, (_module, help_text) in TOOL_COMMANDS.items():
