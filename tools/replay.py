@@ -35,6 +35,8 @@ from pathlib import Path
 
 from coopnav_mav.cliutil import OneLineParser, UserError
 from coopnav_mav.core.enums import STRATEGIES
+from coopnav_mav.core.frames import LocalFrame
+from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RecordBuilder, RunCounters, RunRecord, run_summary
 from coopnav_mav.core.types import PlannerStatus, UgvGoto
 
@@ -111,6 +113,8 @@ def run_companion(
     signing_key: bytes | None = None,
     keep_outputs: bool = False,
     on_epoch: Callable[[object], None] | None = None,
+    frame: LocalFrame | None = None,
+    mask: Mask | None = None,
 ) -> ReplayResult:
     """Replay one log's records: frames -> our codec (a fresh receive session) -> items.
 
@@ -126,7 +130,8 @@ def run_companion(
     companion sent (component 191) is never an input.  ``on_epoch(companion)`` after each
     epoch's end (the dashboard).
 
-    ``replay=False``: every item goes to the record: the run as the log recorded it."""
+    ``replay=False``: every item goes to the record: the run as the log recorded it, in
+    ``frame`` with ``mask`` for its sky plot (defaults: at the first solution; none)."""
     from coopnav_mav.app.config import build_companion, companion_config
     from coopnav_mav.app.epochs import EVENT_TYPES, EpochAssembler
     from coopnav_mav.app.record import RollingRecord
@@ -143,7 +148,7 @@ def run_companion(
     recorded = ""
     outputs: list | None = [] if keep_outputs else None
     if not replay:
-        builder = RecordBuilder()
+        builder = RecordBuilder(frame, mask=mask)
         for _t, raw in records:
             for fr in parser.feed(raw):
                 n_in += 1

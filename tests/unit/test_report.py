@@ -31,7 +31,7 @@ def _png_size(path) -> tuple[int, int]:
 def record(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "own.tlog"
     w = write_world_tlog(path, seconds=25.0)
-    return run_companion(TlogReader(path), frame=w.frame, mask=w.mask).record
+    return run_companion(TlogReader(path), replay=False, frame=w.frame, mask=w.mask).record
 
 
 def test_every_figure_is_a_png_of_the_stated_size(record, tmp_path):
