@@ -33,8 +33,8 @@ EXIT_RUNTIME = 1
 # coopnav demo: the building beside its wall (half the sky blocked below 50 deg), the UGV
 # driving to where its range helps most (feasible).  Seed 3 of the first ten shows the
 # point best: three satellites above the wall (no GNSS-only fix, PDOP inf), and over four
-# minutes the error falls from 33 to 17 m, the sigma from 27 to 8 m and the augmented PDOP
-# from 3.6 to 2.9 (strategy none ends at 29 m, 14 m, 3.5); shown at 4x in about 60 s.
+# minutes the error falls from 33 to 19 m and the sigma from 27 to 7 m (3D RMS 30 m;
+# strategy none, the UGV parked, ends at 29 m and 14 m, 3D RMS 47 m); at 4x in about 60 s.
 DEMO_SCENARIO = "building"
 DEMO_SEED = 3
 DEMO_DURATION_S = 240.0
