@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav_mav.cliutil import OneLineParser
+from coopnav_mav.cliutil import OneLineParser, positive_float
 from coopnav_mav.core import dop, frames, masks
 from coopnav_mav.core.orbits import NominalConstellation
 from sitl_sim.sampling import draw_origin_time
@@ -52,16 +52,6 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return v
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
     return v
 
 
@@ -289,17 +279,17 @@ def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--grid",
-        type=_positive_float,
+        type=positive_float,
         default=25.0,
         metavar="SIZE_M",
         help="side of the square ground grid under the UAV (default 25)",
     )
     p.add_argument(
-        "--step", type=_positive_float, default=1.0, metavar="M", help="grid spacing (default 1)"
+        "--step", type=positive_float, default=1.0, metavar="M", help="grid spacing (default 1)"
     )
     p.add_argument(
         "--uav-height",
-        type=_positive_float,
+        type=positive_float,
         default=30.0,
         metavar="M",
         help="UAV height above the ground grid (default 30)",
@@ -385,7 +375,7 @@ def _add_uwb_indoor(p: argparse.ArgumentParser) -> None:
 def _add_table(p: argparse.ArgumentParser) -> None:
     from coopnav_tools import table
 
-    table.add_args(p, _positive_int, _positive_float)
+    table.add_args(p, _positive_int, positive_float)
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
@@ -419,7 +409,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 def _add_all(p: argparse.ArgumentParser) -> None:
     from coopnav_tools import experiment_all
 
-    experiment_all.add_args(p, _positive_int, _positive_float)
+    experiment_all.add_args(p, _positive_int, positive_float)
 
 
 def _cmd_all(args: argparse.Namespace) -> int:
