@@ -3,7 +3,9 @@ before a long run starts.  Failures raise :class:`OutputError` (one line, exit c
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 
 from coopnav_mav.cliutil import UserError
@@ -13,14 +15,37 @@ class OutputError(UserError):
     """An output file or directory that cannot be written (one line)."""
 
 
+def json_safe(x):
+    """``x`` with every NaN or infinite float (numpy's included) replaced by None, numpy
+    scalars and arrays by Python numbers and lists: what strict JSON can hold (a run
+    without a solution has no RMS, and says so as null)."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v) for v in x]
+    if hasattr(x, "tolist"):  # numpy scalar or array
+        return json_safe(x.tolist())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def write_json(path: str, payload: dict) -> None:
-    """``payload`` as indented JSON (NaN and infinities refused: write null for them)."""
+    """``payload`` as indented strict JSON (NaN and infinities written as null), written
+    whole to a temporary file beside ``path`` and renamed onto it: a failure never leaves
+    half a file."""
+    tmp = f"{path}.tmp{os.getpid()}"
     try:
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(payload, fh, indent=2, allow_nan=False)
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(json_safe(payload), fh, indent=2, allow_nan=False)
             fh.write("\n")
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise
 
 
 def check_writable(path: str | None) -> None:

@@ -1,0 +1,32 @@
+"""The tools' JSON writer: strict JSON (a run without a solution writes null, not NaN),
+numpy values as plain numbers, and never half a file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from coopnav_tools.outputs import OutputError, json_safe, write_json
+
+
+def test_non_finite_values_become_null_and_numpy_plain(tmp_path):
+    payload = {"rms_3d_m": math.nan, "ratio": np.float64(0.5), "per_run": [
+        {"rms": np.array([1.0, np.inf, -np.inf])}, (np.int64(3), math.nan)]}  # fmt: skip
+    path = tmp_path / "r.json"
+    write_json(str(path), payload)
+    assert json.loads(path.read_text()) == {
+        "rms_3d_m": None, "ratio": 0.5, "per_run": [{"rms": [1.0, None, None]}, [3, None]],
+    }  # fmt: skip
+    assert json_safe({"a": [1, "x", None, True]}) == {"a": [1, "x", None, True]}
+
+
+def test_a_failed_write_leaves_no_file(tmp_path):
+    path = tmp_path / "r.json"
+    with pytest.raises(TypeError):  # not JSON at all: the caller's bug, not a half file
+        write_json(str(path), {"x": object()})
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(OutputError, match="cannot write"):
+        write_json(str(tmp_path / "no" / "r.json"), {"x": 1})
