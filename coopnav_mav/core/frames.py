@@ -28,11 +28,53 @@ def lla2ecef(lat_rad, lon_rad, h_m) -> np.ndarray:
     return np.stack(np.broadcast_arrays(x, y, z), axis=-1).astype(float)
 
 
+# pymap3d's constants, computed as it computes them (the same bits), once
+_A_M = float(_ELL.semimajor_axis)
+_B_M = float(_ELL.semiminor_axis)
+_E_M = float(np.sqrt(_A_M**2 - _B_M**2))
+_E2 = float(np.float64(_E_M) ** 2)
+_A2 = float(np.float64(_A_M) ** 2)
+_B2 = float(np.float64(_B_M) ** 2)
+_TWO_E = 2 * _E_M
+_A_OVER_B = _A_M / _B_M
+_LIM_PI2 = float(np.pi / 2 - np.finfo(float).eps)
+_DEGENERATE_M = 1e-6  # |u| or the distance from the axis below this: pymap3d's own branches
+
+
 def ecef2lla(pos_ecef_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ECEF ``(..., 3)`` -> (lat_rad, lon_rad, h_m)."""
+    """ECEF ``(..., 3)`` -> (lat_rad, lon_rad, h_m): You (2000), closed form, no iteration.
+
+    pymap3d's ``ecef2geodetic`` computes exactly this, but through boolean-mask indexing,
+    ``isclose`` and per-call ellipsoid arithmetic that cost ~180 us a call however small the
+    input, and the filter, the planner and the simulator's receivers call it for one point
+    some 20 times an epoch (the hot path of the lockstep pipeline and the replay).  Written
+    here as the same sequence of numpy operations on the same constants, so the results
+    are pymap3d's bit for bit (``tests/unit/test_frames.py`` holds them equal); a point on
+    the polar axis or at the Earth's centre, where pymap3d takes its special branches, goes
+    to pymap3d itself.  Shapes as pymap3d's: the latitude squeezed, the others as given."""
     p = np.asarray(pos_ecef_m, dtype=float)
-    lat, lon, h = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], ell=_ELL, deg=False)
-    return np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    x2, y2, z2 = x**2, y**2, z**2
+    r2e = np.sqrt(x2 + y2 + z2) ** 2 - _E2  # pymap3d's r**2 - E**2, r = |p|
+    u = np.sqrt(0.5 * r2e + 0.5 * np.hypot(r2e, _TWO_E * z))
+    hxy = np.hypot(x, y)
+    if not np.minimum(u, hxy).min(initial=np.inf) > _DEGENERATE_M:
+        lat, lon, h = pymap3d.ecef2geodetic(x, y, z, ell=_ELL, deg=False)
+        return np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)
+    huE = np.hypot(u, _E_M)
+    beta = np.arctan(huE / u * z / hxy)
+    sb, cb = np.sin(beta), np.cos(beta)
+    beta += ((_B_M * u - _A_M * huE + _E2) * sb) / (_A_M * huE / cb - _E2 * cb)
+    lat = np.arctan(_A_OVER_B * np.tan(beta))
+    lon = np.arctan2(y, x)
+    cos_beta = np.cos(beta)
+    if not np.abs(beta).max(initial=0.0) < _LIM_PI2:  # pymap3d's float32 patch at the poles
+        lat = np.where(beta >= _LIM_PI2, np.pi / 2, lat)
+        lat = np.where(beta <= -_LIM_PI2, -np.pi / 2, lat)
+        cos_beta = np.where(np.abs(beta) >= _LIM_PI2, 0.0, cos_beta)
+    h = np.asarray(np.hypot(z - _B_M * np.sin(beta), hxy - _A_M * cos_beta), dtype=float)
+    np.negative(h, out=h, where=x2 / _A2 + y2 / _A2 + z2 / _B2 < 1)  # inside the ellipsoid
+    return np.asarray(lat.squeeze(), float), np.asarray(lon, float), h
 
 
 def R_enu2ecef(lat_rad: float, lon_rad: float) -> np.ndarray:

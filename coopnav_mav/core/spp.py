@@ -123,7 +123,7 @@ def spp_batch(
     use = present.copy()
     n_used = use.sum(axis=1)
     for _ in range(n_iter):
-        rot, u, rho, use, el, lat, h, near = _geometry(sat0, x, present, el_mask_rad)
+        rot, u, rho, use, el, lat, h, near, _ = _geometry(sat0, x, present, el_mask_rad)
         corr = pr0.copy()
         if tropo and np.any(near):
             corr -= np.where(
@@ -143,7 +143,7 @@ def spp_batch(
         x += dx[:, :3]
         cdt += dx[:, 3]
         step = np.where(ok, np.linalg.norm(dx[:, :3], axis=1), np.inf)
-    rot, u, rho, use, el, lat, h, near = _geometry(sat0, x, present, el_mask_rad)
+    rot, u, rho, use, el, lat, h, near, R = _geometry(sat0, x, present, el_mask_rad)
     fix_ok = (step < CONVERGED_M) & (use.sum(axis=1) >= 4) & near
     # residual RMS with the final geometry
     corr = pr0 - (
@@ -154,8 +154,7 @@ def spp_batch(
     res = np.where(use, corr - rho - cdt[:, None], 0.0)
     k = np.maximum(use.sum(axis=1), 1)
     rms = np.sqrt(np.sum(res * res, axis=1) / k)
-    # DOPs in the local ENU frame of the solution
-    _, _, _, R = _geodetic_up(x, near)
+    # DOPs in the local ENU frame of the solution (R: its ENU axes, from the final geometry)
     u_enu = np.einsum("esk,ekj->esj", u, R)
     Genu = np.concatenate((-u_enu, np.ones((E, S, 1))), axis=-1) * use[..., None]
     dops = np.full((E, 4), np.inf)  # gdop, pdop, hdop, vdop
@@ -206,7 +205,8 @@ def spp_batch(
 
 
 def _geometry(sat0, x, present, el_mask_rad):
-    """Sagnac-rotated satellite positions, unit LOS, ranges, usable rows and elevations."""
+    """Sagnac-rotated satellite positions, unit LOS, ranges, usable rows, elevations, the
+    estimate's latitude and height, whether it is near the surface, its ENU axes."""
     d0 = sat0 - x[:, None, :]
     tau = np.sqrt(np.sum(d0 * d0, axis=-1)) / C_MPS
     rot = sagnac_rotate(sat0, tau, OMEGA_E_WGS84_RPS)
@@ -218,7 +218,7 @@ def _geometry(sat0, x, present, el_mask_rad):
     up = R[:, :, 2]
     el = np.arcsin(np.clip(np.einsum("esk,ek->es", u, up), -1.0, 1.0))
     use = present & (~near[:, None] | (el > el_mask_rad))
-    return rot, u, rho, use, el, lat, h, near
+    return rot, u, rho, use, el, lat, h, near, R
 
 
 def solve_spp(

@@ -69,3 +69,42 @@ def test_azel_enu_round_trip(az, el):
     assert float(e[0]) == pytest.approx(el, abs=1e-9)
     if abs(el) < 1.5:
         assert np.cos(float(a[0]) - az) == pytest.approx(1.0, abs=1e-9)
+
+
+def _pymap3d_lla(p):
+    ell = pymap3d.Ellipsoid.from_name("wgs84")
+    lat, lon, h = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], ell=ell, deg=False)
+    return np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)
+
+
+@given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([(), (1,), (2,), (9,), (3, 7), (1, 1), (0,)]),
+    st.floats(-2e5, 2.6e7),
+)
+def test_ecef2lla_is_pymap3d_bit_for_bit(seed, shape, dr):
+    """frames.ecef2lla is pymap3d's You (2000) written as the same numpy operations:
+    equal bits and shapes, from below the surface to beyond the GNSS orbits."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(*shape, 3))
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    p = d * (6.371e6 + dr)
+    for ours, theirs in zip(frames.ecef2lla(p), _pymap3d_lla(p), strict=True):
+        assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize(
+    "p",
+    [
+        [0, 0, 6.35e6],
+        [0, 0, -6.4e6],
+        [0, 0, 0],
+        [1e-9, 0, 6.36e6],
+        [6.378e6, 0, 0],
+        [[6.378e6, 0, 0], [0, 0, 6.4e6]],
+    ],  # fmt: skip
+)
+def test_ecef2lla_poles_axis_and_centre_as_pymap3d(p):
+    p = np.asarray(p, float)
+    for ours, theirs in zip(frames.ecef2lla(p), _pymap3d_lla(p), strict=True):
+        assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
