@@ -47,3 +47,18 @@ def positive_float(text: str) -> float:
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
     return v
+
+
+def json_safe(x):
+    """``x`` with every NaN or infinite float (numpy's included) replaced by None, numpy
+    scalars and arrays by Python numbers and lists: what strict JSON can hold (a run
+    without a solution has no RMS, and says so as null)."""
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v) for v in x]
+    if hasattr(x, "tolist"):  # numpy scalar or array
+        return json_safe(x.tolist())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

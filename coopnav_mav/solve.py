@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from coopnav_mav.cliutil import UserError
+from coopnav_mav.cliutil import UserError, json_safe
 from coopnav_mav.core import frames, gnss_time
 from coopnav_mav.core.navigator import NavConfig, Navigator
 from coopnav_mav.core.obs_prep import MODES, prepare_epochs
@@ -181,7 +181,7 @@ def run(args) -> int:
     if args.json:
         try:
             with open(args.json, "w", encoding="utf-8") as f:
-                json.dump(res, f, indent=1)
+                json.dump(json_safe(res), f, indent=1, allow_nan=False)
         except OSError as exc:
             raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
     if args.plot:

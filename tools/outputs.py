@@ -5,29 +5,13 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 
-from coopnav_mav.cliutil import UserError
+from coopnav_mav.cliutil import UserError, json_safe
 
 
 class OutputError(UserError):
     """An output file or directory that cannot be written (one line)."""
-
-
-def json_safe(x):
-    """``x`` with every NaN or infinite float (numpy's included) replaced by None, numpy
-    scalars and arrays by Python numbers and lists: what strict JSON can hold (a run
-    without a solution has no RMS, and says so as null)."""
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_safe(v) for v in x]
-    if hasattr(x, "tolist"):  # numpy scalar or array
-        return json_safe(x.tolist())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def write_json(path: str, payload: dict) -> None:

@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from coopnav_tools.outputs import OutputError, json_safe, write_json
+from coopnav_mav.cliutil import json_safe
+from coopnav_tools.outputs import OutputError, write_json
 
 
 def test_non_finite_values_become_null_and_numpy_plain(tmp_path):
