@@ -21,6 +21,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+from coopnav_mav.core.navigator import epoch_ends  # noqa: F401  (re-exported: the tests' driver)
+
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = REPO / "tests" / "data"
 STOP_GRACE_S = 10.0
@@ -70,26 +72,3 @@ def child(argv: Sequence[str], **popen_kw) -> Iterator[subprocess.Popen]:
 def sim_child(*args: str, **popen_kw):
     """``coopnav-sim ARGS`` as a child (context manager, like :func:`child`)."""
     return child([sys.executable, "-m", "sitl_sim", *args], **popen_kw)
-
-
-def epoch_ends(nav, events, edit=lambda ev: ev):
-    """Feed ``events`` (each through ``edit``) to ``nav``; yield ``(epoch, truth)`` at the end
-    of every UAV GNSS epoch -- once every event of its instant (the UGV's, the UWB range)
-    is in, which is where a solution is reported -- with the UAV's latest Truth event."""
-    from coopnav_mav.core.types import GnssEpoch, Truth
-
-    truth, pending = None, None
-    for ev in events:
-        ev = edit(ev)
-        if pending is not None and ev.t_gps_s > pending.t_gps_s + 1e-9:
-            nav.on_epoch_end(pending.t_gps_s)
-            yield pending, truth
-            pending = None
-        if isinstance(ev, Truth) and ev.vehicle == "uav":
-            truth = ev
-        nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
-            pending = ev
-    if pending is not None:
-        nav.on_epoch_end(pending.t_gps_s)
-        yield pending, truth

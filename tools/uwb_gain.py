@@ -30,7 +30,7 @@ SCENARIOS = ("building", "urban-canyon")
 
 def fly(args: tuple) -> dict:
     """One seeded flight through a fresh navigator; per-epoch errors and NEES."""
-    from coopnav_mav.core.navigator import NavConfig, Navigator
+    from coopnav_mav.core.navigator import NavConfig, Navigator, epoch_ends
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import generate
 
@@ -41,7 +41,7 @@ def fly(args: tuple) -> dict:
     nav = Navigator(cfg)
     seqs, err, nees = [], [], []
     epochs = 0
-    for ep, truth in _epoch_ends(nav, generate(sc, seed, duration_s).events()):
+    for ep, truth in epoch_ends(nav, generate(sc, seed, duration_s).events()):
         epochs += 1
         if not nav.initialised:
             continue
@@ -58,26 +58,6 @@ def fly(args: tuple) -> dict:
         "uwb_used": c["uwb_used"], "uwb_rejected": c["uwb_rejected"],
         "uwb_deferred": c["uwb_deferred"], "uwb_total": c["uwb"],
     }  # fmt: skip
-
-
-def _epoch_ends(nav, events):
-    """``(epoch, truth)`` at the end of every UAV epoch (every event of its instant in)."""
-    from coopnav_mav.core.types import GnssEpoch, Truth
-
-    truth = pending = None
-    for ev in events:
-        if pending is not None and ev.t_gps_s > pending.t_gps_s + 1e-9:
-            nav.on_epoch_end(pending.t_gps_s)
-            yield pending, truth
-            pending = None
-        if isinstance(ev, Truth) and ev.vehicle == "uav":
-            truth = ev
-        nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
-            pending = ev
-    if pending is not None:
-        nav.on_epoch_end(pending.t_gps_s)
-        yield pending, truth
 
 
 def _rms(e: np.ndarray) -> float:
