@@ -5,10 +5,10 @@ For each LOG it prints what the log holds (:mod:`.logsummary`: messages, span, c
 chunks, which of the filter's inputs are missing and what can still be done).  A log the
 companion can run on (IMU and raw GNSS present: our own tlogs) is then replayed frame by
 frame, each file with a fresh receive session and a fresh companion, through the live
-app's own input path (:func:`run_companion`: the app's epoch assembler, then
-``Companion.step`` built by the app's ``build_companion``) -- paced by ``--speed``
-(default ``max``), with a progress bar over the bytes read when stderr is a terminal and
-the live dashboard with ``--dashboard`` -- into a
+app's own input path (:func:`run_companion`: the app's
+:class:`~coopnav_mav.app.feed.CompanionFeed`, its epoch assembler, ``Companion.step`` and
+record) -- paced by ``--speed`` (default ``max``), with a progress bar over the bytes read
+when stderr is a terminal and the live dashboard with ``--dashboard`` -- into a
 :class:`~coopnav_mav.core.runrecord.RunRecord`, whose figures and summary go to
 ``--report DIR`` (one sub-directory per log when there are several) and ``--json FILE``.
 
@@ -46,7 +46,9 @@ from .outputs import check_dir_writable, check_writable, write_json
 from .progress import Pacer, paced, parse_speed, progress, track_bytes
 
 PROG = "coopnav replay"
-COMPANION_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER: what a companion sent, not an input
+COMPANION_COMPID = 191
+"""coopnav_mav.app.feed.COMPANION_COMPID (a test holds them equal), not imported: importing
+the app loads the filter (1 s), which a summary of another system's log never needs."""
 RECORDED_SCAN_FRAMES = 20_000  # the recorded strategy is looked for in the first frames
 
 Record = tuple[float, bytes]
@@ -74,6 +76,24 @@ class ReplayResult:
     outputs: list | None = None
 
 
+def _frames(records: Iterable[Record], signing_key: bytes | None = None):
+    """A fresh codec (a fresh receive session: one per file) and the log's frames through
+    our framer (CRC, and the signature with ``signing_key``), counted in the codec's
+    counters."""
+    from coopnav_mav.link.codec import Codec
+    from coopnav_mav.link.framing import FrameParser
+    from coopnav_mav.link.signing import Verifier
+
+    codec = Codec()
+    verifier = Verifier(signing_key) if signing_key is not None else None
+    parser = FrameParser(codec.crc_extra, verifier=verifier, counters=codec.counters)
+    return codec, (fr for _t, raw in records for fr in parser.feed(raw))
+
+
+def _rejections(codec) -> Counter:
+    return Counter({k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v})
+
+
 def _source(fr, vehicles: dict[int, str]) -> str | None:
     """The link a logged frame came in on: "uav" or "ugv" by its system id (the vehicles'
     ids, as the live app's codec maps them), None for a companion's own frame (component
@@ -86,22 +106,39 @@ def _source(fr, vehicles: dict[int, str]) -> str | None:
 def recorded_strategy(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAMES) -> str:
     """The strategy the log's first COOPNAV_PLANNER_STATUS reports ("" if none within the
     first ``limit`` frames): the strategy a replay runs by default, to reproduce the run."""
-    from coopnav_mav.link.codec import Codec
-    from coopnav_mav.link.framing import FrameParser
-
-    codec = Codec()
-    parser = FrameParser(codec.crc_extra, counters=codec.counters)
-    n = 0
-    for _t, raw in records:
-        for fr in parser.feed(raw):
-            n += 1
-            if fr.compid == COMPANION_COMPID:
-                for item in codec.decode(fr):
-                    if isinstance(item, PlannerStatus):
-                        return item.strategy
-            if n >= limit:
-                return ""
+    codec, frames = _frames(records)
+    for n, fr in enumerate(frames, 1):
+        if fr.compid == COMPANION_COMPID:
+            for item in codec.decode(fr):
+                if isinstance(item, PlannerStatus):
+                    return item.strategy
+        if n >= limit:
+            break
     return ""
+
+
+def recorded_run(
+    records: Iterable[Record], *, frame: LocalFrame | None = None, mask: Mask | None = None
+) -> ReplayResult:
+    """The run as the log recorded it: every decoded item, the live companion's outputs
+    included, into a record in ``frame`` (default: at the first solution) with ``mask``
+    for its sky plot.  Nothing is recomputed (``mode`` "recorded")."""
+    codec, frames = _frames(records)
+    builder = RecordBuilder(frame, mask=mask)
+    n_in = acks = targets = 0  # targets: the guided targets the live run sent
+    recorded = ""
+    for fr in frames:
+        n_in += 1
+        for item in codec.decode(fr):
+            if isinstance(item, PlannerStatus):
+                recorded = item.strategy
+            builder.add(item)
+            kind = item.get_type() if hasattr(item, "get_type") else ""
+            acks += kind == "COMMAND_ACK"
+            targets += kind == "SET_POSITION_TARGET_GLOBAL_INT"
+    counters = RunCounters(messages_in=n_in, acks=acks, rejected=dict(_rejections(codec)),
+                           waypoints_sent=targets)  # fmt: skip
+    return ReplayResult(builder.build(), counters, "recorded", recorded, Counter(codec.counters))
 
 
 def run_companion(
@@ -109,61 +146,26 @@ def run_companion(
     strategy: str | None = None,
     *,
     config=None,
-    replay: bool = True,
     signing_key: bytes | None = None,
     keep_outputs: bool = False,
     on_epoch: Callable[[object], None] | None = None,
-    frame: LocalFrame | None = None,
-    mask: Mask | None = None,
 ) -> ReplayResult:
-    """Replay one log's records: frames -> our codec (a fresh receive session) -> items.
+    """Replay one log's records through the live app's input path without its sockets.
 
-    ``replay`` (the default): the live app's input path without its sockets -- each item of
-    a vehicle's frame goes to an :class:`~coopnav_mav.app.epochs.EpochAssembler` under the
-    link it came in on (:func:`_source`), and what it releases, in order, to a fresh
-    ``Companion.step`` built by the app's :func:`~coopnav_mav.app.config.build_companion`
-    from ``config`` (a :class:`CompanionConfig`; default the app's) with ``strategy``
-    (None: the config's), each epoch's end (COOPNAV_SIM_STATUS WAITING on both links in a
-    lockstep log; the realtime rules otherwise) included.  The record gets what the live
-    app's record gets (the released events, the outputs) in the same order, so our own
-    lockstep log gives the live run's solution and summary exactly.  What the live
-    companion sent (component 191) is never an input.  ``on_epoch(companion)`` after each
-    epoch's end (the dashboard).
-
-    ``replay=False``: every item goes to the record: the run as the log recorded it, in
-    ``frame`` with ``mask`` for its sky plot (defaults: at the first solution; none)."""
-    from coopnav_mav.app.config import build_companion, companion_config
-    from coopnav_mav.app.epochs import EVENT_TYPES, EpochAssembler
-    from coopnav_mav.app.record import RollingRecord
-    from coopnav_mav.link.codec import Codec
-    from coopnav_mav.link.framing import FrameParser
+    Each frame of a vehicle goes, under the link it came in on (:func:`_source`), to a
+    fresh :class:`~coopnav_mav.app.feed.CompanionFeed` -- the app's epoch assembler,
+    ``Companion.step`` built by ``build_companion`` from ``config`` (a
+    :class:`CompanionConfig`; default the app's) with ``strategy`` (None: the config's),
+    and the app's record -- exactly as ``coopnav run`` feeds it, each epoch's end included
+    (COOPNAV_SIM_STATUS WAITING on both links in a lockstep log; the realtime rules
+    otherwise), so our own lockstep log gives the live run's solution and summary exactly.
+    What the live companion sent (component 191) is never an input.  ``on_epoch(companion)``
+    after each epoch's end (the dashboard); ``keep_outputs``: every output in
+    :attr:`ReplayResult.outputs`."""
+    from coopnav_mav.app.config import companion_config
+    from coopnav_mav.app.epochs import EVENT_TYPES
+    from coopnav_mav.app.feed import CompanionFeed
     from coopnav_mav.link.messages import SimStatus
-    from coopnav_mav.link.signing import Verifier
-
-    codec = Codec()
-    vehicles = codec.vehicles
-    verifier = Verifier(signing_key) if signing_key is not None else None
-    parser = FrameParser(codec.crc_extra, verifier=verifier, counters=codec.counters)
-    n_in = n_out = acks = targets = 0  # targets: the guided targets the live run sent
-    recorded = ""
-    outputs: list | None = [] if keep_outputs else None
-    if not replay:
-        builder = RecordBuilder(frame, mask=mask)
-        for _t, raw in records:
-            for fr in parser.feed(raw):
-                n_in += 1
-                for item in codec.decode(fr):
-                    if isinstance(item, PlannerStatus):
-                        recorded = item.strategy
-                    builder.add(item)
-                    kind = item.get_type() if hasattr(item, "get_type") else ""
-                    acks += kind == "COMMAND_ACK"
-                    targets += kind == "SET_POSITION_TARGET_GLOBAL_INT"
-        rejected = {k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v}
-        counters = RunCounters(messages_in=n_in, acks=acks, rejected=rejected,
-                               waypoints_sent=targets)  # fmt: skip
-        return ReplayResult(builder.build(), counters, "recorded", recorded,
-                            Counter(codec.counters))  # fmt: skip
 
     if config is None:
         cfg = companion_config(strategy=strategy)
@@ -171,61 +173,43 @@ def run_companion(
         cfg = config
     else:
         cfg = replace(config, planner=replace(config.planner, strategy=strategy))
-    companion = build_companion(cfg)
-    asm = EpochAssembler(cfg.nav.receiver)
-    record = RollingRecord()
-    add = record.add
-    failures = Counter()
-    gotos = 0
-
-    def step(item) -> list:
-        # as the live app's CompanionApp._step: a failure on one input is counted, not fatal
-        try:
-            return companion.step(item)
-        except Exception:
-            failures["companion_error"] += 1
-            return []
+    feed = CompanionFeed(cfg)
+    codec, frames = _frames(records, signing_key)
+    vehicles = codec.vehicles
+    inputs = (*EVENT_TYPES, SimStatus)
+    n_in = n_out = acks = gotos = 0
+    recorded = ""
+    outputs: list | None = [] if keep_outputs else None
 
     def release(rels) -> None:
         nonlocal gotos
         for rel in rels:
-            for ev in rel.events:
-                step(ev)
-                add(ev)
-            if rel.end is None:
+            outs = feed.release(rel)
+            if outs is None:
                 continue
-            outs = step(rel.end)
-            for o in outs:
-                add(o)
-                gotos += type(o) is UgvGoto
-            record.epoch_done()
+            gotos += sum(type(o) is UgvGoto for o in outs)
             if outputs is not None:
                 outputs.extend(outs)
             if on_epoch is not None:
-                on_epoch(companion)
+                on_epoch(feed.companion)
 
-    for _t, raw in records:
-        for fr in parser.feed(raw):
-            link = _source(fr, vehicles)
+    for fr in frames:
+        link = _source(fr, vehicles)
+        if link is None:
+            n_out += 1
+        else:
+            n_in += 1
+        for item in codec.decode(fr):
             if link is None:
-                n_out += 1
-            else:
-                n_in += 1
-            for item in codec.decode(fr):
-                if link is None:
-                    if isinstance(item, PlannerStatus):
-                        recorded = item.strategy
-                    continue
-                if isinstance(item, EVENT_TYPES) or isinstance(item, SimStatus):
-                    asm.push(link, item)
-                elif hasattr(item, "get_type") and item.get_type() == "COMMAND_ACK":
-                    acks += 1
-            release(asm.pop())
-    release(asm.flush())  # realtime: the last epoch may still be open
-    rejected = Counter({k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v})
-    rejected.update({k: v for k, v in asm.counters.items() if not k.startswith("closed") and v})
-    rejected.update(companion.rejected)
-    rejected.update(failures)
+                if isinstance(item, PlannerStatus):
+                    recorded = item.strategy
+            elif isinstance(item, inputs):
+                feed.push(link, item)
+            elif hasattr(item, "get_type") and item.get_type() == "COMMAND_ACK":
+                acks += 1
+        release(feed.releases())
+    release(feed.releases(flush=True))  # realtime: the last epoch may still be open
+    rejected = _rejections(codec) + feed.rejected()
     counters = RunCounters(
         messages_in=n_in,
         messages_out=n_out,
@@ -234,8 +218,8 @@ def run_companion(
         waypoints_sent=gotos,
         strategy=cfg.planner.strategy,
     )
-    return ReplayResult(record.build(), counters, "replayed", recorded, Counter(codec.counters),
-                        outputs)  # fmt: skip
+    return ReplayResult(feed.record.build(), counters, "replayed", recorded,
+                        Counter(codec.counters), outputs)  # fmt: skip
 
 
 def strategy_note(strategy: str, recorded: str) -> str:

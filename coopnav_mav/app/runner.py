@@ -11,10 +11,11 @@ One pass of the loop:
 
 1. HEARTBEATs as an onboard computer (component 191) on both links, at 1 Hz;
 2. every frame available on both links is decoded (``link.codec``); the core's events and
-   COOPNAV_SIM_STATUS go to the :class:`~coopnav_mav.app.epochs.EpochAssembler`, the
+   COOPNAV_SIM_STATUS go to the :class:`~coopnav_mav.app.feed.CompanionFeed` (the epoch
+   assembler, ``Companion.step`` and the record: the input path the replay runs too), the
    UGV's HEARTBEAT / COMMAND_ACK / STATUSTEXT / POSITION_TARGET_GLOBAL_INT to the
    :class:`~coopnav_mav.app.ugvctl.UgvSupervisor`;
-3. what the assembler releases is fed to ``Companion.step`` in order, and each epoch's
+3. what its assembler releases is fed to ``Companion.step`` in order, and each epoch's
    end (lockstep: WAITING on both links; realtime: both links past it, or a deadline)
    gives the epoch's outputs: COOPNAV_NAV_SOLUTION and COOPNAV_PLANNER_STATUS on the UAV
    link (and GPS_INPUT with ``inject_gps_input``), the waypoint on the UGV link and, in
@@ -44,9 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopnav_mav.app.config import build_companion
-from coopnav_mav.app.epochs import EVENT_TYPES, EpochAssembler, Release
-from coopnav_mav.app.record import RollingRecord
+from coopnav_mav.app.epochs import EVENT_TYPES, Release
+from coopnav_mav.app.feed import COMPANION_COMPID, CompanionFeed
 from coopnav_mav.app.ugvctl import UgvSupervisor
 from coopnav_mav.app.viewmodel import ViewBuilder
 from coopnav_mav.core.companion import CompanionConfig, EpochEnd
@@ -69,7 +69,6 @@ from coopnav_mav.link.transports import Link, wait_any
 from coopnav_mav.ui.view import LinkView
 
 COMPANION_SYSID = 250
-COMPANION_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 HEARTBEAT_PERIOD_S = 1.0
 WAIT_S = 0.02
 UAV_LOST_S = 2.0
@@ -172,9 +171,8 @@ class CompanionApp:
         self.cfg = companion_config
         self.clock = clock
         self.receiver = companion_config.nav.receiver
-        self.companion = build_companion(companion_config)
-        self.asm = EpochAssembler(self.receiver)
-        self.record = RollingRecord()
+        self.feed = CompanionFeed(companion_config)  # the input path the replay runs too
+        self.companion, self.asm, self.record = self.feed.companion, self.feed.asm, self.feed.record
         self.counters: Counter[str] = Counter()
         self.status = "waiting for the vehicles"
         self.child = None  # a process whose exit ends the run (coopnav demo's simulator)
@@ -257,7 +255,7 @@ class CompanionApp:
         for name, link in (("uav", self.uav_link), ("ugv", self.ugv_link)):
             # one link at a time: the UAV's epoch is fused while the UGV's is on its way
             self._read(name, link, now)
-            for rel in self.asm.flush() if self.uav_lost else self.asm.pop():
+            for rel in self.feed.releases(flush=self.uav_lost):
                 self._release(rel, now)
         self.sup.tick(now)
         if self._pending_ack is not None:
@@ -270,7 +268,7 @@ class CompanionApp:
 
     def _over(self, now: float) -> bool:
         if self.asm.finished:
-            for rel in self.asm.flush():  # realtime: the last epoch may still be open
+            for rel in self.feed.releases(flush=True):  # realtime: the last epoch may be open
                 self._release(rel, now)
             self.status = "the simulator finished"
             return True
@@ -323,7 +321,7 @@ class CompanionApp:
             return
         self.stats[name].note(frames, now)
         decode = link.codec.decode
-        push = self.asm.push
+        push = self.feed.push
         ugv = name == "ugv"
         sup = self.sup
         target_id = link.codec.layouts.POSITION_TARGET_GLOBAL_INT.msgid
@@ -344,22 +342,12 @@ class CompanionApp:
                 if tgt is not None:
                     sup.on_target_report(tgt)
 
-    def _step(self, item) -> list:
-        """``Companion.step``, kept alive: a failure on one input is counted and shown, and
-        the app goes on (heartbeats, the UGV's supervision, the next epoch)."""
-        try:
-            return self.companion.step(item)
-        except Exception as exc:  # a bug in the core must not take the companion down
-            self.counters["companion_error"] += 1
-            self.status = f"companion error: {type(exc).__name__}: {exc}"[:120]
-            return []
-
     def _release(self, rel: Release, now: float) -> None:
-        step = self._step
-        add = self.record.add
+        outs = self.feed.release(rel)
+        if self.feed.last_error is not None:
+            self.status = f"companion error: {self.feed.last_error}"[:120]
+            self.feed.last_error = None
         for ev in rel.events:
-            step(ev)
-            add(ev)
             tp = type(ev)
             if tp is GnssEpoch and ev.receiver == self.receiver:
                 self._last_uav_epoch = ev
@@ -367,11 +355,10 @@ class CompanionApp:
                 if np.all(np.isfinite(ev.pos_ecef_m)):
                     self._last_fix_pos = ev.pos_ecef_m
         if rel.end is not None:
-            self._end_epoch(rel.end, now)
+            self._end_epoch(rel.end, outs, now)
 
     # ------------------------------------------------------------------ output
-    def _end_epoch(self, end: EpochEnd, now: float) -> None:
-        outs = self._step(end)
+    def _end_epoch(self, end: EpochEnd, outs: list, now: float) -> None:
         reason = end.reason
         if reason != "lockstep":
             reason = "complete" if self.companion.epoch_complete() else "deadline"
@@ -383,9 +370,6 @@ class CompanionApp:
         sol = next((o for o in outs if isinstance(o, NavSolution)), None)
         status = next((o for o in outs if isinstance(o, PlannerStatus)), None)
         cmd = next((o for o in outs if isinstance(o, UgvGoto | UgvHold)), None)
-        for o in outs:
-            self.record.add(o)
-        self.record.epoch_done()
         if self.outputs is not None:
             self.outputs.extend(outs)
         lockstep = self.asm.lockstep
@@ -520,10 +504,7 @@ class CompanionApp:
             rejected.update(rejections(lk.counters))
             n_in += lk.counters.get("rx_frames", 0)
             n_out += lk.counters.get("tx_frames", 0)
-        rejected.update({k: v for k, v in self.asm.counters.items() if not k.startswith("closed")})
-        rejected.update(self.companion.rejected)
-        if self.counters["companion_error"]:
-            rejected["companion_error"] = self.counters["companion_error"]
+        rejected.update(self.feed.rejected())
         counters = RunCounters(
             messages_in=n_in,
             messages_out=n_out,

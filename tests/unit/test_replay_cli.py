@@ -141,8 +141,14 @@ def test_a_bad_config_file_is_one_line_exit_2(own, tmp_path, capsys):
     assert rc == 2 and err.count("\n") == 1
 
 
+def test_the_companions_own_frames_are_the_apps_component():
+    from coopnav_mav.app.feed import COMPANION_COMPID
+
+    assert replay.COMPANION_COMPID == COMPANION_COMPID
+
+
 def test_recorded_mode_reads_the_live_runs_outputs(own):
-    res = replay.run_companion(TlogReader(own), replay=False)
+    res = replay.recorded_run(TlogReader(own))
     assert res.mode == "recorded" and res.record.n_epochs == 20
     np.testing.assert_allclose(res.record.error_enu_m, np.tile(OFFSET_ENU_M, (20, 1)), rtol=0,
                                atol=1e-5)  # fmt: skip

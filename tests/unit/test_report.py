@@ -14,7 +14,7 @@ from coopnav_mav.core.runrecord import SUMMARY_KEYS, run_summary
 from coopnav_tools import report
 from coopnav_tools.logread import TlogReader
 from coopnav_tools.outputs import OutputError
-from coopnav_tools.replay import run_companion
+from coopnav_tools.replay import recorded_run
 
 from replaykit import write_world_tlog
 
@@ -31,7 +31,7 @@ def _png_size(path) -> tuple[int, int]:
 def record(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "own.tlog"
     w = write_world_tlog(path, seconds=25.0)
-    return run_companion(TlogReader(path), replay=False, frame=w.frame, mask=w.mask).record
+    return recorded_run(TlogReader(path), frame=w.frame, mask=w.mask).record
 
 
 def test_every_figure_is_a_png_of_the_stated_size(record, tmp_path):
