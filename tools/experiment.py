@@ -332,7 +332,9 @@ def _cmd_uwb_gain(args: argparse.Namespace) -> int:
     _check_writable(args.json)
     if args.seeds < 1 or args.duration <= 0 or args.workers < 1:
         raise ExperimentError("--seeds, --duration and --workers must be positive")
-    res = uwb_gain.run_uwb_gain(range(args.seeds), args.duration, workers=args.workers)
+    res = uwb_gain.run_uwb_gain(
+        range(args.seeds), args.duration, workers=args.workers, oracle=args.oracle
+    )
     uwb_gain.print_summary(res)
     if args.json:
         _write_json(args.json, res)

@@ -11,6 +11,11 @@ navigator, with and without the UWB range.  Per scenario:
 * ``nees_in_99pc``: epochs whose 3-dof NEES is below 11.34, and its median;
 * ``uwb_used``/``uwb_rejected``/``uwb_deferred`` and the deferred share.
 
+``--oracle`` (a diagnosis, not a result): ``anchor`` fuses every range against the UGV's
+true position, ``range`` also linearises it at the true relative vector (the curvature
+then known exactly); the runs without UWB are the same.  What each oracle recovers shows
+where the range's information is lost (README, "UWB gain").
+
 Evaluated at the end of every epoch (every event of the instant fused), runs in parallel
 processes (``--workers``).  The goals (issue #10): a solution from the first epochs on, the
 ratio at most 0.6 in both scenarios, NEES inside on at least 90 % of epochs.
@@ -24,6 +29,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from coopnav_mav.core.nav.config import UWB_TRUTH_ORACLES
+
 NEES_P99_3DOF = 11.34
 SCENARIOS = ("building", "urban-canyon")
 
@@ -34,10 +41,11 @@ def fly(args: tuple) -> dict:
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import generate
 
-    name, seed, duration_s, use_uwb, overrides = args
+    name, seed, duration_s, use_uwb, overrides, oracle = args
     sc = load_scenario(name, seed=seed, duration_s=duration_s, **overrides)
     cfg = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=use_uwb)  # fmt: skip
+                    ugv_gnss=sc.ugv_gnss, use_uwb=use_uwb,
+                    uwb_truth_oracle=oracle if use_uwb else "off")  # fmt: skip
     nav = Navigator(cfg)
     seqs, err, nees = [], [], []
     epochs = 0
@@ -64,8 +72,9 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if e.size else math.nan
 
 
-def summarise(runs: list[dict], seeds, duration_s: float) -> dict:
-    out: dict = {"seeds": list(seeds), "duration_s": duration_s, "scenarios": {}}
+def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -> dict:
+    out: dict = {"seeds": list(seeds), "duration_s": duration_s, "oracle": oracle,
+                 "scenarios": {}}  # fmt: skip
     for name in sorted({r["scenario"] for r in runs}):
         a_all, b_all, per = [], [], []
         res: dict = {}
@@ -113,9 +122,10 @@ def summarise(runs: list[dict], seeds, duration_s: float) -> dict:
 
 
 def run_uwb_gain(seeds=range(10), duration_s: float = 300.0, scenarios=SCENARIOS,
-                 workers: int = 2, overrides: dict | None = None) -> dict:  # fmt: skip
+                 workers: int = 2, overrides: dict | None = None,
+                 oracle: str = "off") -> dict:  # fmt: skip
     jobs = [
-        (n, s, duration_s, u, overrides or {})
+        (n, s, duration_s, u, overrides or {}, oracle)
         for n in scenarios
         for s in seeds
         for u in (False, True)
@@ -125,7 +135,7 @@ def run_uwb_gain(seeds=range(10), duration_s: float = 300.0, scenarios=SCENARIOS
             runs = list(ex.map(fly, jobs))
     else:
         runs = [fly(j) for j in jobs]
-    return summarise(runs, list(seeds), duration_s)
+    return summarise(runs, list(seeds), duration_s, oracle)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -133,9 +143,14 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=300.0, metavar="S", help="default 300")
     p.add_argument("--workers", type=int, default=2, metavar="N", help="processes (default 2)")
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
+    p.add_argument("--oracle", choices=UWB_TRUTH_ORACLES, default="off",
+                   help="diagnosis only: fuse the ranges against the UGV's true position "
+                        "(anchor) or also linearised at the truth (range); default off")  # fmt: skip
 
 
 def print_summary(res: dict) -> None:
+    if res.get("oracle", "off") != "off":
+        print(f"oracle {res['oracle']}: a diagnosis from the simulator's truth, not a result")
     for name, r in res["scenarios"].items():
         n, u = r["none"], r["uwb"]
         print(f"{name}: 3D RMS {n['rms_3d_m']:.2f} m without UWB, {u['rms_3d_m']:.2f} m with "

@@ -25,6 +25,7 @@ set (an experiment option).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -145,6 +146,7 @@ class Navigator:
         self._t_imu: float | None = None
         self._last_fix: StandaloneFix | None = None
         self._q_truth: np.ndarray | None = None
+        self._truth_pos: dict[str, np.ndarray] = {}
         self._att_report: AttitudeReport | None = None
         self._pending: GnssEpoch | None = None
         self._pending_ranges: list[UwbRange] = []
@@ -218,9 +220,12 @@ class Navigator:
             self._try_start()
 
     def on_truth(self, tr: Truth) -> None:
-        """Only the UAV's first truth attitude, and only as an experiment option."""
+        """Only as experiment options: the UAV's first truth attitude; both vehicles' true
+        positions for ``uwb_truth_oracle``."""
         if tr.vehicle == self.cfg.receiver and self._fs is None and self._q_truth is None:
             self._q_truth = np.asarray(tr.q_b2e_wxyz, dtype=float).copy()
+        if self.cfg.uwb_truth_oracle != "off":
+            self._truth_pos[tr.vehicle] = np.asarray(tr.pos_ecef_m, dtype=float).copy()
 
     def on_attitude(self, att: AttitudeReport) -> None:
         """The autopilot's attitude (MAVLink ATTITUDE): the start-up attitude when present."""
@@ -277,6 +282,9 @@ class Navigator:
     def on_uwb_range(self, u: UwbRange) -> None:
         self._start_pending_before(u.t_gps_s)
         self._own["uwb"] += 1
+        exact, d_true = False, None
+        if self.cfg.uwb_truth_oracle != "off":
+            u, exact, d_true = self._oracle(u)
         a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
         if np.all(np.isfinite(a)):
             self._ugv_pos = a.copy()
@@ -287,9 +295,21 @@ class Navigator:
                 self._pending_ranges.append(u)
             return
         for h in self._hyps:
-            h.uwb.update(u)
+            h.uwb.update(u, exact, d_true)
         self._check_mirror(u)
         self._rank(u.t_gps_s)
+
+    def _oracle(self, u: UwbRange) -> tuple[UwbRange, bool, np.ndarray | None]:
+        """``uwb_truth_oracle`` (an experiment option): the range against the UGV's true
+        position, taken as exact (start-up included), and for ``range`` the true relative
+        vector; the range unchanged until both vehicles' truths have arrived."""
+        ugv = next((p for v, p in self._truth_pos.items() if v != self.cfg.receiver), None)
+        uav = self._truth_pos.get(self.cfg.receiver)
+        if ugv is None or uav is None:
+            return u, False, None
+        u = dataclasses.replace(u, anchor_pos_ecef_m=ugv.copy(), anchor_hacc_m=0.01,
+                                anchor_vacc_m=0.01)  # fmt: skip
+        return u, True, (uav - ugv if self.cfg.uwb_truth_oracle == "range" else None)
 
     # ------------------------------------------------------------------------ start-up
     def _try_start(self) -> None:
@@ -330,7 +350,10 @@ class Navigator:
         for h in self._hyps:
             h.gnss.update(e)
             for u in ranges:
-                h.uwb.update(u)
+                if self.cfg.uwb_truth_oracle != "off":
+                    h.uwb.update(*self._oracle(u))
+                else:
+                    h.uwb.update(u)
 
     def _rank(self, t_gps_s: float) -> None:
         """With several hypotheses: the best-scoring first; drop those the data rule out

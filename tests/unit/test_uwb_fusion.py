@@ -137,3 +137,27 @@ def test_changing_the_line_of_sight_carries_the_curvature_exactly():
     T = np.eye(es.n)
     T[i_c] += w
     np.testing.assert_allclose(es.P, T @ P_before @ T.T, rtol=0, atol=1e-9)
+
+
+def test_the_truth_oracle_linearises_at_the_true_line_of_sight():
+    """``uwb_truth_oracle = "range"`` (a diagnosis, issue #10): the row lies along the true
+    line of sight, the anchor is exact and no curvature state is made, so the estimate lands
+    on the true range along that line whatever its cross-range error."""
+    cfg = NavConfig(uwb_truth_oracle="range", pv_accel_psd_m2ps3=1e-12, tropo_q_m2ps=0.0)
+    fs = filter_state(cfg)
+    P0 = fs.es.P.copy()
+    uwb = UwbFusion(fs)
+    d_true = TRUTH - ANCHOR
+    u_true = d_true / np.linalg.norm(d_true)
+    uwb.update(next(ranges(1)), True, d_true)
+    assert fs.counters["uwb_used"] == 1
+    assert (("anchor", 2), "curv") not in fs.es
+    assert not uwb.tracks
+    assert cross_range_information(fs, P0, u_true) < 1e-6
+    along_m = float(u_true @ (fs.motion.pos() - ANCHOR))
+    np.testing.assert_allclose(along_m, np.linalg.norm(d_true), rtol=0, atol=0.01)
+
+
+def test_the_truth_oracle_is_checked():
+    with pytest.raises(ValueError, match="uwb_truth_oracle"):
+        NavConfig(uwb_truth_oracle="truth")

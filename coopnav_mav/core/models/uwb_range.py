@@ -28,13 +28,11 @@ little absolute information, and the filter must not pretend otherwise).
   own figure if worse).
 
 Linearisation (the navigator's :mod:`coopnav_mav.core.nav.uwb`): the row's line of sight
-is a *first estimate* ``u_ref`` held per anchor and moved only by the relative motion the
-filter propagates, not re-evaluated at every estimate (:func:`rows`); what that neglects,
-the curvature ``|e_perp|^2 / 2 rho`` of the sphere about the reference and the tilt of
-``u_ref`` against the line of sight at the estimate, is a slowly varying bias ``c``,
-carried as a Gauss-Markov state (``(("anchor", id), "curv")``) whose sigma follows
-:func:`curvature` and the tilt.  With 10 m of cross-range uncertainty at 100 m that bias is
-0.5 m, ten times the radio's noise.
+``u`` is the estimate's at every range, and what a linear row neglects, the curvature
+``c_u(d) = |d| - u . d >= 0`` (about ``|e_perp|^2 / 2 rho``), is a state per anchor
+(``(("anchor", id), "curv")``) carried exactly from one ``u`` to the next, its prior from
+:func:`curvature`.  With 10 m of cross-range uncertainty at 100 m it is 0.5 m, ten times
+the radio's noise.
 
 Partials: ``d y / d r_uav = u^T`` with ``u = (r_uav - a) / |r_uav - a|`` (Eq. 9: position
 columns only, no clock, troposphere or ambiguity), ``d y / d x_anchor = u^T M``,
@@ -53,9 +51,6 @@ from coopnav_mav.core.sensor_specs import UwbSpec
 
 MIN_RANGE_M = 0.05
 """Below this the line of sight is undefined; such ranges are refused by the navigator."""
-N_ITER = 4
-"""Gauss-Newton iterations when a range reference is (re)set: the reference is the
-iterated (maximum a posteriori) point of that range, on the sphere, not the prior."""
 
 
 def predict(

@@ -68,6 +68,11 @@ class AnchorTerms:
     model: str  # "correlated" | "enu" | "white" | "off"
 
 
+def exact_terms() -> AnchorTerms:
+    """An anchor taken as exact: no states, no white part (mode ``off``, the truth oracle)."""
+    return AnchorTerms(np.zeros(0, np.int64), np.zeros((3, 0)), np.zeros((3, 3)), "off")
+
+
 class AnchorModels:
     """The anchor states of every UWB anchor (module docstring)."""
 
@@ -119,7 +124,7 @@ class AnchorModels:
             var_enu = np.full(3, UNKNOWN_ANCHOR_VAR_M2)
         ag = self.geom
         if c.uwb_anchor_mode == "off":
-            return AnchorTerms(np.zeros(0, np.int64), np.zeros((3, 0)), np.zeros((3, 3)), "off")
+            return exact_terms()
         if c.uwb_anchor_mode == "white":
             return AnchorTerms(
                 np.zeros(0, np.int64), np.zeros((3, 0)), (R * var_enu) @ R.T, "white"

@@ -49,7 +49,7 @@ import numpy as np
 
 from coopnav_mav.core.ekf import scalar_update
 from coopnav_mav.core.models import uwb_range
-from coopnav_mav.core.nav.anchor import AnchorModels
+from coopnav_mav.core.nav.anchor import AnchorModels, exact_terms
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.types import UwbRange
 
@@ -85,8 +85,14 @@ class UwbFusion:
         self.tracks.clear()
         self.anchors.reset()
 
-    def update(self, u: UwbRange) -> None:
-        """Fuse one range (the filter is initialised and UWB is on)."""
+    def update(
+        self, u: UwbRange, exact_anchor: bool = False, d_true_ecef_m: np.ndarray | None = None
+    ) -> None:
+        """Fuse one range (the filter is initialised and UWB is on).  Only from the
+        ``uwb_truth_oracle`` experiment option: ``exact_anchor``, the range's anchor is the
+        UGV's true position (no anchor states); ``d_true_ecef_m``, the true relative vector:
+        the row is then linearised there (``y = u_t . d``, ``u_t = d_true / |d_true|``, exact
+        to first order about the truth) and no curvature state is used."""
         fs = self.fs
         c, cnt = fs.cfg, fs.counters
         a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
@@ -100,12 +106,19 @@ class UwbFusion:
             cnt["uwb_refused"] += 1
             return
         self.last_range_m = float(u.range_m)
-        terms = self.anchors.terms(u, a)
+        terms = exact_terms() if exact_anchor else self.anchors.terms(u, a)
         es = fs.es
         cols, M = terms.cols, terms.M
         d_hat = uwb_range.relative_ecef(r, a, M, es.x[cols])
         rho = float(np.linalg.norm(d_hat))
         u_new = d_hat / rho
+        if d_true_ecef_m is not None:
+            u_t = np.asarray(d_true_ecef_m, dtype=float)
+            u_t = u_t / float(np.linalg.norm(u_t))
+            i_b = self._bias_state(u.anchor_id)
+            h = uwb_range.rows(u_t, es.n, cols, M, None)
+            self._fuse(u, h, i_b, float(u_t @ d_hat), 0.0, terms)
+            return
         key = (("anchor", u.anchor_id), "curv")
         tr = self.tracks.get(u.anchor_id)
         if tr is not None and (u.t_gps_s - tr.t_gps_s > c.anchor_stale_s or key not in es):
@@ -135,13 +148,27 @@ class UwbFusion:
         i_b = self._bias_state(u.anchor_id)
         i_c = es.index(key)
         h = uwb_range.rows(u_new, es.n, terms.cols, terms.M, i_c)
+        self._fuse(u, h, i_b, rho, es.x[i_c], terms)
+        tr.u = u_new
+        tr.r_mark = fs.motion.pos_at(u.t_gps_s)
+        tr.corr_mark = fs.pos_corr_total_m.copy()
+        tr.a_mark = a.copy()
+        tr.t_gps_s = u.t_gps_s
+        self.tracks[u.anchor_id] = tr
+
+    def _fuse(self, u: UwbRange, h, i_b, rho_m: float, curv_m: float, terms) -> None:
+        """The scalar update of one range: row ``h`` (the radio's bias state ``i_b``, when
+        there is one, added here), prediction ``rho_m + bias + curv_m``, gated by
+        ``gate_uwb_chi2``."""
+        fs = self.fs
+        c, cnt, es = fs.cfg, fs.counters, fs.es
         bias, bias_var = uwb_range.bias(c.uwb, u.los)
         if i_b is not None:
             h[i_b] = 1.0
             bias += float(es.x[i_b])
         rvar = uwb_range.noise(c.uwb, u.range_sigma_m, u.los) + bias_var
-        rvar += float(u_new @ terms.W @ u_new)
-        pred = rho + bias + es.x[i_c]
+        rvar += float(h[POS] @ terms.W @ h[POS])
+        pred = rho_m + bias + curv_m
         res = scalar_update(es.P, h, u.range_m - pred, rvar, c.gate_uwb_chi2)
         self.residual_m = float(res.innovation[0])
         self.test_ratio = float(res.test_ratio[0])
@@ -153,12 +180,6 @@ class UwbFusion:
             self.t_used = u.t_gps_s
         else:
             cnt["uwb_rejected"] += 1
-        tr.u = u_new
-        tr.r_mark = fs.motion.pos_at(u.t_gps_s)
-        tr.corr_mark = fs.pos_corr_total_m.copy()
-        tr.a_mark = a.copy()
-        tr.t_gps_s = u.t_gps_s
-        self.tracks[u.anchor_id] = tr
 
     def _bias_state(self, anchor_id: int) -> int | None:
         """The pair of radios' own constant range offset, when the spec asks for one."""

@@ -1,0 +1,46 @@
+"""``coopnav experiment uwb-gain`` (issue #10): its JSON on a short run, and the truth
+oracle that says where the range's information is lost (``--oracle``): it changes only the
+runs with UWB, and linearised at the truth the range helps more than ours does."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from coopnav_mav import cli
+
+pytestmark = pytest.mark.integration
+
+
+def gain(tmp_path, *flags) -> dict:
+    out = tmp_path / f"gain{'_'.join(flags)}.json"
+    argv = ["experiment", "uwb-gain", "--seeds", "2", "--duration", "60", "--workers", "1",
+            "--json", str(out), *flags]  # fmt: skip
+    assert cli.main(argv) == 0
+    return json.loads(out.read_text())
+
+
+def test_the_oracle_changes_only_the_runs_with_uwb_and_says_what_linearisation_costs(
+    tmp_path, capsys
+):
+    ours = gain(tmp_path)
+    oracle = gain(tmp_path, "--oracle", "range")
+    assert capsys.readouterr().out.count("a diagnosis from the simulator's truth") == 1
+    assert (ours["oracle"], oracle["oracle"]) == ("off", "range")
+    for name in ("building", "urban-canyon"):
+        a, b = ours["scenarios"][name], oracle["scenarios"][name]
+        assert a["none"] == b["none"]
+        assert set(a) == {"none", "uwb", "common_epochs", "ratio", "deferred_share", "per_run"}
+        assert a["uwb"]["uwb_used"] == a["uwb"]["uwb_total"] == 120
+        assert a["deferred_share"] == 0.0
+        # the range linearised at the truth (its curvature known) against ours
+        assert b["uwb"]["rms_3d_m"] < a["uwb"]["rms_3d_m"]
+
+
+def test_a_wrong_oracle_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as ex:
+        cli.main(["experiment", "uwb-gain", "--oracle", "truth"])
+    assert ex.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--oracle" in err[0], err
