@@ -3,13 +3,51 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
+import os
 import sys
 from typing import NoReturn
 
 
 class UserError(Exception):
     """A mistake in the user's input: reported as one line, exit code 2, no traceback."""
+
+
+class OutputError(UserError):
+    """An output file or directory that cannot be written (one line)."""
+
+
+def check_writable(path: str | None) -> None:
+    """Fail before a long run, not after it, when an output file cannot be written."""
+    if path is None:
+        return
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise OutputError(f"cannot write {path}: it is a directory")
+    if not os.path.isdir(parent):
+        raise OutputError(f"cannot write {path}: no such directory")
+    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise OutputError(f"cannot write {path}: not writable")
+
+
+def write_json(path: str, payload: dict) -> None:
+    """``payload`` as indented strict JSON (NaN and infinities written as null, numpy
+    values as Python's: :func:`json_safe`), written whole to a temporary file beside
+    ``path`` and renamed onto it: a failure never leaves half a file."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(json_safe(payload), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -36,6 +74,17 @@ class OneLineParser(argparse.ArgumentParser):
 def fail(prog: str, message: str, code: int = 2) -> int:
     print(f"{prog}: error: {message}", file=sys.stderr)
     return code
+
+
+def positive_int(text: str) -> int:
+    """An argparse ``type``: an integer >= 1 (a bad one is argparse's one-line error)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
+    return v
 
 
 def positive_float(text: str) -> float:

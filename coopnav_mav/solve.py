@@ -16,13 +16,12 @@ per-epoch solutions; with ``--ref`` the mean's offset from a reference position)
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
 
 import numpy as np
 
-from coopnav_mav.cliutil import UserError, json_safe
+from coopnav_mav.cliutil import UserError, check_writable, write_json
 from coopnav_mav.core import frames, gnss_time
 from coopnav_mav.core.navigator import NavConfig, Navigator
 from coopnav_mav.core.obs_prep import MODES, prepare_epochs
@@ -71,8 +70,6 @@ def _load(args):
         nav = gnss_files.load_nav(args.nav) if args.nav else None
         orbits = nav if nav is not None else gnss_files.load_sp3(args.sp3)
         if args.tgd_nav:
-            if args.nav:
-                raise UserError("--tgd-nav goes with --sp3 (a --nav file has its own TGD)")
             nav = gnss_files.load_nav(args.tgd_nav)
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -102,11 +99,25 @@ def nav_config(mode: str, kinematic: bool, el_mask_rad: float) -> NavConfig:
     )
 
 
-def solve(args) -> dict:
-    """Run the filter over the file; the JSON-ready result (module docstring)."""
-    obs, orbits, nav = _load(args)
+def _check_args(args) -> None:
+    """Every flag checked before a file is read or the filter runs."""
     if not -5.0 <= args.el_mask < 90.0:
         raise UserError(f"--el-mask {args.el_mask} is outside [-5, 90) degrees")
+    if args.tgd_nav and args.nav:
+        raise UserError("--tgd-nav goes with --sp3 (a --nav file has its own TGD)")
+    if args.ref is not None:
+        ref = np.array(args.ref, dtype=float)
+        if not np.all(np.isfinite(ref)) or not 6.0e6 < np.linalg.norm(ref) < 7.0e6:
+            raise UserError("--ref is not a position near the Earth's surface")
+    check_writable(args.json)
+    check_writable(args.plot)
+
+
+def solve(args) -> dict:
+    """Run the filter over the file; the result (module docstring) with the solutions'
+    times and ENU positions as numpy arrays under ``_t`` and ``_enu`` (for the plot)."""
+    _check_args(args)
+    obs, orbits, nav = _load(args)
     try:
         prepared = list(prepare_epochs(obs, orbits, args.mode, nav=nav))
     except ValueError as exc:
@@ -154,8 +165,6 @@ def solve(args) -> dict:
     }
     if args.ref is not None:
         ref = np.array(args.ref, dtype=float)
-        if not np.all(np.isfinite(ref)) or not 6.0e6 < np.linalg.norm(ref) < 7.0e6:
-            raise UserError("--ref is not a position near the Earth's surface")
         d = frames.LocalFrame(*frames.ecef2lla(ref)).vec_ecef2enu(mean - ref)
         out["ref_ecef_m"] = [float(v) for v in ref]
         out["mean_minus_ref_enu_m"] = [float(v) for v in d]
@@ -179,11 +188,7 @@ def run(args) -> int:
             f"  mean - ref E/N/U  {d[0]:.2f} {d[1]:.2f} {d[2]:.2f} m  (3D {res['mean_minus_ref_3d_m']:.2f} m)"
         )
     if args.json:
-        try:
-            with open(args.json, "w", encoding="utf-8") as f:
-                json.dump(json_safe(res), f, indent=1, allow_nan=False)
-        except OSError as exc:
-            raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
+        write_json(args.json, res)
     if args.plot:
         from coopnav_mav.ui.solveplot import plot_solution
 

@@ -150,7 +150,10 @@ def from_dict(
     try:
         return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where or cls.__name__}: {_one_line(exc)}") from None
+        name = where or cls.__name__
+        msg = _one_line(exc)  # a dataclass's own message may name itself already
+        msg = msg[len(name) + 2 :] if msg.startswith(f"{name}: ") else msg
+        raise ConfigError(f"{name}: {msg}") from None
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -44,7 +44,6 @@ from coopnav_mav.core.orbits import nominal_for
 from coopnav_mav.core.sensor_specs import (
     GNSS_PRESETS,
     IMU_PRESETS,
-    MULTIPATH_EL_MODELS,
     OPEN_SKY_GNSS,
     ClockSpec,
     GnssNoiseSpec,
@@ -479,14 +478,6 @@ def _validate(sc: Scenario) -> None:
         bad("ugv: fs_gcs_timeout_s must be > 0 and fs_timeout_s >= 0")
     if sc.ugv.initial_mode not in UGV_MODES:
         bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not one of {', '.join(UGV_MODES)}")
-    for what, spec in (("uav_gnss", sc.uav_gnss), ("ugv_gnss", sc.ugv_gnss)):
-        sigmas = (spec.mp_sigma_m, spec.code_sigma_m, spec.mp_phase_sigma_m, spec.phase_sigma_m,
-                  spec.sat_clock_error_m, *spec.orbit_error_rac_m)  # fmt: skip
-        if spec.mp_tau_s <= 0 or min(sigmas) < 0:
-            bad(f"{what}: sigmas must be >= 0 and mp_tau_s > 0")
-        if spec.mp_el_model not in MULTIPATH_EL_MODELS:
-            bad(f"{what}.mp_el_model: unknown {spec.mp_el_model!r} "
-                f"(choose from {', '.join(MULTIPATH_EL_MODELS)})")  # fmt: skip
     if sc.uav.ahrs_tilt_sigma_deg < 0 or sc.uav.ahrs_heading_sigma_deg < 0:
         bad("uav: ahrs_tilt_sigma_deg and ahrs_heading_sigma_deg must be >= 0")
     _validate_expect(sc.expect, bad)

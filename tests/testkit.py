@@ -14,7 +14,6 @@ so every test module imports this one by name; fixtures built on it live in
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator, Sequence
@@ -22,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from coopnav_mav.core.navigator import epoch_ends  # noqa: F401  (re-exported: the tests' driver)
+from coopnav_mav.link.transports import free_udp_port  # noqa: F401  (re-exported)
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = REPO / "tests" / "data"
@@ -35,13 +35,6 @@ def nav_config(sc, **overrides):
 
     fields = dict(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
     return NavConfig(**(fields | overrides))
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 free at the time of the call (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def stop(proc: subprocess.Popen, grace_s: float = STOP_GRACE_S) -> None:

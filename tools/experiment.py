@@ -23,12 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav_mav.cliutil import OneLineParser, positive_float
+from coopnav_mav.cliutil import OneLineParser, UserError, positive_float, positive_int
 from coopnav_mav.core import dop, frames, masks
 from coopnav_mav.core.orbits import NominalConstellation
 from sitl_sim.sampling import draw_origin_time
 
-from .outputs import OutputError
 from .outputs import check_writable as _check_writable
 from .outputs import save_figure as _save_figure
 from .outputs import write_json as _write_json
@@ -37,22 +36,12 @@ from .progress import progress as _progress
 Handler = Callable[[argparse.Namespace], int]
 
 
-class ExperimentError(Exception):
+class ExperimentError(UserError):
     """A user's mistake (bad value, unwritable file): one line on stderr, exit 2."""
 
 
 # --------------------------------------------------------------------------------------
 # shared plumbing
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return v
 
 
 # --------------------------------------------------------------------------------------
@@ -269,7 +258,7 @@ def _print_binned(result: dict) -> None:
 
 
 def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runs", type=_positive_int, default=1000, metavar="N")
+    p.add_argument("--runs", type=positive_int, default=1000, metavar="N")
     p.add_argument(
         "--mask",
         choices=masks.PRESETS,
@@ -330,8 +319,6 @@ def _cmd_uwb_gain(args: argparse.Namespace) -> int:
     from coopnav_tools import uwb_gain
 
     _check_writable(args.json)
-    if args.seeds < 1 or args.duration <= 0 or args.workers < 1:
-        raise ExperimentError("--seeds, --duration and --workers must be positive")
     res = uwb_gain.run_uwb_gain(
         range(args.seeds), args.duration, workers=args.workers, oracle=args.oracle
     )
@@ -352,10 +339,7 @@ def _cmd_uwb_indoor(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     _check_writable(args.plot)
-    try:
-        res = uwb_indoor.run_indoor(args.data)
-    except uwb_indoor.DataError as exc:
-        raise ExperimentError(str(exc)) from None
+    res = uwb_indoor.run_indoor(args.data)
     print(
         f"indoor UWB ({res['ranges']} ranges, {res['duration_s']:.0f} s): 2D RMS "
         f"{res['rms_2d_m']:.3f} m (max {res['max_2d_m']:.2f}), NEES inside {res['nees_2dof_in_99pc']:.0%}; "
@@ -377,7 +361,7 @@ def _add_uwb_indoor(p: argparse.ArgumentParser) -> None:
 def _add_table(p: argparse.ArgumentParser) -> None:
     from coopnav_tools import table
 
-    table.add_args(p, _positive_int, positive_float)
+    table.add_args(p)
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
@@ -387,18 +371,15 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     check_dir_writable(args.plots)
-    try:
-        cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
-                                args.duration, args.strategies)  # fmt: skip
-        res, results = table.run_table(
-            cfg,
-            workers=args.workers,
-            dask=args.dask,
-            progress=not args.no_progress,
-            record_seed=args.seed if args.plots else None,
-        )
-    except table.TableError as exc:
-        raise ExperimentError(str(exc)) from None
+    cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
+                            args.duration, args.strategies)  # fmt: skip
+    res, results = table.run_table(
+        cfg,
+        workers=args.workers,
+        dask=args.dask,
+        progress=not args.no_progress,
+        record_seed=args.seed if args.plots else None,
+    )
     table.print_table(res)
     if args.json:
         _write_json(args.json, res)
@@ -411,16 +392,13 @@ def _cmd_table(args: argparse.Namespace) -> int:
 def _add_all(p: argparse.ArgumentParser) -> None:
     from coopnav_tools import experiment_all
 
-    experiment_all.add_args(p, _positive_int, positive_float)
+    experiment_all.add_args(p)
 
 
 def _cmd_all(args: argparse.Namespace) -> int:
     from coopnav_tools import experiment_all
 
-    try:
-        experiment_all.run_all(args)
-    except experiment_all.AllError as exc:
-        raise ExperimentError(str(exc)) from None
+    experiment_all.run_all(args)
     return 0
 
 
@@ -457,7 +435,7 @@ def _guarded(handler: Handler, prog: str) -> Handler:
     def run(args: argparse.Namespace) -> int:
         try:
             return handler(args)
-        except (ExperimentError, OutputError) as exc:
+        except UserError as exc:  # ExperimentError, OutputError and each tool's own
             print(f"{prog}: error: {exc}", file=sys.stderr)
             return 2
 

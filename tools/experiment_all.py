@@ -24,13 +24,15 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from coopnav_mav.cliutil import UserError, positive_int
+
 from .outputs import check_dir_writable, make_dir, write_json
 
 STEPS = ("fig2", "uwb-gain", "uwb-indoor", "tables")
 DEFAULT_DATA = os.path.join("tests", "data", "uwb")
 
 
-class AllError(ValueError):
+class AllError(UserError, ValueError):
     """A user's mistake (missing data folder, unwritable output): one line, exit 2."""
 
 
@@ -42,11 +44,11 @@ def _steps(text: str) -> tuple[str, ...]:
     return names
 
 
-def add_args(p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable) -> None:
+def add_args(p: argparse.ArgumentParser) -> None:
     from .table import add_run_args
 
     p.add_argument("--out", required=True, metavar="DIR", help="results/ and img/ go here")
-    add_run_args(p, positive_int, positive_float)  # runs: per table, and uwb-gain's seeds
+    add_run_args(p)  # runs: per table, and uwb-gain's seeds
     p.add_argument(
         "--fig2-runs",
         type=positive_int,
@@ -70,6 +72,10 @@ def run_all(args: argparse.Namespace) -> dict:
         raise AllError(
             f"no indoor UWB data in {args.data} (give --data DIR, or --only without uwb-indoor)"
         )
+    if "tables" in args.only:  # the tables' own checks, before hours of other steps
+        from .table import TableConfig
+
+        TableConfig("gps", "building", args.runs, args.seed, args.duration)
     res_dir, img_dir = os.path.join(args.out, "results"), os.path.join(args.out, "img")
     make_dir(res_dir)
     make_dir(img_dir)

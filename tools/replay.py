@@ -52,12 +52,6 @@ the app loads the filter (1 s), which a summary of another system's log never ne
 RECORDED_SCAN_FRAMES = 20_000  # the recorded strategy is looked for in the first frames
 
 Record = tuple[float, bytes]
-REJECTION_COUNTERS = frozenset({
-    "bad_prefix", "truncated", "bad_incompat", "unknown_id", "bad_crc", "unsigned",
-    "bad_signature", "replayed", "nonfinite", "out_of_range", "no_time_ref", "epoch_mismatch",
-    "incomplete_epoch", "bad_payload",
-})  # fmt: skip
-"""The framer's and the codec's counters that are rejections (the others count traffic)."""
 
 
 # ------------------------------------------------------------------------- the replay
@@ -91,7 +85,10 @@ def _frames(records: Iterable[Record], signing_key: bytes | None = None):
 
 
 def _rejections(codec) -> Counter:
-    return Counter({k: v for k, v in codec.counters.items() if k in REJECTION_COUNTERS and v})
+    """The codec's rejections, as the live app counts its links' (one definition)."""
+    from coopnav_mav.link.codec import rejections
+
+    return Counter(rejections(codec.counters))
 
 
 def _source(fr, vehicles: dict[int, str]) -> str | None:
@@ -155,7 +152,8 @@ def run_companion(
     Each frame of a vehicle goes, under the link it came in on (:func:`_source`), to a
     fresh :class:`~coopnav_mav.app.feed.CompanionFeed` -- the app's epoch assembler,
     ``Companion.step`` built by ``build_companion`` from ``config`` (a
-    :class:`CompanionConfig`; default the app's) with ``strategy`` (None: the config's),
+    :class:`CompanionConfig`; default ``companion_config(strategy=strategy)``, the app's;
+    with a ``config``, ``strategy`` replaces its strategy alone),
     and the app's record -- exactly as ``coopnav run`` feeds it, each epoch's end included
     (COOPNAV_SIM_STATUS WAITING on both links in a lockstep log; the realtime rules
     otherwise), so our own lockstep log gives the live run's solution and summary exactly.
@@ -285,9 +283,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from coopnav_mav.app.config import companion_config
+    from coopnav_mav.tomlconfig import ConfigError
+
     try:
         check_writable(args.json)
         check_dir_writable(args.report)
+        if args.config:
+            try:
+                companion_config(args.config)  # a bad file: one line before any log is read
+            except ConfigError as exc:
+                raise UserError(str(exc)) from None
         return _run(args)
     except UserError as exc:  # OutputError included
         print(f"{PROG}: error: {exc}", file=sys.stderr)
@@ -321,14 +327,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
-    from coopnav_mav.app.config import companion_config
-    from coopnav_mav.tomlconfig import ConfigError
-
     try:
-        base = companion_config(args.config) if args.config else None
         total = sum(file_size(s.path) for s in ready)
-    except ConfigError as exc:
-        raise UserError(f"{args.config}: {exc}") from None
     except LogError as exc:  # a file that went away since it was summarised
         raise UserError(str(exc)) from None
     dash = _Dashboard(out) if args.dashboard else None
@@ -336,13 +336,15 @@ def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
     try:
         with bar as advance:
             for s in ready:
-                _replay_one(args, s, by_path[s.path], base, dash, advance, out, len(ready) > 1)
+                _replay_one(args, s, by_path[s.path], dash, advance, out, len(ready) > 1)
     finally:
         if dash is not None:
             dash.stop()
 
 
-def _replay_one(args, s: LogSummary, e: dict, base, dash, advance, out, several: bool) -> None:
+def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool) -> None:
+    from coopnav_mav.app.config import companion_config
+
     recorded = recorded_strategy(TlogReader(s.path))
     strategy = args.strategy or recorded or None
     reader = TlogReader(s.path)
@@ -350,8 +352,9 @@ def _replay_one(args, s: LogSummary, e: dict, base, dash, advance, out, several:
         iter(reader), lambda r=reader: r.stats.pos_bytes, advance
     )
     on_epoch = dash.epoch if dash is not None else None
-    res = run_companion(paced(records, Pacer(args.speed)), strategy, config=base,
-                        on_epoch=on_epoch)  # fmt: skip
+    # the file and the strategy through the app's own merge (the objective follows)
+    cfg = companion_config(args.config, strategy)
+    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch)
     rec = res.record
     if args.strategy:
         e["notes"].append(strategy_note(args.strategy, res.recorded_strategy))

@@ -40,13 +40,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-NEES_P99_3DOF = 11.34
-"""99 % quantile of chi-square with 3 degrees of freedom."""
+from coopnav_mav.cliutil import UserError, positive_float, positive_int
+from coopnav_mav.core.ekf import CHI2_3DOF_P99
+
 STRATEGIES = ("none", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
@@ -56,7 +57,7 @@ DASK_CONNECT_S = 5.0
 PLOT_FILES = ("error_enu.png", "ugv_path.png", "pdop.png", "pdop_planned.png", "rms_runs.png")
 
 
-class TableError(ValueError):
+class TableError(UserError, ValueError):
     """A user's mistake in the table's options (one line, exit code 2)."""
 
 
@@ -296,7 +297,7 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "rms_v_m": _num(_rms(e[:, 2])),
         "rms_3d_m": _num(_rms(d3)),
         "median_3d_m": _median(d3),
-        "nees_in_band": _num(float(np.mean(a["nees"] < NEES_P99_3DOF))) if len(seqs) else None,
+        "nees_in_band": _num(float(np.mean(a["nees"] < CHI2_3DOF_P99))) if len(seqs) else None,
         "uwb_used": r["uwb_used"],
         "uwb_rejected": r["uwb_rejected"],
         "pdop_gnss_median": _median(a["pdop_gnss"]),
@@ -351,7 +352,7 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "rms_v_m": _mean([p["rms_v_m"] for p in per]),
             "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
             "median_3d_m": _median(np.linalg.norm(err, axis=1)),
-            "nees_in_band": _num(float(np.mean(nees < NEES_P99_3DOF))) if nees.size else None,
+            "nees_in_band": _num(float(np.mean(nees < CHI2_3DOF_P99))) if nees.size else None,
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
             "pdop_gnss_median": _median(cat("pdop_gnss")),
             "pdop_aug_median": _median(cat("pdop_aug")),
@@ -441,9 +442,7 @@ def parse_strategies(text: str) -> tuple[str, ...]:
     return names
 
 
-def add_run_args(
-    p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable
-) -> None:
+def add_run_args(p: argparse.ArgumentParser) -> None:
     """``--runs --seed --duration`` and ``--workers | --dask`` (shared with ``all``)."""
     p.add_argument("--runs", type=positive_int, default=10, metavar="N", help="runs (default 10)")
     p.add_argument(
@@ -472,10 +471,10 @@ def add_run_args(
                        help="an existing Dask scheduler, e.g. tcp://host:8786")  # fmt: skip
 
 
-def add_args(p: argparse.ArgumentParser, positive_int: Callable, positive_float: Callable) -> None:
+def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps")
     p.add_argument("--scenario", choices=SCENARIOS, default="building")
-    add_run_args(p, positive_int, positive_float)
+    add_run_args(p)
     p.add_argument(
         "--strategies",
         type=parse_strategies,

@@ -29,9 +29,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from coopnav_mav.cliutil import positive_float, positive_int
+from coopnav_mav.core.ekf import CHI2_3DOF_P99
 from coopnav_mav.core.nav.config import UWB_TRUTH_ORACLES
 
-NEES_P99_3DOF = 11.34
 SCENARIOS = ("building", "urban-canyon")
 
 
@@ -92,7 +93,7 @@ def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -
                         "rms_3d_uwb_m": _rms(rb["err_enu_m"]),
                         "first_epoch_none": int(ra["seq"][0]) if ra["seq"].size else None,
                         "first_epoch_uwb": int(rb["seq"][0]) if rb["seq"].size else None,
-                        "nees_in_99pc_uwb": float(np.mean(rb["nees"] < NEES_P99_3DOF)) if rb["nees"].size else None})  # fmt: skip
+                        "nees_in_99pc_uwb": float(np.mean(rb["nees"] < CHI2_3DOF_P99)) if rb["nees"].size else None})  # fmt: skip
         a, b = np.concatenate(a_all), np.concatenate(b_all)
         for key, uwb in (("none", False), ("uwb", True)):
             rr = [r for r in runs if r["scenario"] == name and r["uwb"] == uwb]
@@ -105,7 +106,7 @@ def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -
                 "availability": float(sum(r["seq"].size for r in rr) / sum(r["epochs"] for r in rr)),
                 "first_epoch_max": max((int(r["seq"][0]) for r in rr if r["seq"].size), default=None),
                 "runs_without_solution": sum(1 for r in rr if not r["seq"].size),
-                "nees_in_99pc": float(np.mean(nees < NEES_P99_3DOF)),
+                "nees_in_99pc": float(np.mean(nees < CHI2_3DOF_P99)),
                 "nees_median": float(np.median(nees)),
                 "uwb_used": sum(r["uwb_used"] for r in rr),
                 "uwb_rejected": sum(r["uwb_rejected"] for r in rr),
@@ -139,9 +140,12 @@ def run_uwb_gain(seeds=range(10), duration_s: float = 300.0, scenarios=SCENARIOS
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seeds", type=int, default=10, metavar="N", help="seeds 0..N-1 (default 10)")
-    p.add_argument("--duration", type=float, default=300.0, metavar="S", help="default 300")
-    p.add_argument("--workers", type=int, default=2, metavar="N", help="processes (default 2)")
+    p.add_argument("--seeds", type=positive_int, default=10, metavar="N",
+                   help="seeds 0..N-1 (default 10)")  # fmt: skip
+    p.add_argument("--duration", type=positive_float, default=300.0, metavar="S",
+                   help="default 300")  # fmt: skip
+    p.add_argument("--workers", type=positive_int, default=2, metavar="N",
+                   help="processes (default 2)")  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--oracle", choices=UWB_TRUTH_ORACLES, default="off",
                    help="diagnosis only: fuse the ranges against the UGV's true position "

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopnav_mav.core.ekf import ErrorState, scalar_update
+from coopnav_mav.cliutil import UserError
+from coopnav_mav.core.ekf import CHI2_1DOF_P999, CHI2_2DOF_P99, ErrorState, scalar_update
 from coopnav_mav.core.nav.config import NavConfig
 from coopnav_mav.core.nav.motion import PvMotion
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
@@ -44,7 +45,7 @@ longer than the truth by 0.05-0.3 m depending on the anchor (measured against th
 truth): each anchor's offset is a state, prior sigma 0.3 m."""
 
 
-class DataError(ValueError):
+class DataError(UserError, ValueError):
     """A missing or malformed data file (one line)."""
 
 
@@ -151,7 +152,7 @@ def run_indoor(directory: str | Path) -> dict:
         d = fe.motion.pos() - u.anchor_pos_ecef_m
         h = np.zeros(fe.es.n)
         h[POS] = d / np.linalg.norm(d)
-        res = scalar_update(fe.es.P, h, u.range_m - float(np.linalg.norm(d)), 0.01, 10.828)
+        res = scalar_update(fe.es.P, h, u.range_m - float(np.linalg.norm(d)), 0.01, CHI2_1DOF_P999)
         fe.es.P = res.P
         fe.feedback(res.dx)
         ekf[i] = fe.motion.pos()[:2]
@@ -176,7 +177,7 @@ def run_indoor(directory: str | Path) -> dict:
         "uwb_rejected": int(fs.counters["uwb_rejected"]),
         "rms_2d_m": float(np.sqrt(np.mean(err**2))),
         "max_2d_m": float(np.max(err)),
-        "nees_2dof_in_99pc": float(np.mean(nees[skip:] < 9.21)),
+        "nees_2dof_in_99pc": float(np.mean(nees[skip:] < CHI2_2DOF_P99)),
         "ekf_rms_2d_m": float(np.sqrt(np.mean(err_ekf**2))),
         "trilateration_rms_2d_m": float(np.sqrt(np.mean(err_snap**2))),
         "_t": data.t_s,

@@ -16,18 +16,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
-from coopnav_mav.cliutil import UserError, positive_float
-from coopnav_mav.core.enums import SIM_CLOCKS, STRATEGIES
+from coopnav_mav.cliutil import UserError, check_writable, positive_float
+from coopnav_mav.core.enums import SIM_CLOCKS, STRATEGIES, UGV_BACKENDS
 
-BACKENDS = ("pymavlink", "mavsdk")
 EXIT_RUNTIME = 1
 
 # coopnav demo: the building beside its wall (half the sky blocked below 50 deg), the UGV
@@ -58,7 +54,7 @@ def register(sub) -> None:
                          "the UAV, guided waypoints for the UGV.", strict=True)  # fmt: skip
     run.add_argument("--uav", required=True, metavar="URL", help="UAV link (udpin:HOST:PORT...)")
     run.add_argument("--ugv", required=True, metavar="URL", help="UGV link (udpin:HOST:PORT...)")
-    run.add_argument("--ugv-backend", choices=BACKENDS, default="pymavlink")
+    run.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink")
     run.add_argument("--signing-key", metavar="HEX|FILE", help="MAVLink 2 signing key")
     run.add_argument("--inject-gps-input", action="store_true",
                      help="send the solution to the UAV's autopilot as GPS_INPUT")  # fmt: skip
@@ -80,19 +76,6 @@ def register(sub) -> None:
 
 
 # ------------------------------------------------------------------------- checks
-def _check_output(path: str | None, what: str) -> None:
-    if path is None:
-        return
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise UserError(f"{what} {path} is a directory")
-    if not parent.is_dir():
-        raise UserError(f"{what} {path}: no such directory {parent}")
-    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise UserError(f"{what} {path}: not writable")
-
-
 def _key(spec: str | None) -> bytes | None:
     if spec is None:
         return None
@@ -177,11 +160,16 @@ def _report(app, prog: str) -> None:
     def f(x, spec=".2f"):
         return "n/a" if x is None else format(x, spec)
 
+    # waypoints are confirmed by the target the UGV reports (Rover acks no
+    # SET_POSITION_TARGET), COMMAND_ACKs answer only mode and arming commands
+    sup = getattr(app, "sup", None)
+    confirmed = sup.counters["target_confirmed"] if sup is not None else 0
+
     print(
         f"{prog}: {app.status}; {app.epochs} epochs, strategy {s.get('strategy')}, "
         f"3D RMS {f(rms)} m, median PDOP {f(pg)} GNSS / {f(pa)} with UWB, "
-        f"UGV path {f(s.get('ugv_path_m'), '.1f')} m, {s.get('waypoints_sent', 0)} waypoints, "
-        f"{s.get('acks', 0)} acks",
+        f"UGV path {f(s.get('ugv_path_m'), '.1f')} m, {s.get('waypoints_sent', 0)} waypoints "
+        f"({confirmed} confirmed by the UGV's target report), {s.get('acks', 0)} command acks",
         file=sys.stderr,
     )
 
@@ -196,8 +184,8 @@ def _options(args, uav: str, ugv: str, **kw):
             parse_url(url)
         except LinkError as exc:
             raise UserError(str(exc)) from None
-    _check_output(args.summary_json, "summary file")
-    _check_output(args.tlog, "tlog")
+    check_writable(args.summary_json)
+    check_writable(args.tlog)
     return AppOptions(uav_url=uav, ugv_url=ugv, tlog=args.tlog, summary_json=args.summary_json,
                       duration_s=args.duration, **kw)  # fmt: skip
 
@@ -213,17 +201,13 @@ def run_command(args) -> int:
     return _run(app, "coopnav run")
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def demo_command(args) -> int:
     cfg = _companion_config(None, args.strategy)
     duration = args.duration if args.duration is not None else DEMO_DURATION_S
     console = _console(args.headless)
-    pu, pg = _free_port(), _free_port()
+    from coopnav_mav.link.transports import free_udp_port
+
+    pu, pg = free_udp_port(), free_udp_port()
     args.duration = None  # the simulator ends the run (FINISHED)
     opts = _options(args, f"udpin:127.0.0.1:{pu}", f"udpin:127.0.0.1:{pg}",
                     progress=console is None)  # fmt: skip

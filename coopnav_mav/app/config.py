@@ -31,7 +31,7 @@ from coopnav_mav.core.companion import Companion, CompanionConfig
 from coopnav_mav.core.enums import STRATEGIES
 from coopnav_mav.core.planner.config import PlannerConfig
 from coopnav_mav.core.sensor_specs import GNSS_PRESETS, IMU_PRESETS, GnssNoiseSpec, ImuSpec
-from coopnav_mav.tomlconfig import ConfigError, from_dict, load
+from coopnav_mav.tomlconfig import ConfigError, from_dict, read_toml
 
 DEFAULT_STRATEGY = "feasible"
 APP_DEFAULTS = CompanionConfig(planner=PlannerConfig(strategy=DEFAULT_STRATEGY))
@@ -44,11 +44,22 @@ def companion_config(
     path: str | Path | None = None, strategy: str | None = None, table: dict | None = None
 ) -> CompanionConfig:
     """:data:`APP_DEFAULTS` with the TOML file at ``path`` (or an already parsed ``table``)
-    applied, then ``strategy`` (None: the file's).  :class:`ConfigError` on a bad file."""
+    applied, then ``strategy`` (None: the file's).  :class:`ConfigError` on a bad file.
+
+    The planner's objective is its strategy's default (``PlannerConfig.objective`` None)
+    unless a file or table names one: a merged config would otherwise keep the objective
+    its base strategy derived (``feasible``'s ``filter`` under ``--strategy greedy``)."""
     cfg = APP_DEFAULTS
+    named = False
     if path is not None:
-        cfg = load(CompanionConfig, path, base=cfg, presets=PRESETS)
+        data = read_toml(path)
+        named = "objective" in data.get("planner", {})
+        try:
+            cfg = from_dict(CompanionConfig, data, "", cfg, PRESETS)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
     if table is not None:
+        named = named or "objective" in table.get("planner", {})
         cfg = from_dict(CompanionConfig, table, "", cfg, PRESETS)
     if strategy is not None:
         if strategy not in STRATEGIES:
@@ -56,6 +67,8 @@ def companion_config(
                 f"unknown strategy {strategy!r} (choose from {', '.join(STRATEGIES)})"
             )
         cfg = replace(cfg, planner=replace(cfg.planner, strategy=strategy))
+    if not named:
+        cfg = replace(cfg, planner=replace(cfg.planner, objective=None))
     return cfg
 
 

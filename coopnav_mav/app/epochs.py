@@ -37,12 +37,14 @@ Pure: the caller passes the wall time where a rule needs one; no clock is read h
 
 from __future__ import annotations
 
+import typing
 from collections import Counter
 from dataclasses import dataclass, field
 
 from coopnav_mav.core.companion import EpochEnd
 from coopnav_mav.core.types import (
     AttitudeReport,
+    Event,
     GnssEpoch,
     ImuSample,
     StandaloneFix,
@@ -56,8 +58,9 @@ BUCKET_S = 0.005
 DATA_DEADLINE_S = 0.25
 """Realtime: an epoch closes at the latest when the UAV's data run this far past it."""
 
-EVENT_TYPES = (ImuSample, GnssEpoch, StandaloneFix, UwbRange, VehicleState, AttitudeReport, Truth)
-"""What the companion takes (everything else a link decodes is the app's business)."""
+EVENT_TYPES = typing.get_args(Event)
+"""What the companion takes, the core's :data:`~coopnav_mav.core.types.Event` (everything
+else a link decodes is the app's business)."""
 
 _OWN_RANK = {Truth: 1, AttitudeReport: 2, GnssEpoch: 3, StandaloneFix: 4}
 _OTHER_RANK = {Truth: 5, AttitudeReport: 5, GnssEpoch: 6, StandaloneFix: 7}

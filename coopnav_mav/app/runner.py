@@ -33,7 +33,6 @@ writes the summary (``run_summary``: exactly the keys of issue #12) and closes t
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import threading
@@ -41,7 +40,6 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -49,11 +47,11 @@ from coopnav_mav.app.epochs import EVENT_TYPES, Release
 from coopnav_mav.app.feed import COMPANION_COMPID, CompanionFeed
 from coopnav_mav.app.ugvctl import UgvSupervisor
 from coopnav_mav.app.viewmodel import ViewBuilder
+from coopnav_mav.cliutil import write_json
 from coopnav_mav.core.companion import CompanionConfig, EpochEnd
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.runrecord import RunCounters, run_summary
 from coopnav_mav.core.types import (
-    GnssEpoch,
     NavSolution,
     PlannerStatus,
     StandaloneFix,
@@ -61,7 +59,7 @@ from coopnav_mav.core.types import (
     UgvHold,
     VehicleState,
 )
-from coopnav_mav.link.codec import Codec
+from coopnav_mav.link.codec import Codec, rejections
 from coopnav_mav.link.gpsinput import gps_input_message, usable
 from coopnav_mav.link.messages import EpochAck, SimStatus
 from coopnav_mav.link.tlog import TlogWriter
@@ -81,17 +79,6 @@ PLACEHOLDER_SIGMA_M = 1000.0
 RATE_WINDOW_S = 3.0  # the links' message rates: over the last few seconds
 RATE_SAMPLE_S = 0.1
 PROGRESS_EVERY = 30  # headless progress lines: one every this many epochs
-TRAFFIC = ("tx_", "rx_")
-NOT_REJECTIONS = frozenset({"v1", "peer_changed"})
-
-
-def rejections(counters: Counter) -> dict[str, int]:
-    """The counters that count something dropped (all but traffic)."""
-    return {
-        k: int(v)
-        for k, v in counters.items()
-        if v and not k.startswith(TRAFFIC) and k not in NOT_REJECTIONS
-    }
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,9 +201,7 @@ class CompanionApp:
         self._t0 = clock()
         self._first_epoch_t: float | None = None
         self._last_epoch_t: float | None = None
-        self._last_uav_epoch: GnssEpoch | None = None
         self._last_fix_pos: np.ndarray | None = None
-        self._last_solution: NavSolution | None = None
         self._pending_ack: tuple[EpochAck, float] | None = None
         self.uav_lost = False
         self.ugv_lost = False
@@ -293,7 +278,7 @@ class CompanionApp:
                 self.dashboard.stop()
             self.summary = self.make_summary()
             if self.opts.summary_json is not None:
-                Path(self.opts.summary_json).write_text(json.dumps(self.summary, indent=1) + "\n")
+                write_json(self.opts.summary_json, self.summary)
         finally:
             self._close_io()
 
@@ -349,9 +334,7 @@ class CompanionApp:
             self.feed.last_error = None
         for ev in rel.events:
             tp = type(ev)
-            if tp is GnssEpoch and ev.receiver == self.receiver:
-                self._last_uav_epoch = ev
-            elif tp is StandaloneFix and ev.receiver == self.receiver and ev.fix_type >= 2:
+            if tp is StandaloneFix and ev.receiver == self.receiver and ev.fix_type >= 2:
                 if np.all(np.isfinite(ev.pos_ecef_m)):
                     self._last_fix_pos = ev.pos_ecef_m
         if rel.end is not None:
@@ -359,11 +342,7 @@ class CompanionApp:
 
     # ------------------------------------------------------------------ output
     def _end_epoch(self, end: EpochEnd, outs: list, now: float) -> None:
-        reason = end.reason
-        if reason != "lockstep":
-            reason = "complete" if self.companion.epoch_complete() else "deadline"
-        self.counters[f"epoch_{reason}"] += 1
-        self.epochs += 1
+        self.epochs += 1  # how it closed: self.asm.counters["closed_*"]
         if self._first_epoch_t is None:
             self._first_epoch_t = end.t_gps_s
         self._last_epoch_t = end.t_gps_s
@@ -380,8 +359,6 @@ class CompanionApp:
             last = max(lk.last_rx_unix_ns for lk in self.links)
             self.latencies_s.append((time.time_ns() - last) * 1e-9)
         wire = sol if sol is not None else (self._placeholder(end) if lockstep else None)
-        if sol is not None:
-            self._last_solution = sol
         if wire is not None:
             self.uav_link.send(wire)
         if status is not None:
@@ -445,7 +422,7 @@ class CompanionApp:
 
     def _coast(self, now: float) -> None:
         """The last solution carried on by its velocity, DEGRADED, its sigma growing."""
-        last = self._last_solution
+        last = self.companion.last_solution
         if last is None:
             return
         dt = now - self._lost_since
@@ -476,13 +453,13 @@ class CompanionApp:
         links = tuple(s.view(now) for s in self.stats.values())
         sup = self.sup
         return self.views.build(
-            self.companion, epoch=self._last_uav_epoch, links=links, ugv_mode=sup.mode or "",
+            self.companion, epoch=self.companion.epoch, links=links, ugv_mode=sup.mode or "",
             ugv_armed=bool(sup.armed), status=self.status, elapsed_s=now - self._t0,
             stale=stale or self.uav_lost, solution=solution,
         )  # fmt: skip
 
     def _progress_line(self) -> str:
-        sol = self._last_solution
+        sol = self.companion.last_solution
         if sol is None:
             return f"coopnav: epoch {self.epochs}: filter not started"
         sig = float(np.sqrt(max(np.trace(np.asarray(sol.pos_cov_enu_m2, float)), 0.0)))

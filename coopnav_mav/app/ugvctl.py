@@ -7,7 +7,8 @@ Never blocks: commands go out, their COMMAND_ACKs come back through the app's lo
 * Mode and arming: while the companion plans, a UGV seen (HEARTBEAT) outside GUIDED gets
   MAV_CMD_DO_SET_MODE(GUIDED), then, disarmed, MAV_CMD_COMPONENT_ARM_DISARM; each is
   retried (``confirmation`` counting up) until acknowledged, and after a refusal or
-  :data:`COMMAND_RETRIES` timeouts it waits :data:`BACKOFF_S`.  When the UGV comes back
+  ``COMMAND_RETRIES + 1`` timeouts (the first send and its retries) it waits
+  :data:`BACKOFF_S`.  When the UGV comes back
   to GUIDED and armed after having left (its GCS failsafe holds it when our heartbeats
   stop; Rover then stays in HOLD until told otherwise), the last waypoint is sent again
   at once: Rover cleared it.
@@ -31,19 +32,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopnav_mav.core.enums import UGV_BACKENDS as BACKENDS
 from coopnav_mav.core.types import UgvGoto, UgvHold, VehicleState
 from coopnav_mav.link.convert import rover_mode
 from coopnav_mav.link.transports import Link
-from coopnav_mav.link.ugv import MavsdkBridge, PymavlinkUgvClient
+from coopnav_mav.link.ugv import (
+    COMMAND_RETRIES,
+    COMMAND_TIMEOUT_S,
+    MAV_RESULT_ACCEPTED,
+    MavsdkBridge,
+    PymavlinkUgvClient,
+)
 
-COMMAND_TIMEOUT_S = 1.5
-COMMAND_RETRIES = 2
 BACKOFF_S = 3.0
 TARGET_TOL_M = 0.1  # degE7 (~1 cm) and the UGV's own antenna height are well inside it
 CONFIRM_WITHIN_S = 2.5
 LINK_QUIET_S = 3.0  # no UGV HEARTBEAT for this long: do not command modes into the void
-MAV_RESULT_ACCEPTED = 0
-BACKENDS = ("pymavlink", "mavsdk")
 
 
 @dataclass(slots=True)

@@ -14,17 +14,18 @@ position and maps the plan to a command:
   in the UGV's own navigation frame -- the frame it steers in) or ``UgvHold``.
 
 Planning happens only on ``EpochEnd``, so the planner never uses the previous epoch's UGV
-state: each driver decides when an epoch is complete (:meth:`Companion.epoch_complete`
-says whether the UAV's epoch, the UGV's state and the range of the same epoch are in) --
-lockstep from the simulator's handshake, realtime from a deadline, replay from the log's
-order, the experiment runner after the world's step.
+state: each driver decides when an epoch is complete -- lockstep from the simulator's
+handshake, realtime from the app's epoch assembler (``coopnav_mav.app.epochs``: every
+source of the instant in, or a deadline), replay the same, the experiment runner after the
+world's step.
 
 Keep-out: the paper's 70 m circle is centred on the UAV's *estimate*; with tens of metres
 of error the UGV could stand inside the real zone.  The radius in force is the configured
 one plus ``keepout_sigma_k`` times the estimate's horizontal sigma (largest axis), so the
-real UAV is outside it with that many sigmas.  A planned point inside the radius in force
-or outside the geofence is never sent: the UGV holds and ``rejected["unsafe_plan"]``
-counts it.
+real UAV is outside it with that many sigmas.  A planned step outside the geofence, or
+inside the radius in force and closer to the UAV than the UGV already is (a UGV the
+widening radius caught inside may back out), is never sent: the UGV holds and
+``rejected["unsafe_plan"]`` counts it.
 
 What the planner is given besides the geometry: the filter's ENU position covariance, the
 anchor's reported accuracy (the last range's hacc/vacc), where the UGV stood for the ranges
@@ -46,6 +47,7 @@ import numpy as np
 from coopnav_mav.core import dop
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.frames import LocalFrame, ecef2lla
+from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav.config import NavConfig
 from coopnav_mav.core.navigator import Navigator
 from coopnav_mav.core.planner import geofence, plan_step
@@ -117,15 +119,12 @@ class Companion:
         self.ugv: VehicleState | None = None
         self.truth: Truth | None = None  # the simulator's, for the summary only
         self._epoch: GnssEpoch | None = None
-        self._range_t: float | None = None
         self._range: UwbRange | None = None
         self._target: np.ndarray | None = None  # the planner's last target, local ENU
         self._los: deque[tuple[float, np.ndarray]] = deque()  # (t, anchor ENU) of fused ranges
         self._ugv_t: float | None = None
-        self._uwb_expected = False
         self._last_counters = dict(self.nav.counters)
         self.rejected: Counter[str] = Counter()
-        self.outputs = 0
         self.last_solution: NavSolution | None = None
         self.last_status: PlannerStatus | None = None
 
@@ -137,8 +136,8 @@ class Companion:
         if isinstance(event, Truth):
             if event.vehicle == self.cfg.nav.receiver:
                 self.truth = event
-            if self.cfg.nav.init_attitude_from_truth:
-                self.nav.on_event(event)
+            if self.cfg.nav.init_attitude_from_truth or self.cfg.nav.uwb_truth_oracle != "off":
+                self.nav.on_event(event)  # the navigator's experiment options read truth
             return []
         if isinstance(event, VehicleState):
             if event.vehicle != self.cfg.nav.receiver:
@@ -147,20 +146,9 @@ class Companion:
         elif isinstance(event, GnssEpoch) and event.receiver == self.cfg.nav.receiver:
             self._epoch = event
         elif isinstance(event, UwbRange):
-            self._range_t = event.t_gps_s
             self._range = event
-            self._uwb_expected = True
         self.nav.on_event(event)
         return []
-
-    def epoch_complete(self) -> bool:
-        """The current UAV epoch, the UGV's state and (once ranges have been seen) the
-        range of the same instant are all in."""
-        e = self._epoch
-        if e is None:
-            return False
-        same = lambda t: t is not None and abs(t - e.t_gps_s) < 1e-3  # noqa: E731
-        return same(self._ugv_t) and (same(self._range_t) or not self._uwb_expected)
 
     @property
     def epoch(self) -> GnssEpoch | None:
@@ -205,7 +193,6 @@ class Companion:
         self.last_solution = sol
         out: list[Output] = [sol]
         out.extend(self._plan(end, s, sig_h))
-        self.outputs += len(out)
         return out
 
     def _ensure_frame(self, pos_uav_ecef_m: np.ndarray) -> LocalFrame:
@@ -285,7 +272,9 @@ class Companion:
             return None, None
         h = u.anchor_hacc_m if math.isfinite(u.anchor_hacc_m) else math.nan
         v = u.anchor_vacc_m if math.isfinite(u.anchor_vacc_m) else h
-        cov = np.diag([h * h, h * h, v * v]) if math.isfinite(h) and math.isfinite(v) else None
+        # hacc read as the navigator reads it: the horizontal radial sigma (hacc^2/2 an axis)
+        ok = math.isfinite(h) and math.isfinite(v)
+        cov = np.diag(uwb_range.anchor_var_enu(h, v)) if ok else None
         used = self.last_solution is not None and bool(
             self.last_solution.health & NavHealth.UWB_USED
         )

@@ -45,6 +45,11 @@ CHI2_1DOF_P999 = 10.828
 """1-dof chi-square quantile at 0.999 (3.29 sigma): the default gate."""
 CHI2_1DOF_P9999 = 15.137
 """1-dof chi-square quantile at 0.9999 (3.89 sigma)."""
+CHI2_2DOF_P99 = 9.210
+"""99 % quantile of chi-square with 2 degrees of freedom (a 2-D position's NEES)."""
+CHI2_3DOF_P99 = 11.34
+"""99 % quantile of chi-square with 3 degrees of freedom (a 3-D position's NEES), to the
+two decimals issue #10 states its criterion in (exactly 11.345)."""
 
 
 class UpdateResult(NamedTuple):

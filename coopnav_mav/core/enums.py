@@ -39,6 +39,9 @@ UGV_MODES: Mapping[str, int] = MappingProxyType({"MANUAL": 0, "HOLD": 4, "GUIDED
 UGV_MODE_NAMES: Mapping[int, str] = MappingProxyType({v: k for k, v in UGV_MODES.items()})
 """``custom_mode`` number -> mode name (the inverse of :data:`UGV_MODES`)."""
 
+UGV_BACKENDS = ("pymavlink", "mavsdk")
+"""How the companion talks to the UGV (``coopnav run --ugv-backend``)."""
+
 
 class NavHealth(enum.IntFlag):
     """Health of the companion's navigation solution (COOPNAV_NAV_HEALTH bits)."""

@@ -282,9 +282,7 @@ class Navigator:
     def on_uwb_range(self, u: UwbRange) -> None:
         self._start_pending_before(u.t_gps_s)
         self._own["uwb"] += 1
-        exact, d_true = False, None
-        if self.cfg.uwb_truth_oracle != "off":
-            u, exact, d_true = self._oracle(u)
+        u, exact, d_true = self._oracle(u)
         a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
         if np.all(np.isfinite(a)):
             self._ugv_pos = a.copy()
@@ -302,7 +300,10 @@ class Navigator:
     def _oracle(self, u: UwbRange) -> tuple[UwbRange, bool, np.ndarray | None]:
         """``uwb_truth_oracle`` (an experiment option): the range against the UGV's true
         position, taken as exact (start-up included), and for ``range`` the true relative
-        vector; the range unchanged until both vehicles' truths have arrived."""
+        vector; the range unchanged when the option is off or until both vehicles' truths
+        have arrived."""
+        if self.cfg.uwb_truth_oracle == "off":
+            return u, False, None
         ugv = next((p for v, p in self._truth_pos.items() if v != self.cfg.receiver), None)
         uav = self._truth_pos.get(self.cfg.receiver)
         if ugv is None or uav is None:
@@ -350,10 +351,7 @@ class Navigator:
         for h in self._hyps:
             h.gnss.update(e)
             for u in ranges:
-                if self.cfg.uwb_truth_oracle != "off":
-                    h.uwb.update(*self._oracle(u))
-                else:
-                    h.uwb.update(u)
+                h.uwb.update(*self._oracle(u))
 
     def _rank(self, t_gps_s: float) -> None:
         """With several hypotheses: the best-scoring first; drop those the data rule out
@@ -570,10 +568,10 @@ def epoch_ends(nav: Navigator, events, edit=None):
             nav.on_epoch_end(pending.t_gps_s)
             yield pending, truth
             pending = None
-        if isinstance(ev, Truth) and ev.vehicle == "uav":
+        if isinstance(ev, Truth) and ev.vehicle == nav.cfg.receiver:
             truth = ev
         nav.on_event(ev)
-        if isinstance(ev, GnssEpoch) and ev.receiver == "uav":
+        if isinstance(ev, GnssEpoch) and ev.receiver == nav.cfg.receiver:
             pending = ev
     if pending is not None:
         nav.on_epoch_end(pending.t_gps_s)

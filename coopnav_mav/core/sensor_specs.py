@@ -123,6 +123,18 @@ class GnssNoiseSpec:
     iono: bool = False  # Klobuchar off by default: the paper does not name it
     tropo: bool = True
 
+    def __post_init__(self) -> None:
+        # here, not in one loader: the scenario, the companion's TOML and code all build it
+        sigmas = (self.code_sigma_m, self.phase_sigma_m, self.mp_sigma_m, self.mp_phase_sigma_m,
+                  self.sat_clock_error_m, *self.orbit_error_rac_m)  # fmt: skip
+        if not (self.mp_tau_s > 0 and min(sigmas) >= 0):
+            raise ValueError("sigmas must be >= 0 and mp_tau_s > 0")
+        if self.mp_el_model not in MULTIPATH_EL_MODELS:
+            raise ValueError(
+                f"mp_el_model: unknown {self.mp_el_model!r} "
+                f"(choose from {', '.join(MULTIPATH_EL_MODELS)})"
+            )
+
     @property
     def sisre_m(self) -> float:
         """Line-of-sight signal-in-space range error (m): ``sqrt(w_R^2 R^2 + w_AC^2 (A^2 +

@@ -24,7 +24,21 @@ from coopnav_mav.link.encode import Encoder
 from coopnav_mav.link.layouts import Layouts
 from coopnav_mav.link.session import ReceiveSession
 
-__all__ = ["Codec", "gps_from_unix_us", "unix_us_from_gps"]
+__all__ = ["Codec", "gps_from_unix_us", "rejections", "unix_us_from_gps"]
+
+TRAFFIC = ("tx_", "rx_")
+NOT_REJECTIONS = frozenset({"v1", "peer_changed"})
+
+
+def rejections(counters: Counter) -> dict[str, int]:
+    """The counters of a link or a codec that count something dropped: all but traffic
+    (``tx_*``, ``rx_*``) and :data:`NOT_REJECTIONS` -- the one definition the live app and
+    the replay both report."""
+    return {
+        k: int(v)
+        for k, v in counters.items()
+        if v and not k.startswith(TRAFFIC) and k not in NOT_REJECTIONS
+    }
 
 
 class Codec:

@@ -160,10 +160,16 @@ def _ensure_bytecode(path: Path) -> None:
 
 def load(xml_path: Path = XML_PATH) -> ModuleType:
     """The generated dialect module (a pymavlink dialect: ``MAVLink``, ``MAVLink_*_message``,
-    ``mavlink_map``, enums and ``MAVLINK_MSG_ID_*`` constants)."""
-    path = generated_path(xml_path)
+    ``mavlink_map``, enums and ``MAVLINK_MSG_ID_*`` constants): one module per XML content
+    in a process, so every codec shares its message classes."""
+    return _import(generated_path(xml_path), xml_path.stem)
+
+
+@functools.cache
+def _import(path: Path, stem: str) -> ModuleType:
+    """Import the generated module at ``path`` (keyed by the XML's content) once."""
     _ensure_bytecode(path)
-    name = f"coopnav_mav.link._dialect_{xml_path.stem}_{path.parent.name}"
+    name = f"coopnav_mav.link._dialect_{stem}_{path.parent.name}"
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
         raise DialectError(f"cannot import {path}")
@@ -171,7 +177,7 @@ def load(xml_path: Path = XML_PATH) -> ModuleType:
     sys.modules[name] = mod
     try:
         spec.loader.exec_module(mod)
-    except Exception as exc:  # a corrupt cache file: regenerate once
+    except Exception as exc:  # a corrupt cache file: the next load regenerates it
         sys.modules.pop(name, None)
         path.unlink(missing_ok=True)
         raise DialectError(f"generated dialect {path} failed to import: {exc}") from exc

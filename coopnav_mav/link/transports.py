@@ -72,6 +72,14 @@ class Endpoint:
         return f"{self.scheme}:{self.host}:{self.port}"
 
 
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port on ``host`` that nothing is bound to right now (the OS picks it): for
+    the demo's own links, the benchmarks and the tests."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
 def parse_url(url: str) -> Endpoint:
     """Validate a mavutil connection string (raises :class:`LinkError` with a one-line
     reason)."""

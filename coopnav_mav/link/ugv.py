@@ -298,7 +298,7 @@ class MavsdkBridge:
     * MAVSDK's outgoing bytes are queued from its thread and sent, re-framed by the link's
       :class:`~coopnav_mav.link.framing.FrameBuilder` (our sequence, our signature), by
       :meth:`pump`, which the owner calls from its loop (the link is not thread-safe);
-    * :meth:`goto`, :meth:`arm` and :meth:`hold` are MAVSDK's asynchronous actions
+    * :meth:`goto` and :meth:`arm` are MAVSDK's asynchronous actions
       (``goto_location`` is DO_SET_MODE GUIDED + DO_REPOSITION on ArduPilot); their
       outcomes land in :attr:`results` as ``(what, ok, text)``.
 
@@ -325,7 +325,7 @@ class MavsdkBridge:
 
     def _on_log(self, level, message: str, _file, _line) -> bool:
         self.log.append(f"{level.name}: {message}")
-        return True  # not to the terminal (the dashboard owns it)
+        return True  # kept in self.log, not printed over the dashboard
 
     @property
     def busy(self) -> int:
@@ -381,10 +381,6 @@ class MavsdkBridge:
     def arm(self) -> None:
         self.issued += 1
         self.action.arm_async(self._done("arm"))
-
-    def hold(self) -> None:
-        self.issued += 1
-        self.action.hold_async(self._done("hold"))
 
     def close(self) -> None:
         from mavsdk import logging as mavsdk_logging

@@ -64,6 +64,13 @@ def test_generated_into_cache_keyed_by_xml_and_not_into_pymavlink():
     assert dialect.load().__file__ == str(path)
 
 
+def test_one_module_per_process_so_codecs_share_message_classes():
+    from coopnav_mav.link.codec import Codec
+
+    assert dialect.load() is dialect.load()
+    assert Codec().m is Codec().m
+
+
 def test_cache_key_follows_the_xml_content(tmp_path):
     copy = tmp_path / "coopnav.xml"
     shutil.copyfile(dialect.XML_PATH, copy)

@@ -138,3 +138,29 @@ def test_feasible_beats_the_papers_strategies_in_the_papers_configuration():
     assert np.all(m["feasible"] <= np.minimum(m["regional"], m["greedy"]) + 1e-3)
     assert np.median(m["regional"] - m["feasible"]) > 0.0
     assert np.all(np.array(final["feasible"]) <= np.array(final["regional"]) + 1e-3)
+
+
+def test_commitment_is_measured_from_staying_where_the_ugv_is():
+    """``feasible`` keeps its previous target unless the best beats it by more than
+    ``feasible_commit`` of the best's gain over *staying*.  Inside a (widened) keep-out
+    the UGV's own point is no candidate, so the first candidate is some lattice point:
+    the rule must score the UGV's position itself."""
+    cfg = PlannerConfig(strategy="feasible", objective="pdop", reach_epochs=25,
+                        feasible_commit=0.5)  # fmt: skip
+    G = G_with_variances(4.0, 9.0, 16.0)
+    uav, ugv = np.array([0.0, 0.0, 30.0]), np.array([50.0, 0.0, 0.0])  # 50 m < 70 m
+    cands, _ = feasible_candidates(cfg, uav, ugv)
+    assert np.hypot(*(cands[0, :2] - ugv[:2])) > 1.0  # not where the UGV stands
+    obj = make_objective(cfg, G)
+    vals = obj.evaluate(uav, cands)
+    best = int(np.argmin(vals))
+    stay = float(obj.evaluate(uav, ugv[None])[0])
+    limit_stay = vals[best] + cfg.feasible_commit * max(stay - vals[best], 0.0)
+    limit_first = vals[best] + cfg.feasible_commit * max(vals[0] - vals[best], 0.0)
+    lo, hi = sorted((limit_stay, limit_first))
+    between = np.flatnonzero((vals > lo) & (vals < hi) & (vals > vals[best]))
+    assert between.size, "no candidate tells the two rules apart"
+    k = int(between[0])
+    r = plan_step(cfg, G, uav, ugv, prev_target_enu_m=cands[k])
+    kept = bool(np.allclose(r.target_enu_m[:2], cands[k, :2], rtol=0, atol=1e-9))
+    assert kept == (vals[k] <= limit_stay)

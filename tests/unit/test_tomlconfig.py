@@ -116,3 +116,34 @@ def test_the_simulator_shares_the_loader_and_the_presets(tmp_path):
     p.write_text("[uav_gnss]\npreset = 'open-sky'\n[imu]\npreset = 'tactical'")
     sc = load_scenario(str(p))
     assert sc.uav_gnss == OPEN_SKY_GNSS and sc.imu == IMU_PRESETS["tactical"]
+
+
+def test_a_strategy_set_over_the_defaults_takes_its_own_objective(tmp_path):
+    """The app's default (feasible) derives the ``filter`` objective; a strategy given on
+    the command line or in a file without an objective takes its own (the paper's pdop for
+    greedy and regional), as the experiments fly it; a named objective is kept."""
+    from coopnav_mav.core.planner.config import PlannerConfig
+
+    assert companion_config().planner.objective == "filter"
+    for strategy in ("greedy", "regional", "none"):
+        assert (
+            companion_config(strategy=strategy).planner.objective
+            == PlannerConfig(strategy=strategy).objective
+            == "pdop"
+        )
+    p = tmp_path / "c.toml"
+    p.write_text('[planner]\nstrategy = "regional"\n')
+    assert companion_config(p).planner.objective == "pdop"
+    p.write_text('[planner]\nstrategy = "regional"\nobjective = "covariance"\n')
+    assert companion_config(p, "greedy").planner.objective == "covariance"
+    assert companion_config(p, "feasible").planner.objective == "covariance"
+
+
+@pytest.mark.parametrize(
+    "gnss", [{"mp_el_model": "bogus"}, {"mp_tau_s": -1.0}, {"code_sigma_m": -0.5}]
+)
+def test_a_bad_receiver_spec_is_refused_by_the_spec_itself(gnss):
+    """The companion's file is checked as the scenario is (the spec owns its checks), not
+    accepted and then failing at every epoch."""
+    with pytest.raises(ConfigError, match="nav.gnss"):
+        companion_config(table={"nav": {"gnss": gnss}})

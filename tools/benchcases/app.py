@@ -28,17 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from coopnav_mav.link.transports import free_udp_port
+
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = ("--scenario", "urban-canyon", "--seed", "2")
 RSS_SAMPLE_S = 2.0
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _sim(pu: int, pg: int, duration_s: float) -> subprocess.Popen:
@@ -54,7 +48,7 @@ def _app_flight(duration_s: float, *, dashboard: bool = False, latency: bool = F
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.app.runner import AppOptions, CompanionApp
 
-    pu, pg = _free_port(), _free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     console = None
     if dashboard:
         console = Console(file=open(os.devnull, "w"), force_terminal=True, width=120)  # noqa: SIM115
@@ -89,7 +83,7 @@ def _null_flight(duration_s: float) -> dict:
     from coopnav_mav.link.lockstep import NullCompanion
     from coopnav_mav.link.transports import Link
 
-    pu, pg = _free_port(), _free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     with (
         Link(f"udpin:127.0.0.1:{pu}", sysid=250, compid=191) as ua,
         Link(f"udpin:127.0.0.1:{pg}", sysid=250, compid=191) as ug,
@@ -132,7 +126,7 @@ def _latency():
 
 def _rss_1h():
     """``coopnav run`` against a 1 h lockstep flight; its VmRSS every RSS_SAMPLE_S."""
-    pu, pg = _free_port(), _free_port()
+    pu, pg = free_udp_port(), free_udp_port()
     app = subprocess.Popen(
         [sys.executable, "-m", "coopnav_mav", "run", "--uav", f"udpin:127.0.0.1:{pu}",
          "--ugv", f"udpin:127.0.0.1:{pg}", "--headless"],

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coopnav_mav.link.transports import free_udp_port
+
 N_JITTER_PERIODS = 200
 LAST_JITTER: dict[str, float] = {}
 
@@ -112,21 +114,15 @@ def _frame(codec, msgid, payload) -> bytearray:
     return bytearray(FrameBuilder(1, 1).build(msgid, codec.crc_extra[msgid], payload))
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _jitter():
     repo = Path(__file__).resolve().parents[2]
-    port = _free_port()
+    port = free_udp_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
     sock.settimeout(5.0)
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl_sim", "--uav", f"udpout:127.0.0.1:{port}",
-         "--ugv", f"udpout:127.0.0.1:{_free_port()}", "--clock", "realtime",
+         "--ugv", f"udpout:127.0.0.1:{free_udp_port()}", "--clock", "realtime",
          "--duration", "3600", "--quiet"],
         cwd=repo, stderr=subprocess.DEVNULL,
     )  # fmt: skip

@@ -36,7 +36,9 @@ the radio's noise.
 
 Partials: ``d y / d r_uav = u^T`` with ``u = (r_uav - a) / |r_uav - a|`` (Eq. 9: position
 columns only, no clock, troposphere or ambiguity), ``d y / d x_anchor = u^T M``,
-``d y / d c = 1``.  ``hacc`` is read as the horizontal radial 1-sigma
+``d y / d c = 1``, and ``d y / d b = 1`` on the pair of radios' own offset when the spec
+carries it as a state (``bias_state_sigma_m > 0``: ``beta`` is then the flag's bias plus
+``b``).  ``hacc`` is read as the horizontal radial 1-sigma
 (``sigma_E^2 + sigma_N^2 = hacc^2``, as a GNSS receiver reports ``h_acc`` from
 ``HDOP * sigma``), so each horizontal axis has ``hacc^2 / 2``.
 """

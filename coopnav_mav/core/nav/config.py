@@ -45,7 +45,8 @@ class NavConfig:
       UAV's own states;
     * ``uwb_curv_tau_s``: how fast the UWB curvature state may wander (a Gauss-Markov time
       constant with the present curvature's sigma); ``uwb_curv_sigma_scale`` scales that
-      sigma (:mod:`coopnav_mav.core.nav.uwb`);
+      sigma, ``uwb_turn_sigmas`` when a turn of the geometry restarts it
+      (:mod:`coopnav_mav.core.nav.uwb`);
     * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
       four rows in all (satellites plus ranges);
     * ``init_attitude_from_truth``: take the initial attitude from the simulator's truth

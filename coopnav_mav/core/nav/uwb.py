@@ -29,10 +29,14 @@ of the earlier position (:meth:`UwbFusion._carry`).  The state starts, with the 
 of an anchor, at the second-order moments of ``c`` under the relative-position covariance
 ``P_rel``: mean ``tr(M P_rel) / 2``, variance ``tr((M P_rel)^2) / 2``, ``M = (I - u u^T) /
 rho`` (Gelb's second-order filter; scaled by ``uwb_curv_sigma_scale``), and then wanders
-like a Gauss-Markov process with the *present* curvature's sigma and ``uwb_curv_tau_s``:
-``c`` is a quadratic of the cross-range error, its Gaussian prior fails in the tail (a start
-three sigma off across the line of sight makes ``c`` a six-sigma value), and the wander
-lets the filter recover from that at the price of some along-range information.
+as a random walk, variance ``2 v2 dt / uwb_curv_tau_s`` per step with ``v2`` the *present*
+curvature's: ``c`` is a quadratic of the cross-range error, its Gaussian prior fails in the
+tail (a start three sigma off across the line of sight makes ``c`` a six-sigma value), and
+the wander lets the filter recover from that at the price of some along-range information
+(issue #10's measurements: README, "What the UWB range buys").  When the propagated
+relative motion across the line of sight exceeds ``uwb_turn_sigmas`` of its uncertainty
+the geometry has turned: ``c`` restarts from the present curvature's moments instead of
+being carried.
 
 Nothing is deferred: every valid range is fused or rejected by its innovation gate
 (``gate_uwb_chi2``).  ``P_rel`` is the covariance of ``r + M x_a``, the UAV's error minus

@@ -6,12 +6,13 @@ out:
 
 1. *The filter's own covariance and the anchor's real error.*  The state is the UAV's
    position error ``dr`` (ENU, prior ``P``: the navigator's position block) and the
-   anchor's reported-position error ``b`` (prior ``A = diag(hacc^2, hacc^2, vacc^2)``, the
-   UGV's reported accuracy), jointly ``Z = [[P, 0], [0, A]]``.  A range from ``c`` sees the
+   anchor's reported-position error ``b`` (prior ``A``, the UGV's reported accuracy: the
+   companion passes ``diag(hacc^2/2, hacc^2/2, vacc^2)``, hacc a horizontal radial sigma as
+   the navigator reads it), jointly ``Z = [[P, 0], [0, A]]``.  A range from ``c`` sees the
    relative position: row ``h = [u^T, -u^T]``, ``u = (r_uav - c) / rho``, noise
-   ``sigma_uwb^2 + sigma_curv^2``.  ``b`` is one error common to every range of the
-   horizon (the UGV's GNSS error is correlated over minutes), so ranges along one line of
-   sight stop informing ``dr`` once they have pinned ``u . (dr - b)``.
+   ``sigma_uwb^2 + anchor_white_m^2 + sigma_curv^2``.  ``b`` is one error common to every
+   range of the horizon (the UGV's GNSS error is correlated over minutes), so ranges along
+   one line of sight stop informing ``dr`` once they have pinned ``u . (dr - b)``.
 
 2. *Changes of the line of sight.*  The recent ranges' directions ``u_1 .. u_K`` (from
    where the UGV ranged, over the anchor error's correlation time) are already in the

@@ -96,7 +96,10 @@ def plan_step(
 
     best = _argmin_finite(vals)
     if best is not None and kept_idx is not None:
-        best = _committed(vals, best, kept_idx, cfg.feasible_commit)
+        # staying scored on its own: the UGV's point is not a candidate when it is illegal
+        # (inside a widened keep-out), so cands[0] need not be where it stands
+        stay = float(_horizon_values(obj, uav, ugv[None], G_future)[0])
+        best = _committed(vals, best, kept_idx, cfg.feasible_commit, stay)
     if cfg.strategy == "none":
         target, goal = ugv.copy(), p
     elif best is None:
@@ -134,12 +137,12 @@ def plan_step(
     )
 
 
-def _committed(vals: np.ndarray, best: int, kept: int, commit: float) -> int:
+def _committed(vals: np.ndarray, best: int, kept: int, commit: float, stay: float) -> int:
     """The kept target's index unless the best beats it by more than ``commit`` of the
-    best's gain over staying (``vals[0]``, the UGV's own position)."""
+    best's gain over staying (``stay``: the objective at the UGV's own position)."""
     if not np.isfinite(vals[kept]):
         return best
-    gain = max(float(vals[0] - vals[best]), 0.0)
+    gain = max(stay - float(vals[best]), 0.0)
     return kept if vals[kept] - vals[best] <= commit * gain else best
 
 
