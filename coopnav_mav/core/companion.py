@@ -192,7 +192,11 @@ class Companion:
         )
         self.last_solution = sol
         out: list[Output] = [sol]
-        out.extend(self._plan(end, s, sig_h))
+        # the planner plans for the most probable hypothesis: its objectives and its
+        # keep-out take one Gaussian, and a two-root mixture's spread (about 100 m in the
+        # building's three-satellite start) would push the UGV out of range of the UAV
+        pos_mode, cov_mode = s.pos_mode
+        out.extend(self._plan(end, pos_mode, cov_mode))
         return out
 
     def _ensure_frame(self, pos_uav_ecef_m: np.ndarray) -> LocalFrame:
@@ -210,8 +214,11 @@ class Companion:
             return 0.0
         return base + self.cfg.keepout_sigma_k * sigma_h_m
 
-    def _plan(self, end: EpochEnd, s, sig_h: float) -> list[Output]:
+    def _plan(
+        self, end: EpochEnd, pos_uav_ecef_m: np.ndarray, pos_cov_enu_m2: np.ndarray
+    ) -> list[Output]:
         pc = self.cfg.planner
+        sig_h = float(np.max(np.sqrt(np.maximum(np.diag(pos_cov_enu_m2)[:2], 0.0))))
         t, seq = end.t_gps_s, end.epoch_seq
         hold = UgvHold(t, seq)
         ugv = self.ugv
@@ -226,15 +233,15 @@ class Companion:
         if not np.all(np.isfinite(ugv.pos_ecef_m)):
             self.rejected["ugv_position_unknown"] += 1
             return [PlannerStatus(t, seq, pc.strategy, None, self.keepout_radius_m(sig_h)), hold]
-        frame = self._ensure_frame(s.pos_ecef_m)
-        uav = frame.ecef2enu(s.pos_ecef_m)
+        frame = self._ensure_frame(pos_uav_ecef_m)
+        uav = frame.ecef2enu(pos_uav_ecef_m)
         ugv_enu = frame.ecef2enu(ugv.pos_ecef_m)
         G = self.nav.geometry_enu()
         radius = self.keepout_radius_m(sig_h)
         cfg = replace(pc, keepout_radius_m=radius) if radius != pc.keepout_radius_m else pc
         anchor_cov, prev_anchor = self._anchor_terms(frame, t)
         try:
-            res = plan_step(cfg, G, uav, ugv_enu, P_pos_enu_m2=s.pos_cov_enu_m2,
+            res = plan_step(cfg, G, uav, ugv_enu, P_pos_enu_m2=pos_cov_enu_m2,
                             sigma_uwb_m=self.cfg.nav.uwb.filter_sigma_m,
                             anchor_cov_enu_m2=anchor_cov, prev_anchor_enu_m=prev_anchor,
                             prev_target_enu_m=self._target)  # fmt: skip

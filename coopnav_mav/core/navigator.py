@@ -125,6 +125,18 @@ class NavSnapshot:
     uwb_test_ratio: float
     counters: Mapping[str, int]
     health: Mapping[str, bool]
+    # the running (most probable) hypothesis alone; the same as pos_ecef_m/pos_cov_enu_m2
+    # but while the start-up is ambiguous (those are then the mixture's): what a planner
+    # that needs one Gaussian plans for
+    pos_mode_ecef_m: np.ndarray | None = None
+    pos_cov_mode_enu_m2: np.ndarray | None = None
+
+    @property
+    def pos_mode(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(pos_ecef_m, pos_cov_enu_m2)`` of the running hypothesis alone."""
+        if self.pos_mode_ecef_m is None or self.pos_cov_mode_enu_m2 is None:
+            return self.pos_ecef_m, self.pos_cov_enu_m2
+        return self.pos_mode_ecef_m, self.pos_cov_mode_enu_m2
 
     @property
     def pos_sigma_enu_m(self) -> np.ndarray:
@@ -423,13 +435,16 @@ class Navigator:
         return dop.geometry_matrix(u @ R_enu2ecef(float(lat), float(lon)))
 
     def pos_enu(self, frame: LocalFrame) -> np.ndarray:
-        """Current position in ``frame``'s ENU (m); NaN before start-up."""
+        """Current reported position (:meth:`_reported`) in ``frame``'s ENU (m); NaN before
+        start-up."""
         if self._fs is None:
             return np.full(3, np.nan)
-        return frame.ecef2enu(self._fs.motion.pos())
+        return frame.ecef2enu(self.position())
 
     def snapshot(self) -> NavSnapshot:
-        """A copy of the filter's state and diagnostics (covariance propagated to now)."""
+        """A copy of the filter's state and diagnostics (covariance propagated to now; the
+        position and its covariance are the hypotheses' mixture while the start-up is
+        ambiguous, :meth:`_reported`)."""
         cnt = MappingProxyType(self.counters)
         fs = self._fs
         if fs is None:
@@ -449,10 +464,14 @@ class Navigator:
                 uwb_test_ratio=math.nan, counters=cnt, health=self._health(),
             )  # fmt: skip
         es, motion, g, w = fs.es, fs.motion, self._gnss, self._uwb
-        pos = motion.pos()
+        pos, P = self._reported()
         lat, lon, h = (float(v) for v in ecef2lla(pos))
         R = R_enu2ecef(lat, lon)
-        P = fs.P_now()
+        mode_pos = mode_cov = None
+        if len(self._hyps) > 1:
+            mode_pos = motion.pos()
+            R_m = R_enu2ecef(*(float(v) for v in ecef2lla(mode_pos)[:2]))
+            mode_cov = R_m.T @ fs.P_now()[POS, POS] @ R_m
         G = self.geometry_enu()
         pd = dop.dops(G).pdop if G.shape[0] else math.inf
         pa = pd
@@ -494,7 +513,43 @@ class Navigator:
             uwb_test_ratio=w.test_ratio,
             counters=cnt,
             health=self._health(),
+            pos_mode_ecef_m=mode_pos,
+            pos_cov_mode_enu_m2=mode_cov,
         )
+
+    def hypothesis_weights(self) -> np.ndarray:
+        """Posterior probabilities of the hypotheses (running filter first): ``w_i`` in
+        proportion to ``exp(-score_i / 2)``, the scores being -2 log-likelihoods."""
+        sc = np.array([h.score for h in self._hyps])
+        if sc.size == 0:
+            return sc
+        w = np.exp(-0.5 * (sc - sc.min()))
+        return w / w.sum()
+
+    def _reported(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(pos_ecef_m, P)``: the position and full covariance reported, both propagated
+        to now.  With one hypothesis, the running filter's.  While several live, the
+        position is their mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate
+        of a Gaussian sum; the best alone would jump between two solutions tens of metres
+        apart as their scores trade places) and the position block of ``P`` grows to cover
+        the mixture's covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running
+        filter's ``P`` plus the positive part of the difference, so ``P`` stays a
+        covariance (its other states are the running filter's)."""
+        fs = self._fs
+        pos, P = fs.motion.pos(), fs.P_now()
+        if len(self._hyps) < 2:
+            return pos, P
+        w = self.hypothesis_weights()
+        r = np.array([h.fs.motion.pos() for h in self._hyps])
+        mean = w @ r
+        dr = r - mean
+        mix = np.einsum("i,ij,ik->jk", w, dr, dr)
+        mix += w[0] * P[POS, POS]
+        for wi, h in zip(w[1:], self._hyps[1:], strict=True):
+            mix += wi * h.fs.P_now()[POS, POS]
+        lam, V = np.linalg.eigh(mix - P[POS, POS])
+        P[POS, POS] += (V * np.maximum(lam, 0.0)) @ V.T
+        return mean, P
 
     def _health(self) -> Mapping[str, bool]:
         fs = self._fs
@@ -516,13 +571,19 @@ class Navigator:
 
     # convenience for tests and tools
     def position(self) -> np.ndarray:
-        return np.full(3, np.nan) if self._fs is None else self._fs.motion.pos()
+        """The reported position (ECEF, m; :meth:`_reported`)."""
+        if self._fs is None:
+            return np.full(3, np.nan)
+        if len(self._hyps) < 2:
+            return self._fs.motion.pos()
+        return self._reported()[0]
 
     def pos_cov_ecef(self) -> np.ndarray:
-        """Position covariance (ECEF, m^2) propagated to the last covariance sub-step."""
+        """The reported position's covariance (ECEF, m^2) propagated to the last covariance
+        sub-step."""
         if self._fs is None:
             return np.full((3, 3), np.nan)
-        return self._fs.P_now()[POS, POS]
+        return self._reported()[1][POS, POS]
 
     @property
     def state(self) -> FilterState | None:
