@@ -464,14 +464,14 @@ class Navigator:
                 uwb_test_ratio=math.nan, counters=cnt, health=self._health(),
             )  # fmt: skip
         es, motion, g, w = fs.es, fs.motion, self._gnss, self._uwb
-        pos, P = self._reported()
+        pos, P, P_run = self._reported()
         lat, lon, h = (float(v) for v in ecef2lla(pos))
         R = R_enu2ecef(lat, lon)
         mode_pos = mode_cov = None
         if len(self._hyps) > 1:
             mode_pos = motion.pos()
             R_m = R_enu2ecef(*(float(v) for v in ecef2lla(mode_pos)[:2]))
-            mode_cov = R_m.T @ fs.P_now()[POS, POS] @ R_m
+            mode_cov = R_m.T @ P_run @ R_m
         G = self.geometry_enu()
         pd = dop.dops(G).pdop if G.shape[0] else math.inf
         pa = pd
@@ -526,10 +526,11 @@ class Navigator:
         w = np.exp(-0.5 * (sc - sc.min()))
         return w / w.sum()
 
-    def _reported(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(pos_ecef_m, P)``: the position and full covariance reported, both propagated
-        to now.  With one hypothesis, the running filter's.  While several live, the
-        position is their mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate
+    def _reported(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(pos_ecef_m, P, P_run_pos)``: the position and full covariance reported, both
+        propagated to now, and the running filter's own position covariance (ECEF).  With
+        one hypothesis, the running filter's.  While several live, the position is their
+        mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate
         of a Gaussian sum; the best alone would jump between two solutions tens of metres
         apart as their scores trade places) and the position block of ``P`` grows to cover
         the mixture's covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running
@@ -538,18 +539,19 @@ class Navigator:
         fs = self._fs
         pos, P = fs.motion.pos(), fs.P_now()
         if len(self._hyps) < 2:
-            return pos, P
+            return pos, P, P[POS, POS]
+        P_run = P[POS, POS].copy()
         w = self.hypothesis_weights()
         r = np.array([h.fs.motion.pos() for h in self._hyps])
         mean = w @ r
         dr = r - mean
         mix = np.einsum("i,ij,ik->jk", w, dr, dr)
-        mix += w[0] * P[POS, POS]
+        mix += w[0] * P_run
         for wi, h in zip(w[1:], self._hyps[1:], strict=True):
             mix += wi * h.fs.P_now()[POS, POS]
-        lam, V = np.linalg.eigh(mix - P[POS, POS])
+        lam, V = np.linalg.eigh(mix - P_run)
         P[POS, POS] += (V * np.maximum(lam, 0.0)) @ V.T
-        return mean, P
+        return mean, P, P_run
 
     def _health(self) -> Mapping[str, bool]:
         fs = self._fs
