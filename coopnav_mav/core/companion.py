@@ -220,19 +220,15 @@ class Companion:
         pc = self.cfg.planner
         sig_h = float(np.max(np.sqrt(np.maximum(np.diag(pos_cov_enu_m2)[:2], 0.0))))
         t, seq = end.t_gps_s, end.epoch_seq
-        hold = UgvHold(t, seq)
         ugv = self.ugv
         fresh = ugv is not None and self._ugv_t is not None and abs(self._ugv_t - t) < 1.5
         if not self.cfg.plan or pc.strategy == "none" or not fresh:
-            if self.cfg.plan and pc.strategy != "none":
-                self.rejected["no_ugv_state"] += 1
-            self.last_status = PlannerStatus(
-                t, seq, pc.strategy, None, self.keepout_radius_m(sig_h)
+            planning = self.cfg.plan and pc.strategy != "none"
+            return self._held(
+                end, self.keepout_radius_m(sig_h), "no_ugv_state" if planning else None
             )
-            return [self.last_status, hold]
         if not np.all(np.isfinite(ugv.pos_ecef_m)):
-            self.rejected["ugv_position_unknown"] += 1
-            return [PlannerStatus(t, seq, pc.strategy, None, self.keepout_radius_m(sig_h)), hold]
+            return self._held(end, self.keepout_radius_m(sig_h), "ugv_position_unknown")
         frame = self._ensure_frame(pos_uav_ecef_m)
         uav = frame.ecef2enu(pos_uav_ecef_m)
         ugv_enu = frame.ecef2enu(ugv.pos_ecef_m)
@@ -246,8 +242,7 @@ class Companion:
                             anchor_cov_enu_m2=anchor_cov, prev_anchor_enu_m=prev_anchor,
                             prev_target_enu_m=self._target)  # fmt: skip
         except ValueError:
-            self.rejected["planner_input"] += 1
-            return [PlannerStatus(t, seq, pc.strategy, None, radius), hold]
+            return self._held(end, radius, "planner_input")
         nxt = res.next_pos_ugv_enu_m
         self._target = res.target_enu_m if np.all(np.isfinite(res.target_enu_m)) else None
         inside = radius > 0 and float(np.hypot(*(nxt[:2] - uav[:2]))) < radius - 1e-6
@@ -264,9 +259,19 @@ class Companion:
         self.last_status = status
         if deeper or fenced or not np.all(np.isfinite(nxt)):
             self.rejected["unsafe_plan"] += 1
-            return [status, hold]
+            return [status, UgvHold(t, seq)]
         target = np.array([nxt[0], nxt[1], ugv_enu[2]])
         return [status, UgvGoto(t, frame.enu2ecef(target), seq)]
+
+    def _held(self, end: EpochEnd, radius_m: float, reason: str | None) -> list[Output]:
+        """No plan this epoch: a status without a target, which becomes ``last_status``
+        (what the dashboard shows: never the target of an earlier epoch), and a hold;
+        ``reason`` is counted in :attr:`rejected` when given."""
+        if reason is not None:
+            self.rejected[reason] += 1
+        pc = self.cfg.planner
+        self.last_status = PlannerStatus(end.t_gps_s, end.epoch_seq, pc.strategy, None, radius_m)
+        return [self.last_status, UgvHold(end.t_gps_s, end.epoch_seq)]
 
     def _anchor_terms(self, frame: LocalFrame, t: float):
         """For the ``filter`` objective: the UGV's reported position covariance (ENU, from
