@@ -47,6 +47,7 @@ import numpy as np
 
 from coopnav_mav.cliutil import UserError, positive_float, positive_int
 from coopnav_mav.core.ekf import CHI2_3DOF_P99
+from coopnav_mav.core.runrecord import median_finite
 
 STRATEGIES = ("none", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
@@ -256,11 +257,6 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
 
 
-def _median(x: np.ndarray) -> float | None:
-    x = x[np.isfinite(x)]
-    return float(np.median(x)) if x.size else None
-
-
 def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
@@ -296,12 +292,12 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "rms_n_m": _num(_rms(e[:, 1])),
         "rms_v_m": _num(_rms(e[:, 2])),
         "rms_3d_m": _num(_rms(d3)),
-        "median_3d_m": _median(d3),
+        "median_3d_m": median_finite(d3),
         "nees_in_band": _num(float(np.mean(a["nees"] < CHI2_3DOF_P99))) if len(seqs) else None,
         "uwb_used": r["uwb_used"],
         "uwb_rejected": r["uwb_rejected"],
-        "pdop_gnss_median": _median(a["pdop_gnss"]),
-        "pdop_aug_median": _median(a["pdop_aug"]),
+        "pdop_gnss_median": median_finite(a["pdop_gnss"]),
+        "pdop_aug_median": median_finite(a["pdop_aug"]),
         "ugv_path_m": path if moved else None,
         "ugv_min_distance_m": _num(float(horiz.min())) if horiz.size and moved else None,
         "ugv_final_distance_m": _num(float(horiz[-1])) if horiz.size and moved else None,
@@ -351,11 +347,11 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "rms_n_m": _mean([p["rms_n_m"] for p in per]),
             "rms_v_m": _mean([p["rms_v_m"] for p in per]),
             "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
-            "median_3d_m": _median(np.linalg.norm(err, axis=1)),
+            "median_3d_m": median_finite(np.linalg.norm(err, axis=1)),
             "nees_in_band": _num(float(np.mean(nees < CHI2_3DOF_P99))) if nees.size else None,
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
-            "pdop_gnss_median": _median(cat("pdop_gnss")),
-            "pdop_aug_median": _median(cat("pdop_aug")),
+            "pdop_gnss_median": median_finite(cat("pdop_gnss")),
+            "pdop_aug_median": median_finite(cat("pdop_aug")),
             "per_run": per,
         }
     return out

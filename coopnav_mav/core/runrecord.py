@@ -476,8 +476,8 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
         "strategy": c.strategy if c.strategy is not None else (r.strategy or None),
         "rms_enu_m": rms_enu,
         "rms_3d_m": rms_3d,
-        "pdop_gnss_median": _median(r.pdop_gnss),
-        "pdop_aug_median": _median(r.pdop_aug),
+        "pdop_gnss_median": median_finite(r.pdop_gnss),
+        "pdop_aug_median": median_finite(r.pdop_aug),
         "uwb_used": int(c.uwb_used)
         if c.uwb_used is not None
         else int(np.count_nonzero(health & NavHealth.UWB_USED)),
@@ -495,6 +495,8 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
     return out
 
 
-def _median(x: np.ndarray) -> float | None:
+def median_finite(x: np.ndarray) -> float | None:
+    """The median of the finite entries of ``x``; None when there are none (a JSON null)."""
+    x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
-    return _finite_or_none(float(np.median(x))) if x.size else None
+    return float(np.median(x)) if x.size else None
