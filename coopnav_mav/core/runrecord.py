@@ -445,12 +445,37 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+PATH_DEADBAND_M = 1.0
+"""A reported track's step counts toward its length once it is this far from the last
+point counted: a parked UGV's reported fix jitters by centimetres every epoch."""
+
+
+def path_length_m(track_m: np.ndarray, deadband_m: float = PATH_DEADBAND_M) -> float:
+    """Length of a reported track ``(N, k)`` (rows with a NaN skipped), measured like an
+    odometer with a deadband: a point counts once it lies ``deadband_m`` or more from the
+    last point counted, and the last point closes the track.  Summed epoch by epoch, a
+    parked UGV's 8 cm of jitter each epoch would read 20 m over four minutes; a driving
+    one loses at most ``deadband_m`` per turn of its path."""
+    pts = np.asarray(track_m, dtype=float)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) < 2:
+        return 0.0
+    total, last = 0.0, pts[0]
+    for p in pts[1:]:  # once per run, a few hundred epochs: no hot path
+        d = float(np.linalg.norm(p - last))
+        if d >= deadband_m:
+            total += d
+            last = p
+    return total + float(np.linalg.norm(pts[-1] - last))
+
+
 def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
     """The run's summary, JSON-ready, with exactly :data:`SUMMARY_KEYS` in that order.
 
     * ``rms_enu_m`` [E, N, U] and ``rms_3d_m`` over the epochs with truth; null without;
     * ``pdop_*_median`` over the finite PDOPs; null without;
-    * ``ugv_path_m``: the horizontal length of the UGV's reported track (epoch by epoch);
+    * ``ugv_path_m``: the horizontal length of the UGV's reported track
+      (:func:`path_length_m`, a 1 m deadband against its jitter);
     * the rest from ``counters`` (:class:`RunCounters`, whose ``None`` fields fall back to
       the record)."""
     c = counters if counters is not None else RunCounters()
@@ -463,9 +488,7 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
         rms_3d = float(np.sqrt(ms.sum()))
     else:
         rms_enu, rms_3d = None, None
-    en = r.ugv_pos_enu_m[:, :2]
-    en = en[np.isfinite(en).all(axis=1)]
-    path = float(np.linalg.norm(np.diff(en, axis=0), axis=1).sum()) if len(en) > 1 else 0.0
+    path = path_length_m(r.ugv_pos_enu_m[:, :2])
     if c.duration_s is not None:
         duration = float(c.duration_s)
     else:

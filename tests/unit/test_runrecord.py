@@ -7,14 +7,19 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from coopnav_mav.core import frames
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.runrecord import (
+    PATH_DEADBAND_M,
     SUMMARY_KEYS,
     RecordBuilder,
     RunCounters,
+    path_length_m,
     run_summary,
 )
 from coopnav_mav.core.types import (
@@ -167,3 +172,30 @@ def test_an_empty_run_builds_and_summarises():
     s = run_summary(r)
     assert s["duration_s"] == 0.0 and s["pdop_gnss_median"] is None and s["ugv_path_m"] == 0.0
     json.dumps(s, allow_nan=False)
+
+
+def test_path_length_ignores_a_parked_ugvs_jitter():
+    rng = np.random.default_rng(7)
+    track = np.array([30.0, -12.0]) + rng.normal(0.0, 0.08, size=(240, 2))  # 8 cm per axis
+    epoch_by_epoch = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
+    assert epoch_by_epoch > 20.0
+    assert path_length_m(track) < PATH_DEADBAND_M
+
+
+def test_path_length_of_a_circle_and_of_a_track_with_gaps():
+    t = np.linspace(0.0, 2.0 * np.pi, 1001)
+    circle = 20.0 * np.column_stack((np.cos(t), np.sin(t)))  # 0.126 m steps
+    assert path_length_m(circle) == pytest.approx(2.0 * np.pi * 20.0, abs=0.1)
+    line = np.column_stack((np.arange(10.0), np.zeros(10)))
+    line[4] = np.nan
+    assert path_length_m(line) == pytest.approx(9.0, abs=1e-9)
+    assert path_length_m(line[:1]) == 0.0 and path_length_m(np.full((3, 2), np.nan)) == 0.0
+
+
+@given(arrays(np.float64, st.tuples(st.integers(2, 40), st.just(2)), elements=st.floats(-50, 50)))
+@settings(max_examples=200, deadline=None)
+def test_path_length_lies_between_the_chord_and_the_epoch_by_epoch_sum(track):
+    path = path_length_m(track)
+    steps = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
+    chord = float(np.linalg.norm(track[-1] - track[0]))
+    assert chord - 1e-9 <= path <= steps + 1e-9
