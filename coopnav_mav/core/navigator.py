@@ -530,12 +530,12 @@ class Navigator:
         """``(pos_ecef_m, P, P_run_pos)``: the position and full covariance reported, both
         propagated to now, and the running filter's own position covariance (ECEF).  With
         one hypothesis, the running filter's.  While several live, the position is their
-        mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate
-        of a Gaussian sum; the best alone would jump between two solutions tens of metres
-        apart as their scores trade places) and the position block of ``P`` grows to cover
-        the mixture's covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running
-        filter's ``P`` plus the positive part of the difference, so ``P`` stays a
-        covariance (its other states are the running filter's)."""
+        mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate of a Gaussian sum;
+        the best alone would jump between two solutions tens of metres apart as their
+        scores trade places) and the position block of ``P`` grows to cover the mixture's
+        covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running filter's ``P``
+        plus the positive part of the difference, so ``P`` stays a covariance (its other
+        states are the running filter's)."""
         fs = self._fs
         pos, P = fs.motion.pos(), fs.P_now()
         if len(self._hyps) < 2:
