@@ -47,7 +47,7 @@ import numpy as np
 
 from coopnav_mav.cliutil import UserError, positive_float, positive_int
 from coopnav_mav.core.ekf import CHI2_3DOF_P99
-from coopnav_mav.core.runrecord import median_finite
+from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_length_m
 
 STRATEGIES = ("none", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
@@ -257,10 +257,6 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
 
 
-def _num(v: float) -> float | None:
-    return float(v) if math.isfinite(v) else None
-
-
 def _on(r: dict, seqs: np.ndarray) -> dict:
     """The run's per-epoch arrays restricted to the epochs ``seqs`` (a subset of its own)."""
     i = np.searchsorted(r["seq"], seqs)
@@ -275,9 +271,7 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
     moved = r["strategy"] != "none"
     ugv = r["ugv_true_enu_m"]  # the whole run's track for the path
     ok = np.isfinite(ugv).all(axis=1)
-    path = (
-        float(np.linalg.norm(np.diff(ugv[ok, :2], axis=0), axis=1).sum()) if ok.sum() > 1 else 0.0
-    )
+    path = path_length_m(ugv[:, :2], deadband_m=0.0)
     horiz = np.hypot(*(ugv[ok, :2] - r["uav_true_enu_m"][ok, :2]).T)
     d3 = np.linalg.norm(e, axis=1)
     return {
@@ -288,19 +282,19 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "epochs": r["epochs"],
         "epochs_with_solution": int(len(r["seq"])),
         "epochs_compared": int(len(seqs)),
-        "rms_e_m": _num(_rms(e[:, 0])),
-        "rms_n_m": _num(_rms(e[:, 1])),
-        "rms_v_m": _num(_rms(e[:, 2])),
-        "rms_3d_m": _num(_rms(d3)),
+        "rms_e_m": finite_or_none(_rms(e[:, 0])),
+        "rms_n_m": finite_or_none(_rms(e[:, 1])),
+        "rms_v_m": finite_or_none(_rms(e[:, 2])),
+        "rms_3d_m": finite_or_none(_rms(d3)),
         "median_3d_m": median_finite(d3),
-        "nees_in_band": _num(float(np.mean(a["nees"] < CHI2_3DOF_P99))) if len(seqs) else None,
+        "nees_in_band": finite_or_none(float(np.mean(a["nees"] < CHI2_3DOF_P99))) if len(seqs) else None,
         "uwb_used": r["uwb_used"],
         "uwb_rejected": r["uwb_rejected"],
         "pdop_gnss_median": median_finite(a["pdop_gnss"]),
         "pdop_aug_median": median_finite(a["pdop_aug"]),
         "ugv_path_m": path if moved else None,
-        "ugv_min_distance_m": _num(float(horiz.min())) if horiz.size and moved else None,
-        "ugv_final_distance_m": _num(float(horiz[-1])) if horiz.size and moved else None,
+        "ugv_min_distance_m": finite_or_none(float(horiz.min())) if horiz.size and moved else None,
+        "ugv_final_distance_m": finite_or_none(float(horiz[-1])) if horiz.size and moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
     }  # fmt: skip
 
@@ -348,7 +342,9 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "rms_v_m": _mean([p["rms_v_m"] for p in per]),
             "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
             "median_3d_m": median_finite(np.linalg.norm(err, axis=1)),
-            "nees_in_band": _num(float(np.mean(nees < CHI2_3DOF_P99))) if nees.size else None,
+            "nees_in_band": finite_or_none(float(np.mean(nees < CHI2_3DOF_P99)))
+            if nees.size
+            else None,
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
             "pdop_gnss_median": median_finite(cat("pdop_gnss")),
             "pdop_aug_median": median_finite(cat("pdop_aug")),

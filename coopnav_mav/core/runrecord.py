@@ -441,7 +441,8 @@ def concat_records(records: Sequence[RunRecord]) -> RunRecord:
 # ----------------------------------------------------------------------------- summary
 
 
-def _finite_or_none(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
+    """``x`` as a float, or None (a JSON null) when it is NaN or infinite."""
     return float(x) if math.isfinite(x) else None
 
 
@@ -455,11 +456,14 @@ def path_length_m(track_m: np.ndarray, deadband_m: float = PATH_DEADBAND_M) -> f
     odometer with a deadband: a point counts once it lies ``deadband_m`` or more from the
     last point counted, and the last point closes the track.  Summed epoch by epoch, a
     parked UGV's 8 cm of jitter each epoch would read 20 m over four minutes; a driving
-    one loses at most ``deadband_m`` per turn of its path."""
+    one loses at most ``deadband_m`` per turn of its path.  ``deadband_m = 0``: the sum of
+    every step (a simulator's true track)."""
     pts = np.asarray(track_m, dtype=float)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < 2:
         return 0.0
+    if deadband_m <= 0.0:  # a true track: every step
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     total, last = 0.0, pts[0]
     for p in pts[1:]:  # once per run, a few hundred epochs: no hot path
         d = float(np.linalg.norm(p - last))
