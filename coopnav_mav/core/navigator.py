@@ -53,6 +53,7 @@ from coopnav_mav.core.nav.startup import (
     initial_solutions,
 )
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
+from coopnav_mav.core.nav import sphere
 from coopnav_mav.core.nav.uwb import UwbFusion
 from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS, TROPO
 from coopnav_mav.core.types import (
@@ -65,7 +66,7 @@ from coopnav_mav.core.types import (
     VehicleState,
 )
 
-_OWN_COUNTERS = ("imu", "imu_stale", "gnss_epochs", "uwb", "inits", "mirrors")
+_OWN_COUNTERS = ("imu", "imu_stale", "gnss_epochs", "uwb", "inits", "mirrors", "sphere_failed")
 MAX_HYPOTHESES = 3
 """Start-up solutions followed at once after an ambiguous start."""
 HYPOTHESIS_MARGIN = 13.8
@@ -77,6 +78,9 @@ MIRROR_BELOW_M = 5.0
 """A UAV estimated this far below its UGV starts a mirror hypothesis (``_check_mirror``)."""
 BELOW_GROUND_PRIOR = 6.0
 """The prior penalty of the hypothesis below the UGV: odds of exp(3), 20 to 1, against."""
+MIRROR_SIGMAS = 2.0
+"""On a free range track, how many of its own height sigmas below the UGV (beyond
+``MIRROR_BELOW_M``) the running filter must be before its mirror is followed."""
 
 __all__ = [
     "ANCHOR_MODES",
@@ -352,7 +356,8 @@ class Navigator:
             x0[DRIFT] = sol.clock_drift_mps if math.isfinite(sol.clock_drift_mps) else 0.0
             es = ErrorState(initial_covariance(c, sol, att), x0)
             fs = FilterState(c, es, motion, dict.fromkeys(COUNTERS, 0))
-            h = _Hypothesis(fs, GnssFusion(fs), UwbFusion(fs))
+            gnss = GnssFusion(fs)
+            h = _Hypothesis(fs, gnss, UwbFusion(fs, gnss))
             if self._ugv_epoch is not None:
                 h.uwb.anchors.on_ugv_epoch(self._ugv_epoch)
             if self._ugv_fix is not None:
@@ -386,7 +391,11 @@ class Navigator:
         the running filter puts the UAV more than ``MIRROR_BELOW_M`` below its UGV, follow
         the reflected state as a second hypothesis, the one below ground carrying a prior
         penalty (``BELOW_GROUND_PRIOR``: the UAV flies above the UGV), and let the data
-        decide (:meth:`_rank`)."""
+        decide (:meth:`_rank`).  On a free range track (:mod:`coopnav_mav.core.nav.uwb`)
+        the range's own sphere carries that prior when the solution is reported, and the
+        running filter's height is the satellites' (poor in the building: tens of metres):
+        the mirror is followed only when that height is ``MIRROR_SIGMAS`` of its own sigma
+        below as well, the motion between ranges having pulled it there."""
         if len(self._hyps) != 1 or not np.all(np.isfinite(u.anchor_pos_ecef_m)):
             return
         h = self._hyps[0]
@@ -395,7 +404,10 @@ class Navigator:
         up = R_enu2ecef(float(lat), float(lon))[:, 2]
         r = h.fs.motion.pos()
         d_up = float((r - a) @ up)
-        if d_up >= -MIRROR_BELOW_M:
+        margin = MIRROR_BELOW_M
+        if h.uwb.free_track(u.anchor_id):
+            margin += MIRROR_SIGMAS * math.sqrt(float(up @ h.fs.es.P[POS, POS] @ up))
+        if d_up >= -margin:
             return
         m = copy.deepcopy(h)
         r_m = r - 2.0 * d_up * up
@@ -464,12 +476,12 @@ class Navigator:
                 uwb_test_ratio=math.nan, counters=cnt, health=self._health(),
             )  # fmt: skip
         es, motion, g, w = fs.es, fs.motion, self._gnss, self._uwb
-        pos, P, P_run = self._reported()
+        pos, P, run_pos, P_run = self._reported()
         lat, lon, h = (float(v) for v in ecef2lla(pos))
         R = R_enu2ecef(lat, lon)
         mode_pos = mode_cov = None
         if len(self._hyps) > 1:
-            mode_pos = motion.pos()
+            mode_pos = run_pos
             R_m = R_enu2ecef(*(float(v) for v in ecef2lla(mode_pos)[:2]))
             mode_cov = R_m.T @ P_run @ R_m
         G = self.geometry_enu()
@@ -526,32 +538,51 @@ class Navigator:
         w = np.exp(-0.5 * (sc - sc.min()))
         return w / w.sum()
 
-    def _reported(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(pos_ecef_m, P, P_run_pos)``: the position and full covariance reported, both
-        propagated to now, and the running filter's own position covariance (ECEF).  With
-        one hypothesis, the running filter's.  While several live, the position is their
-        mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate of a Gaussian sum;
-        the best alone would jump between two solutions tens of metres apart as their
-        scores trade places) and the position block of ``P`` grows to cover the mixture's
-        covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running filter's ``P``
-        plus the positive part of the difference, so ``P`` stays a covariance (its other
-        states are the running filter's)."""
-        fs = self._fs
+    def _on_sphere(self, h: _Hypothesis) -> tuple[np.ndarray, np.ndarray]:
+        """``(pos_ecef_m, P)`` of one hypothesis, propagated to now, with its free range
+        tracks' spheres applied (:mod:`coopnav_mav.core.nav.sphere`: the exact posterior of
+        its Gaussian and the curvature identity; never fed back).  One track after another
+        when there are several anchors, each on the Gaussian the last one left."""
+        fs = h.fs
         pos, P = fs.motion.pos(), fs.P_now()
-        if len(self._hyps) < 2:
-            return pos, P, P[POS, POS]
-        P_run = P[POS, POS].copy()
+        for Hz, S, d_hat, c_bar, u, up in h.uwb.sphere_terms(fs.motion.t):
+            try:
+                mu, Sig = sphere.moments(
+                    d_hat, c_bar, S, u, up, MIRROR_BELOW_M, BELOW_GROUND_PRIOR
+                )
+            except (ValueError, np.linalg.LinAlgError):
+                self._own["sphere_failed"] += 1
+                continue
+            dx, P = sphere.condition(P, Hz, S, mu, Sig)
+            pos = pos + dx[POS]
+        return pos, P
+
+    def _reported(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(pos_ecef_m, P, pos_run, P_run_pos)``: the position and full covariance
+        reported, both propagated to now and on the ranges' spheres (:meth:`_on_sphere`),
+        and the running hypothesis' own position and its covariance (ECEF).  With one hypothesis, its own.  While
+        several live, the position is their mixture's mean ``sum w_i r_i`` (the
+        minimum-mean-square estimate of a Gaussian sum; the best alone would jump between
+        two solutions tens of metres apart as their scores trade places) and the position
+        block of ``P`` grows to cover the mixture's covariance ``sum w_i (P_i + (r_i -
+        r)(r_i - r)^T)``: the running hypothesis' ``P`` plus the positive part of the
+        difference, so ``P`` stays a covariance (its other states are the running
+        hypothesis')."""
+        rep = [self._on_sphere(h) for h in self._hyps]
+        pos, P = rep[0]
+        if len(rep) < 2:
+            return pos, P, pos, P[POS, POS]
+        run_pos, P_run = pos, P[POS, POS].copy()
         w = self.hypothesis_weights()
-        r = np.array([h.fs.motion.pos() for h in self._hyps])
+        r = np.array([p for p, _ in rep])
         mean = w @ r
         dr = r - mean
         mix = np.einsum("i,ij,ik->jk", w, dr, dr)
-        mix += w[0] * P_run
-        for wi, h in zip(w[1:], self._hyps[1:], strict=True):
-            mix += wi * h.fs.P_now()[POS, POS]
+        for wi, (_, Pi) in zip(w, rep, strict=True):
+            mix += wi * Pi[POS, POS]
         lam, V = np.linalg.eigh(mix - P_run)
         P[POS, POS] += (V * np.maximum(lam, 0.0)) @ V.T
-        return mean, P, P_run
+        return mean, P, run_pos, P_run
 
     def _health(self) -> Mapping[str, bool]:
         fs = self._fs
@@ -576,8 +607,6 @@ class Navigator:
         """The reported position (ECEF, m; :meth:`_reported`)."""
         if self._fs is None:
             return np.full(3, np.nan)
-        if len(self._hyps) < 2:
-            return self._fs.motion.pos()
         return self._reported()[0]
 
     def pos_cov_ecef(self) -> np.ndarray:

@@ -1,6 +1,8 @@
 """``coopnav experiment uwb-gain`` (issue #10): its JSON on a short run, and the truth
-oracle that says where the range's information is lost (``--oracle``): it changes only the
-runs with UWB, and linearised at the truth the range helps more than ours does."""
+oracles that say where the range's information is lost (``--oracle``): they change only the
+runs with UWB, and with the UGV's true position as the anchor the range helps more than
+with its report (since the range's sphere is applied exactly, the report's error is what
+the range loses; linearising at the true line of sight is no longer a ceiling)."""
 
 from __future__ import annotations
 
@@ -21,20 +23,22 @@ def gain(tmp_path, *flags) -> dict:
     return json.loads(out.read_text())
 
 
-def test_the_oracle_changes_only_the_runs_with_uwb_and_says_what_linearisation_costs(
+def test_the_oracles_change_only_the_runs_with_uwb_and_say_what_the_anchor_costs(
     tmp_path, capsys
 ):
     ours = gain(tmp_path)
-    oracle = gain(tmp_path, "--oracle", "range")
-    assert capsys.readouterr().out.count("a diagnosis from the simulator's truth") == 1
-    assert (ours["oracle"], oracle["oracle"]) == ("off", "range")
+    anchor = gain(tmp_path, "--oracle", "anchor")
+    rng = gain(tmp_path, "--oracle", "range")
+    assert capsys.readouterr().out.count("a diagnosis from the simulator's truth") == 2
+    assert (ours["oracle"], anchor["oracle"], rng["oracle"]) == ("off", "anchor", "range")
     for name in ("building", "urban-canyon"):
-        a, b = ours["scenarios"][name], oracle["scenarios"][name]
-        assert a["none"] == b["none"]
+        a, b, c = (r["scenarios"][name] for r in (ours, anchor, rng))
+        assert a["none"] == b["none"] == c["none"]
         assert set(a) == {"none", "uwb", "common_epochs", "ratio", "deferred_share", "per_run"}
         assert a["uwb"]["uwb_used"] == a["uwb"]["uwb_total"] == 120
         assert a["deferred_share"] == 0.0
-        # the range linearised at the truth (its curvature known) against ours
+        assert c["uwb"]["rms_3d_m"] != a["uwb"]["rms_3d_m"]
+        # the UGV's true position as the anchor against its report
         assert b["uwb"]["rms_3d_m"] < a["uwb"]["rms_3d_m"]
 
 

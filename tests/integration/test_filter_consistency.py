@@ -7,14 +7,13 @@ expected value 2.37 (the chi-square median: neither over- nor grossly under-conf
 bulk; a median, so that one run off for its whole length does not decide it).  Ten seeds per scenario, the
 filter's default configuration (UWB on, the UGV parked where the scenario puts it).
 
-Measured (30 seeds, 300 s; README): urban canyon 99.1 % of epochs, building 90.8 %.  On
-the ten seeds below the urban canyon reaches 100 % and the building 89.2 %: seed 2 starts
-with a GNSS error three sigma off across the line of sight, which the Gaussian curvature
-prior of the range cannot represent (0 % in band over the whole run); seeds 1 and 3 have
-three satellites only, and the start-up's two roots are reported as their mixture until
-the data rule one out (reported as the best-scoring root alone, seed 3 jumped between
-them: 88.6 % in all).  The building test asserts what holds on these seeds (88 %); the
-issue's 90 % goal is missed there and reported."""
+Measured (README, "What the UWB range buys"): on the ten seeds below the urban canyon
+reaches 99.4 % and the building 98.2 %.  What lifted the building from 89.2 %: with four
+satellites or more the range's curvature is free in the running filter and its sphere is
+applied exactly when the solution is reported (``coopnav_mav.core.nav.sphere``), where a
+Gaussian curvature prior had put seed 2's start (three sigma off across the line of sight)
+at six sigma and kept that run out of band for its whole length.  Both scenarios are held
+to the issue's 90 %."""
 
 import numpy as np
 import pytest
@@ -44,7 +43,7 @@ def nees_run(name: str, seed: int) -> np.ndarray:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("name", "min_in"), [("open-sky", 0.9), ("urban-canyon", 0.9), ("building", 0.88)]
+    ("name", "min_in"), [("open-sky", 0.9), ("urban-canyon", 0.9), ("building", 0.9)]
 )
 def test_position_nees_below_the_99pc_quantile(name, min_in):
     runs = [nees_run(name, s) for s in SEEDS]

@@ -161,3 +161,48 @@ def test_the_truth_oracle_linearises_at_the_true_line_of_sight():
 def test_the_truth_oracle_is_checked():
     with pytest.raises(ValueError, match="uwb_truth_oracle"):
         NavConfig(uwb_truth_oracle="truth")
+
+
+class _Sats:
+    """What a range track reads of its hypothesis' GNSS fusion: the satellites it sees."""
+
+    def __init__(self, n: int) -> None:
+        self.sats = tuple(f"G{i:02d}" for i in range(n))
+
+
+def test_a_free_track_tells_the_running_filter_nothing_and_the_report_the_sphere():
+    """Four satellites or more: the curvature is free, so a still geometry's ranges add no
+    position information to the running filter at all (along the line of sight included);
+    the sphere applied at report time (coopnav_mav.core.nav.sphere) then pins the range."""
+    from coopnav_mav.core.nav import sphere
+
+    cfg = NavConfig(uwb_anchor_mode="off", pv_accel_psd_m2ps3=1e-12, tropo_q_m2ps=0.0)
+    fs = filter_state(cfg)
+    P0 = fs.es.P.copy()
+    uwb = UwbFusion(fs, _Sats(5))
+    u0 = run(fs, uwb.update)
+    assert uwb.free_track(2) and fs.counters["uwb_used"] == 60
+    assert fs.counters["uwb_turns"] == 0
+    dI = np.linalg.inv(fs.es.P[POS, POS]) - np.linalg.inv(P0[POS, POS])
+    assert np.max(np.abs(dI)) * np.max(SIGMA_ENU_M) ** 2 < 1e-4
+    (Hz, S, d_hat, c_bar, u, up), = uwb.sphere_terms(60.0)  # fmt: skip
+    mu, Sig = sphere.moments(d_hat, c_bar, S, u, up)
+    dx, P = sphere.condition(fs.es.P, Hz, S, mu, Sig)
+    pos = fs.motion.pos() + dx[POS]
+    rho = float(np.linalg.norm(TRUTH - ANCHOR))
+    s_run = math.sqrt(u0 @ fs.es.P[POS, POS] @ u0)
+    s_rep = math.sqrt(u0 @ P[POS, POS] @ u0)
+    assert s_rep < s_run / 3
+    # the reported point lies inside the sphere by about the curvature of its spread
+    assert -3 * s_rep < float(np.linalg.norm(pos - ANCHOR)) - rho <= 0.05
+
+
+def test_fewer_than_four_satellites_start_a_moments_track():
+    cfg = NavConfig(uwb_anchor_mode="off")
+    fs = filter_state(cfg)
+    uwb = UwbFusion(fs, _Sats(3))
+    uwb.update(next(ranges(1)))
+    assert not uwb.free_track(2) and uwb.tracks[2].mode == "moments"
+    assert uwb.sphere_terms(1.0) == []
+    i_c = fs.es.index((("anchor", 2), "curv"))
+    assert fs.es.P[i_c, i_c] < 100.0  # the curvature's moments, not a flat prior

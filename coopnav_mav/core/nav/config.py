@@ -45,8 +45,11 @@ class NavConfig:
       UAV's own states;
     * ``uwb_curv_tau_s``: how fast the UWB curvature state may wander (a Gauss-Markov time
       constant with the present curvature's sigma); ``uwb_curv_sigma_scale`` scales that
-      sigma, ``uwb_turn_sigmas`` when a turn of the geometry restarts it
-      (:mod:`coopnav_mav.core.nav.uwb`);
+      sigma, ``uwb_turn_sigmas`` when a turn of the geometry restarts it (a *moments*
+      track: fewer than four satellites when it starts); ``uwb_anchor_decorr_s``: how fast
+      the anchor report's error along the line of sight may change beyond what its states
+      carry (a *free* track's curvature wanders by ``2 sigma^2 / decorr`` per second with
+      ``sigma`` the report's own accuracy; :mod:`coopnav_mav.core.nav.uwb`);
     * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
       four rows in all (satellites plus ranges);
     * ``init_attitude_from_truth``: take the initial attitude from the simulator's truth
@@ -83,6 +86,7 @@ class NavConfig:
     uwb_curv_tau_s: float = 30.0
     uwb_curv_sigma_scale: float = 1.0
     uwb_turn_sigmas: float = 1.0
+    uwb_anchor_decorr_s: float = 5.0
     gate_code_chi2: float = CHI2_1DOF_P999
     gate_phase_chi2: float = CHI2_1DOF_P999
     gate_uwb_chi2: float = CHI2_1DOF_P999
@@ -118,7 +122,8 @@ class NavConfig:
         ):
             if val not in allowed:
                 raise ValueError(f"NavConfig.{name}: {val!r} is not one of {', '.join(allowed)}")
-        for name in ("cov_step_s", "uwb_curv_tau_s", "pv_accel_psd_m2ps3", "code_sigma_scale"):
+        for name in ("cov_step_s", "uwb_curv_tau_s", "uwb_anchor_decorr_s",
+                     "pv_accel_psd_m2ps3", "code_sigma_scale"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")

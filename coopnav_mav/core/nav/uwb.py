@@ -52,13 +52,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopnav_mav.core.ekf import scalar_update
+from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
-from coopnav_mav.core.nav.anchor import AnchorModels, exact_terms
+from coopnav_mav.core.nav.anchor import UNKNOWN_ANCHOR_VAR_M2, AnchorModels, exact_terms
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.types import UwbRange
 
 MIN_CURV_VAR_M2 = 1e-6
 """Floor of the curvature state's variance (a zero-variance state is singular)."""
+FREE = "free"
+MOMENTS = "moments"
+FREE_CURV_VAR_M2 = 1e6
+"""A free track's curvature prior: flat (a kilometre's sigma against metres)."""
+MIN_SATS_FREE = 4
+"""Satellites the UAV's own fix needs for a track to start free (module docstring)."""
+
+
+def _hessian_norm(x: np.ndarray) -> np.ndarray:
+    """``d^2 |x| / dx^2 = (I - x x^T / |x|^2) / |x|`` (3, 3)."""
+    n = float(np.linalg.norm(x))
+    xh = x / n
+    return (np.eye(3) - np.outer(xh, xh)) / n
 
 
 @dataclass(slots=True, eq=False)
@@ -71,13 +85,20 @@ class CurvTrack:
     corr_mark: np.ndarray  # FilterState.pos_corr_total_m then
     a_mark: np.ndarray  # the anchor report then
     t_gps_s: float
+    mode: str = MOMENTS  # FREE or MOMENTS (module docstring)
+    # the last range's anchor terms, for the sphere at report time: the error-state
+    # columns by key (an int for a core state), the map M and the white part W
+    col_keys: tuple = ()
+    M: np.ndarray | None = None
+    W: np.ndarray | None = None
 
 
 class UwbFusion:
     """Curvature states and the range update (module docstring)."""
 
-    def __init__(self, fs) -> None:
+    def __init__(self, fs, gnss=None) -> None:
         self.fs = fs
+        self.gnss = gnss  # the hypothesis' GNSS fusion: its satellites choose a track's mode
         self.anchors = AnchorModels(fs)
         self.tracks: dict[int, CurvTrack] = {}
         self.residual_m = math.nan
@@ -130,25 +151,36 @@ class UwbFusion:
         P_rel = self._p_rel(terms)
         b2, v2 = uwb_range.curvature(u_new, rho, P_rel)
         if tr is None:
-            self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
-            tr = CurvTrack(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), u.t_gps_s)
+            free = self.gnss is not None and len(self.gnss.sats) >= MIN_SATS_FREE
+            if free:
+                self._new_curv(key, b2, FREE_CURV_VAR_M2)
+            else:
+                self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
+            tr = CurvTrack(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), u.t_gps_s,
+                           FREE if free else MOMENTS)  # fmt: skip
         else:
             # the relative motion the filter propagated since the last range (not its
             # corrections: c depends on where the vehicles are, not on what we think)
             dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
             q_dd = dd - (dd @ tr.u) * tr.u
             _, v_perp = uwb_range.split_variance(u_new, P_rel)
-            if float(q_dd @ q_dd) > (c.uwb_turn_sigmas**2) * v_perp:
-                # the geometry turned by more than the line of sight is uncertain: the change
-                # of direction is real information, not a wandering estimate -- start c
-                # afresh from the present curvature (a second-order EKF row)
-                self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
-                cnt["uwb_turns"] += 1
-            else:
+            dt = u.t_gps_s - tr.t_gps_s
+            if tr.mode == FREE:
                 self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
-            # c wanders like a Gauss-Markov process of the present curvature's sigma
-            i_c = es.index(key)
-            es.P[i_c, i_c] += 2.0 * v2 * (u.t_gps_s - tr.t_gps_s) / c.uwb_curv_tau_s
+                i_c = es.index(key)
+                es.P[i_c, i_c] += self._free_wander(u, a, u_new, d_hat, dd, P_rel, dt)
+            else:
+                if float(q_dd @ q_dd) > (c.uwb_turn_sigmas**2) * v_perp:
+                    # the geometry turned by more than the line of sight is uncertain: the
+                    # change of direction is real information, not a wandering estimate --
+                    # start c afresh from the present curvature (a second-order EKF row)
+                    self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
+                    cnt["uwb_turns"] += 1
+                else:
+                    self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
+                # c wanders like a Gauss-Markov process of the present curvature's sigma
+                i_c = es.index(key)
+                es.P[i_c, i_c] += 2.0 * v2 * dt / c.uwb_curv_tau_s
         i_b = self._bias_state(u.anchor_id)
         i_c = es.index(key)
         h = uwb_range.rows(u_new, es.n, terms.cols, terms.M, i_c)
@@ -158,7 +190,66 @@ class UwbFusion:
         tr.corr_mark = fs.pos_corr_total_m.copy()
         tr.a_mark = a.copy()
         tr.t_gps_s = u.t_gps_s
+        nc = es.n_core
+        tr.col_keys = tuple(int(i) if i < nc else es.keys[i - nc] for i in terms.cols)
+        tr.M, tr.W = terms.M.copy(), terms.W.copy()
         self.tracks[u.anchor_id] = tr
+
+    def _free_wander(self, u: UwbRange, a, u_new, d_hat, dd, P_rel, dt: float) -> float:
+        """A free curvature's variance growth (m^2) since the last range: what the anchor
+        states leave of the report's error along the line of sight, as a random walk of
+        PSD ``2 sigma_a^2 / uwb_anchor_decorr_s`` (``sigma_a^2 = u^T Sigma_report u`` from its
+        hacc/vacc), plus the second-order remainder of the carried motion term ``|d'| -
+        |d' - dd|`` (Hessian ``D = H(d') - H(d' - dd)``, ``H(x) = (I - x x^T / |x|^2) / |x|``:
+        mean ``tr(D P) / 2``, variance ``tr((D P)^2) / 2``, both taken as noise)."""
+        lat, lon, _ = ecef2lla(a)
+        u_enu = u_new @ R_enu2ecef(float(lat), float(lon))
+        var_enu = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
+        var_enu = np.where(np.isfinite(var_enu), var_enu, UNKNOWN_ANCHOR_VAR_M2)
+        q = 2.0 * float(u_enu * u_enu @ var_enu) / self.fs.cfg.uwb_anchor_decorr_s * dt
+        DP = (_hessian_norm(d_hat) - _hessian_norm(d_hat - dd)) @ P_rel
+        m = 0.5 * float(np.trace(DP))
+        return q + m * m + 0.5 * float(np.sum(DP * DP.T))
+
+    def free_track(self, anchor_id: int) -> bool:
+        """The anchor's range track is live and free (module docstring)."""
+        tr = self.tracks.get(anchor_id)
+        return tr is not None and tr.mode == FREE
+
+    def sphere_terms(self, t_gps_s: float):
+        """For each live free track: ``(Hz (4, n), S (4, 4), d_hat (3,), c_bar, u (3,),
+        up (3,))``, what :mod:`.sphere` needs to apply the track's identity ``c = |d| - u .
+        d`` to the running filter now (``z = Hz x + w``: the relative position's error and the
+        curvature's; ``S`` their covariance, the anchor's white part included).  ``d_hat``
+        is the relative position at the track's last range, the UAV's nominal moved back by
+        the motion propagated since (its error is taken as unchanged over that second)."""
+        fs = self.fs
+        es = fs.es
+        out = []
+        P = fs.P_now()
+        for anchor_id, tr in self.tracks.items():
+            key = (("anchor", anchor_id), "curv")
+            if tr.mode != FREE or tr.M is None or key not in es:
+                continue
+            if t_gps_s - tr.t_gps_s > fs.cfg.anchor_stale_s:
+                continue
+            cols = [k if isinstance(k, int) else es.index(k) for k in tr.col_keys]
+            if any(i is None for i in cols):
+                continue
+            cols = np.asarray(cols, dtype=np.int64)
+            r_then = tr.r_mark + (fs.pos_corr_total_m - tr.corr_mark)
+            d_hat = uwb_range.relative_ecef(r_then, tr.a_mark, tr.M, es.x[cols])
+            i_c = es.index(key)
+            Hz = np.zeros((4, es.n))
+            Hz[:3, POS] = np.eye(3)
+            Hz[:3, cols] += tr.M
+            Hz[3, i_c] = 1.0
+            S = Hz @ P @ Hz.T
+            S[:3, :3] += tr.W
+            lat, lon, _ = ecef2lla(tr.a_mark)
+            up = R_enu2ecef(float(lat), float(lon))[:, 2]
+            out.append((Hz, S, d_hat, float(es.x[i_c]), tr.u.copy(), up))
+        return out
 
     def _fuse(self, u: UwbRange, h, i_b, rho_m: float, curv_m: float, terms) -> None:
         """The scalar update of one range: row ``h`` (the radio's bias state ``i_b``, when
