@@ -37,6 +37,7 @@ from coopnav_mav.core import dop
 from coopnav_mav.core.ekf import ErrorState
 from coopnav_mav.core.frames import LocalFrame, R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
+from coopnav_mav.core.nav import sphere
 from coopnav_mav.core.nav.config import (
     ANCHOR_MODES,
     MOTION_MODELS,
@@ -53,7 +54,6 @@ from coopnav_mav.core.nav.startup import (
     initial_solutions,
 )
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
-from coopnav_mav.core.nav import sphere
 from coopnav_mav.core.nav.uwb import UwbFusion
 from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS, TROPO
 from coopnav_mav.core.types import (
@@ -545,28 +545,32 @@ class Navigator:
         when there are several anchors, each on the Gaussian the last one left."""
         fs = h.fs
         pos, P = fs.motion.pos(), fs.P_now()
-        for Hz, S, d_hat, c_bar, u, up in h.uwb.sphere_terms(fs.motion.t):
+        dx = np.zeros(P.shape[0])
+        for Hz, W, d_hat, c_bar, u, up in h.uwb.sphere_terms(fs.motion.t):
+            S = Hz @ P @ Hz.T
+            S[:3, :3] += W
+            z0 = Hz @ dx  # where an earlier track's sphere moved this one's mean
             try:
                 mu, Sig = sphere.moments(
-                    d_hat, c_bar, S, u, up, MIRROR_BELOW_M, BELOW_GROUND_PRIOR
+                    d_hat + z0[:3], c_bar + z0[3], S, u, up, MIRROR_BELOW_M, BELOW_GROUND_PRIOR
                 )
             except (ValueError, np.linalg.LinAlgError):
                 self._own["sphere_failed"] += 1
                 continue
-            dx, P = sphere.condition(P, Hz, S, mu, Sig)
-            pos = pos + dx[POS]
-        return pos, P
+            ddx, P = sphere.condition(P, Hz, S, mu, Sig)
+            dx += ddx
+        return pos + dx[POS], P
 
     def _reported(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(pos_ecef_m, P, pos_run, P_run_pos)``: the position and full covariance
         reported, both propagated to now and on the ranges' spheres (:meth:`_on_sphere`),
-        and the running hypothesis' own position and its covariance (ECEF).  With one hypothesis, its own.  While
-        several live, the position is their mixture's mean ``sum w_i r_i`` (the
-        minimum-mean-square estimate of a Gaussian sum; the best alone would jump between
-        two solutions tens of metres apart as their scores trade places) and the position
-        block of ``P`` grows to cover the mixture's covariance ``sum w_i (P_i + (r_i -
-        r)(r_i - r)^T)``: the running hypothesis' ``P`` plus the positive part of the
-        difference, so ``P`` stays a covariance (its other states are the running
+        and the running hypothesis' own position and its covariance (ECEF).  With one
+        hypothesis, its own.  While several live, the position is their mixture's mean
+        ``sum w_i r_i`` (the minimum-mean-square estimate of a Gaussian sum; the best alone
+        would jump between two solutions tens of metres apart as their scores trade places)
+        and the position block of ``P`` grows to cover the mixture's covariance ``sum w_i
+        (P_i + (r_i - r)(r_i - r)^T)``: the running hypothesis' ``P`` plus the positive part
+        of the difference, so ``P`` stays a covariance (its other states are the running
         hypothesis')."""
         rep = [self._on_sphere(h) for h in self._hyps]
         pos, P = rep[0]

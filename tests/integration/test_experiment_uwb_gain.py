@@ -1,8 +1,8 @@
 """``coopnav experiment uwb-gain`` (issue #10): its JSON on a short run, and the truth
 oracles that say where the range's information is lost (``--oracle``): they change only the
 runs with UWB, and with the UGV's true position as the anchor the range helps more than
-with its report (since the range's sphere is applied exactly, the report's error is what
-the range loses; linearising at the true line of sight is no longer a ceiling)."""
+with its report (since the range's sphere is applied exactly, the report's error is much
+of what the range loses)."""
 
 from __future__ import annotations
 
@@ -23,9 +23,7 @@ def gain(tmp_path, *flags) -> dict:
     return json.loads(out.read_text())
 
 
-def test_the_oracles_change_only_the_runs_with_uwb_and_say_what_the_anchor_costs(
-    tmp_path, capsys
-):
+def test_the_oracles_change_only_the_runs_with_uwb_and_say_what_the_anchor_costs(tmp_path, capsys):
     ours = gain(tmp_path)
     anchor = gain(tmp_path, "--oracle", "anchor")
     rng = gain(tmp_path, "--oracle", "range")

@@ -185,7 +185,9 @@ def test_a_free_track_tells_the_running_filter_nothing_and_the_report_the_sphere
     assert fs.counters["uwb_turns"] == 0
     dI = np.linalg.inv(fs.es.P[POS, POS]) - np.linalg.inv(P0[POS, POS])
     assert np.max(np.abs(dI)) * np.max(SIGMA_ENU_M) ** 2 < 1e-4
-    (Hz, S, d_hat, c_bar, u, up), = uwb.sphere_terms(60.0)  # fmt: skip
+    (Hz, W, d_hat, c_bar, u, up), = uwb.sphere_terms(60.0)  # fmt: skip
+    S = Hz @ fs.es.P @ Hz.T
+    S[:3, :3] += W
     mu, Sig = sphere.moments(d_hat, c_bar, S, u, up)
     dx, P = sphere.condition(fs.es.P, Hz, S, mu, Sig)
     pos = fs.motion.pos() + dx[POS]

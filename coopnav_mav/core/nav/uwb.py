@@ -25,10 +25,28 @@ the same combination of states when the geometry is still (no invented informati
 nothing is linearised about a point that may be tens of metres off.  The relative motion
 ``dd`` between ranges (the displacement the filter *propagated*, not its corrections, minus
 the anchor report's change) enters through ``|d + dd| - |d|``, linearised at the estimate
-of the earlier position (:meth:`UwbFusion._carry`).  The state starts, with the first range
-of an anchor, at the second-order moments of ``c`` under the relative-position covariance
-``P_rel``: mean ``tr(M P_rel) / 2``, variance ``tr((M P_rel)^2) / 2``, ``M = (I - u u^T) /
-rho`` (Gelb's second-order filter; scaled by ``uwb_curv_sigma_scale``), and then wanders
+of the earlier position (:meth:`UwbFusion._carry`).
+
+What ``c`` starts from decides where the range's along-range information goes, and there
+are two kinds of track:
+
+* **free** (the hypothesis' receiver sees ``MIN_SATS_FREE`` satellites or more when the
+  track starts): ``c`` starts flat (``FREE_CURV_VAR_M2``) and is never restarted, so the
+  running filter learns from the ranges only what changes between them (the motion,
+  through the carry) and its along-range knowledge stays the satellites'.  The identity
+  that defines ``c`` -- the sphere ``|d| = u . d + c`` -- is applied exactly to the running
+  filter's Gaussian whenever the navigator reports a solution (:mod:`.sphere`,
+  :meth:`UwbFusion.sphere_terms`), and never fed back.  ``c`` wanders by what the anchor
+  states leave of the UGV report's error along the line of sight (a random walk of PSD
+  ``2 sigma_a^2 / uwb_anchor_decorr_s``, ``sigma_a`` from the report's hacc/vacc) and by the
+  second-order remainder of the carried motion (:meth:`UwbFusion._free_wander`);
+* **moments** (fewer satellites, whose running filter needs the range's along-range
+  information to have a position at all; and always without a GNSS fusion, as for the
+  indoor UWB set): the design below.
+
+A moments track starts, with the first range of an anchor, at the second-order moments of
+``c`` under the relative-position covariance ``P_rel``: mean ``tr(M P_rel) / 2``, variance
+``tr((M P_rel)^2) / 2``, ``M = (I - u u^T) / rho`` (Gelb's second-order filter; scaled by ``uwb_curv_sigma_scale``), and then wanders
 as a random walk, variance ``2 v2 dt / uwb_curv_tau_s`` per step with ``v2`` the *present*
 curvature's: ``c`` is a quadratic of the cross-range error, its Gaussian prior fails in the
 tail (a start three sigma off across the line of sight makes ``c`` a six-sigma value), and
@@ -217,16 +235,15 @@ class UwbFusion:
         return tr is not None and tr.mode == FREE
 
     def sphere_terms(self, t_gps_s: float):
-        """For each live free track: ``(Hz (4, n), S (4, 4), d_hat (3,), c_bar, u (3,),
+        """For each live free track: ``(Hz (4, n), W (3, 3), d_hat (3,), c_bar, u (3,),
         up (3,))``, what :mod:`.sphere` needs to apply the track's identity ``c = |d| - u .
-        d`` to the running filter now (``z = Hz x + w``: the relative position's error and the
-        curvature's; ``S`` their covariance, the anchor's white part included).  ``d_hat``
-        is the relative position at the track's last range, the UAV's nominal moved back by
-        the motion propagated since (its error is taken as unchanged over that second)."""
+        d`` to the running filter (``z = Hz x + w``: the relative position's error and the
+        curvature's; ``w`` the anchor's white part, covariance ``W`` on the position rows).  ``d_hat`` is the relative position at the track's
+        last range, the UAV's nominal moved back by the motion propagated since (its error
+        is taken as unchanged over that second)."""
         fs = self.fs
         es = fs.es
         out = []
-        P = fs.P_now()
         for anchor_id, tr in self.tracks.items():
             key = (("anchor", anchor_id), "curv")
             if tr.mode != FREE or tr.M is None or key not in es:
@@ -244,11 +261,9 @@ class UwbFusion:
             Hz[:3, POS] = np.eye(3)
             Hz[:3, cols] += tr.M
             Hz[3, i_c] = 1.0
-            S = Hz @ P @ Hz.T
-            S[:3, :3] += tr.W
             lat, lon, _ = ecef2lla(tr.a_mark)
             up = R_enu2ecef(float(lat), float(lon))[:, 2]
-            out.append((Hz, S, d_hat, float(es.x[i_c]), tr.u.copy(), up))
+            out.append((Hz, tr.W, d_hat, float(es.x[i_c]), tr.u.copy(), up))
         return out
 
     def _fuse(self, u: UwbRange, h, i_b, rho_m: float, curv_m: float, terms) -> None:
