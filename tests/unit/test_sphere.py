@@ -62,6 +62,18 @@ def case(sig_enu, truth_off_m, range_sigma_m=0.3, rho_m=110.0, el_deg=12.0, shea
     return d_hat, c_bar, joint(P_dd, range_sigma_m, u), u
 
 
+def agrees_with_sampling(d_hat, c_bar, S, u, min_ess: float, atol_m: float) -> np.ndarray:
+    """The quadrature's mean and sigmas of ``e_d`` against importance sampling's (metres,
+    absolute); returns the quadrature's mean of ``z``."""
+    mu, Sig = sphere.moments(d_hat, c_bar, S, u)
+    m_bf, C_bf, ess = brute_force(d_hat, c_bar, S, u)
+    assert ess > min_ess
+    np.testing.assert_allclose(mu[:3], m_bf, rtol=0, atol=atol_m)
+    np.testing.assert_allclose(np.sqrt(np.diag(Sig[:3, :3])), np.sqrt(np.diag(C_bf)),
+                               rtol=0, atol=atol_m)  # fmt: skip
+    return mu
+
+
 @pytest.mark.parametrize(
     "sig_enu, off",
     [
@@ -71,12 +83,7 @@ def case(sig_enu, truth_off_m, range_sigma_m=0.3, rho_m=110.0, el_deg=12.0, shea
 )
 def test_moments_agree_with_importance_sampling(sig_enu, off):
     d_hat, c_bar, S, u = case(sig_enu, off)
-    mu, Sig = sphere.moments(d_hat, c_bar, S, u)
-    m_bf, C_bf, ess = brute_force(d_hat, c_bar, S, u)
-    assert ess > 5000
-    np.testing.assert_allclose(mu[:3], m_bf, rtol=0, atol=0.15)
-    np.testing.assert_allclose(np.sqrt(np.diag(Sig[:3, :3])), np.sqrt(np.diag(C_bf)),
-                               rtol=0, atol=0.15)  # fmt: skip
+    mu = agrees_with_sampling(d_hat, c_bar, S, u, min_ess=5000, atol_m=0.15)
     # the curvature's posterior is the identity's value at the posterior points: >= 0
     assert c_bar + mu[3] >= 0.0
 
@@ -87,12 +94,7 @@ def test_a_wide_prior_uses_the_whole_sphere_and_still_agrees():
     d_hat, c_bar, S, u = case((30.0, 90.0, 60.0), (20.0, -40.0, 30.0), range_sigma_m=0.5)
     n, _ = sphere.directions(d_hat, S[:3, :3])
     assert len(n) == sphere.FIBONACCI_N
-    mu, Sig = sphere.moments(d_hat, c_bar, S, u)
-    m_bf, C_bf, ess = brute_force(d_hat, c_bar, S, u)
-    assert ess > 2000
-    np.testing.assert_allclose(mu[:3], m_bf, rtol=0, atol=2.0)
-    np.testing.assert_allclose(np.sqrt(np.diag(Sig[:3, :3])), np.sqrt(np.diag(C_bf)),
-                               rtol=0, atol=2.0)  # fmt: skip
+    agrees_with_sampling(d_hat, c_bar, S, u, min_ess=2000, atol_m=2.0)
 
 
 def test_a_flat_sphere_gives_the_linear_update():
@@ -130,12 +132,14 @@ def test_no_direction_reaches_a_degenerate_sphere():
         sphere.moments(d_hat, c_bar - 1e4, S, u)  # |d| = u . d + c < 0 everywhere
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(
     st.lists(st.floats(0.5, 30.0), min_size=3, max_size=3),
     st.lists(st.floats(-20.0, 20.0), min_size=3, max_size=3),
 )
-def test_conditioning_keeps_a_covariance_and_reduces_along_range(sig, off):
+def test_conditioning_keeps_a_covariance_and_is_exact_on_z(sig, off):
+    """(Not that the along-range variance falls: a sphere deep in the prior's tail can widen
+    it, as an exact non-Gaussian update may.)"""
     d_hat, c_bar, S, u = case(sig, off)
     mu, Sig = sphere.moments(d_hat, c_bar, S, u)
     assert np.all(np.linalg.eigvalsh(Sig) > -1e-9)
@@ -152,4 +156,3 @@ def test_conditioning_keeps_a_covariance_and_reduces_along_range(sig, off):
     np.testing.assert_allclose(dx[:4], mu, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Pn[:4, :4], Sig, rtol=0, atol=1e-9)
     assert np.all(np.linalg.eigvalsh(Pn) > -1e-9)
-    assert u @ Pn[:3, :3] @ u <= u @ P[:3, :3] @ u + 1e-9
