@@ -73,6 +73,15 @@ def exact_terms() -> AnchorTerms:
     return AnchorTerms(np.zeros(0, np.int64), np.zeros((3, 0)), np.zeros((3, 3)), "off")
 
 
+def report_var_enu(u: UwbRange) -> np.ndarray:
+    """Per-axis variance (E, N, U; m^2) of the anchor report of range ``u`` from its
+    hacc/vacc; ``UNKNOWN_ANCHOR_VAR_M2`` on every axis when the report gives none."""
+    var_enu = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
+    if not np.all(np.isfinite(var_enu)):
+        return np.full(3, UNKNOWN_ANCHOR_VAR_M2)
+    return var_enu
+
+
 class AnchorModels:
     """The anchor states of every UWB anchor (module docstring)."""
 
@@ -119,9 +128,7 @@ class AnchorModels:
         c = self.fs.cfg
         lat, lon, _ = ecef2lla(a)
         R = R_enu2ecef(float(lat), float(lon))
-        var_enu = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
-        if not np.all(np.isfinite(var_enu)):
-            var_enu = np.full(3, UNKNOWN_ANCHOR_VAR_M2)
+        var_enu = report_var_enu(u)
         ag = self.geom
         if c.uwb_anchor_mode == "off":
             return exact_terms()

@@ -72,7 +72,7 @@ import numpy as np
 from coopnav_mav.core.ekf import scalar_update
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
-from coopnav_mav.core.nav.anchor import UNKNOWN_ANCHOR_VAR_M2, AnchorModels, exact_terms
+from coopnav_mav.core.nav.anchor import AnchorModels, exact_terms, report_var_enu
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.types import UwbRange
 
@@ -109,6 +109,7 @@ class CurvTrack:
     col_keys: tuple = ()
     M: np.ndarray | None = None
     W: np.ndarray | None = None
+    up: np.ndarray | None = None  # the anchor's unit up vector (ECEF), free tracks only
 
 
 class UwbFusion:
@@ -170,6 +171,11 @@ class UwbFusion:
         b2, v2 = uwb_range.curvature(u_new, rho, P_rel)
         if tr is None:
             free = self.gnss is not None and len(self.gnss.sats) >= MIN_SATS_FREE
+        else:
+            free = tr.mode == FREE
+        # a free track's wander and its sphere's below-ground prior need the anchor's ENU
+        R_a = R_enu2ecef(*(float(v) for v in ecef2lla(a)[:2])) if free else None
+        if tr is None:
             if free:
                 self._new_curv(key, b2, FREE_CURV_VAR_M2)
             else:
@@ -180,14 +186,14 @@ class UwbFusion:
             # the relative motion the filter propagated since the last range (not its
             # corrections: c depends on where the vehicles are, not on what we think)
             dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
-            q_dd = dd - (dd @ tr.u) * tr.u
-            _, v_perp = uwb_range.split_variance(u_new, P_rel)
             dt = u.t_gps_s - tr.t_gps_s
             if tr.mode == FREE:
                 self._carry(key, tr.u, u_new, d_hat, dd, rho, terms)
                 i_c = es.index(key)
-                es.P[i_c, i_c] += self._free_wander(u, a, u_new, d_hat, dd, P_rel, dt)
+                es.P[i_c, i_c] += self._free_wander(u, R_a, u_new, d_hat, dd, P_rel, dt)
             else:
+                q_dd = dd - (dd @ tr.u) * tr.u
+                _, v_perp = uwb_range.split_variance(u_new, P_rel)
                 if float(q_dd @ q_dd) > (c.uwb_turn_sigmas**2) * v_perp:
                     # the geometry turned by more than the line of sight is uncertain: the
                     # change of direction is real information, not a wandering estimate --
@@ -211,19 +217,18 @@ class UwbFusion:
         nc = es.n_core
         tr.col_keys = tuple(int(i) if i < nc else es.keys[i - nc] for i in terms.cols)
         tr.M, tr.W = terms.M.copy(), terms.W.copy()
+        tr.up = R_a[:, 2].copy() if R_a is not None else None
         self.tracks[u.anchor_id] = tr
 
-    def _free_wander(self, u: UwbRange, a, u_new, d_hat, dd, P_rel, dt: float) -> float:
+    def _free_wander(self, u: UwbRange, R_a, u_new, d_hat, dd, P_rel, dt: float) -> float:
         """A free curvature's variance growth (m^2) since the last range: what the anchor
         states leave of the report's error along the line of sight, as a random walk of
         PSD ``2 sigma_a^2 / uwb_anchor_decorr_s`` (``sigma_a^2 = u^T Sigma_report u`` from its
         hacc/vacc), plus the second-order remainder of the carried motion term ``|d'| -
         |d' - dd|`` (Hessian ``D = H(d') - H(d' - dd)``, ``H(x) = (I - x x^T / |x|^2) / |x|``:
         mean ``tr(D P) / 2``, variance ``tr((D P)^2) / 2``, both taken as noise)."""
-        lat, lon, _ = ecef2lla(a)
-        u_enu = u_new @ R_enu2ecef(float(lat), float(lon))
-        var_enu = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
-        var_enu = np.where(np.isfinite(var_enu), var_enu, UNKNOWN_ANCHOR_VAR_M2)
+        u_enu = u_new @ R_a  # R_a: ENU -> ECEF at the anchor
+        var_enu = report_var_enu(u)
         q = 2.0 * float(u_enu * u_enu @ var_enu) / self.fs.cfg.uwb_anchor_decorr_s * dt
         DP = (_hessian_norm(d_hat) - _hessian_norm(d_hat - dd)) @ P_rel
         m = 0.5 * float(np.trace(DP))
@@ -246,7 +251,7 @@ class UwbFusion:
         out = []
         for anchor_id, tr in self.tracks.items():
             key = (("anchor", anchor_id), "curv")
-            if tr.mode != FREE or tr.M is None or key not in es:
+            if tr.mode != FREE or tr.M is None or tr.up is None or key not in es:
                 continue
             if t_gps_s - tr.t_gps_s > fs.cfg.anchor_stale_s:
                 continue
@@ -261,9 +266,7 @@ class UwbFusion:
             Hz[:3, POS] = np.eye(3)
             Hz[:3, cols] += tr.M
             Hz[3, i_c] = 1.0
-            lat, lon, _ = ecef2lla(tr.a_mark)
-            up = R_enu2ecef(float(lat), float(lon))[:, 2]
-            out.append((Hz, tr.W, d_hat, float(es.x[i_c]), tr.u.copy(), up))
+            out.append((Hz, tr.W, d_hat, float(es.x[i_c]), tr.u.copy(), tr.up))
         return out
 
     def _fuse(self, u: UwbRange, h, i_b, rho_m: float, curv_m: float, terms) -> None:
