@@ -333,6 +333,8 @@ class Dataset:
                     yield attitude_event(att, e, t)
                 yield gnss_event(g[r], e, r)
                 yield fix_event(g[r], f[r], e, r)
+                if r == "uav" and e == 0:
+                    yield sc.mission(t)
             yield state_event(st, e, t)
             if e in uwb_at:
                 yield uwb_event(uwb, uwb_at[e])

@@ -51,11 +51,12 @@ from coopnav_mav.core.sensor_specs import (
     ImuSpec,
     UwbSpec,
 )
+from coopnav_mav.core.types import Mission
 from coopnav_mav.tomlconfig import ConfigError, coerce, from_dict, read_toml
 from sitl_sim.errors import stream
 from sitl_sim.receiver import FREQUENCIES
 from sitl_sim.sampling import draw_origin_time
-from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory
+from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory, mission_of
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PRESETS = ("urban-canyon", "building", "open-sky")
@@ -321,6 +322,12 @@ class Scenario:
             c, float(hd), u.racetrack_length_m, u.racetrack_width_m, u.lap_period_s,
             height_amp_m=u.height_amp_m,
         )  # fmt: skip
+
+    def mission(self, t_gps_s: float) -> Mission:
+        """The UAV's mission as its autopilot publishes it
+        (:func:`sitl_sim.trajectory.mission_of`): its waypoints in ECEF."""
+        wps, speed, cyclic = mission_of(self.trajectory())
+        return Mission(float(t_gps_s), "uav", self.frame.enu2ecef(wps), speed, cyclic)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

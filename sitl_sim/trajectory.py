@@ -177,6 +177,27 @@ class Racetrack:
 Trajectory = Hover | Loiter | Racetrack
 
 
+MISSION_WAYPOINTS = 32
+"""Waypoints a closed trajectory's mission has per lap (chords within a metre of the
+racetrack's turns)."""
+
+
+def mission_of(traj, n: int = MISSION_WAYPOINTS) -> tuple[np.ndarray, float, bool]:
+    """What the UAV's autopilot would fly the trajectory as: ``(waypoints (K, 3) ENU,
+    cruise speed m/s (NaN: none), cyclic)``.  A hover is one loiter point; a loiter or a
+    racetrack is ``n`` waypoints round one lap at the nominal height, repeated, at the
+    lap's mean ground speed."""
+    c = np.asarray(traj.center_enu_m, dtype=float)
+    if isinstance(traj, Hover):
+        return c[None, :].copy(), float("nan"), False
+    period = traj.period_s if isinstance(traj, Loiter) else traj.lap_period_s
+    k = traj.kinematics(np.arange(n) * period / n)
+    wps = k.pos_enu_m.copy()
+    wps[:, 2] = c[2]
+    lap = float(np.sum(np.linalg.norm(np.diff(np.vstack((wps, wps[:1])), axis=0)[:, :2], axis=1)))
+    return wps, lap / period, True
+
+
 def euler_from_kinematics(k: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """Euler angles ``(roll, pitch, yaw)`` (N, 3) and their rates (N, 3), radians (docstring)."""
     psi, dpsi = k.yaw_rad, k.yaw_rate_rps

@@ -7,7 +7,7 @@ advances one tick and returns the events stamped at the new time, in this order:
 
     ImuSample                                           every tick
     Truth(uav), AttitudeReport(uav),                    every imu_hz/gnss_hz ticks
-    GnssEpoch(uav), StandaloneFix(uav),
+    GnssEpoch(uav), StandaloneFix(uav), [Mission(uav)   the first epoch only]
     Truth(ugv), GnssEpoch(ugv), StandaloneFix(ugv), VehicleState(ugv),
     UwbRange                                            every gnss_hz/uwb_hz epochs, in range
 
@@ -175,6 +175,8 @@ class World:
         out.append(ds.attitude_event(b["attitude"], j, t))
         out.append(ds.gnss_event(b["tab"]["gnss"], j, "uav"))
         out.append(ds.fix_event(b["tab"]["gnss"], b["tab"]["fix"], j, "uav"))
+        if e == 0:  # the UAV's autopilot publishes its mission (the companion asks for it)
+            out.append(self.scenario.mission(t))
         out.extend(self._ugv_epoch(t, e, b["uav_enu"][j]))
         return out
 

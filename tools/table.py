@@ -28,9 +28,18 @@ Per row (JSON)::
     nees_ratio_median, _in_range          tails, the runs' mean|e|^2 / mean tr(P)
     uwb_used                              ranges fused, all runs
     pdop_gnss_median, pdop_aug_median     medians over the epochs (the navigator's)
+    keepout_radius_m, keepout_violation_s the keep-out radius; the seconds (all runs) the
+    keepout_runs_violated,                UGV's true horizontal distance to the UAV's true
+    ugv_min_distance_m                    position was below it, in how many runs; the
+                                          closest true approach of any run (None: absent)
     per_run                               one dict per run (seed, origin, the figures above,
                                           epochs with a solution and compared, the UGV's
-                                          path length and its closest true approach)
+                                          path length, its closest true approach and its
+                                          seconds inside the keep-out)
+
+and ``comparisons``: each row against ``parked`` and against the better of ``greedy`` and
+``regional`` (:func:`paired_comparison`: the paired bootstrap 95 % intervals of the
+difference and of the ratio of the 3D RMS over the seeds).
 
 Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
 strategy flown on that seed has a solution (:func:`common_epochs`).
@@ -56,6 +65,9 @@ STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
 SCENARIOS = ("building", "urban-canyon")
+DEFAULT_RUNS = 50
+"""Runs per table: enough for a paired bootstrap to tell strategies apart that differ by
+a tenth (ten runs cannot: seed to seed the RMS varies by a factor of ten)."""
 DASK_CONNECT_S = 5.0
 """How long ``--dask`` waits for the scheduler."""
 PLOT_FILES = ("error_enu.png", "ugv_path.png", "pdop.png", "pdop_planned.png", "rms_runs.png")
@@ -84,7 +96,7 @@ class Job:
 class TableConfig:
     constellation: str = "gps"
     scenario: str = "building"
-    runs: int = 10
+    runs: int = DEFAULT_RUNS
     seed: int = 0
     duration_s: float = 300.0
     strategies: tuple[str, ...] = STRATEGIES
@@ -208,6 +220,8 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "uav_true_enu_m": col(5, 3),
         "ugv_true_enu_m": col(6, 3),
         "sigma_enu_m": col(7, 3),
+        "keepout_radius_m": float(comp.cfg.planner.keepout_radius_m),
+        "epoch_s": 1.0 / float(sc.gnss_hz),
         "uwb_used": int(c["uwb_used"]),
         "uwb_rejected": int(c["uwb_rejected"]),
         "uwb_total": int(c["uwb"]),
@@ -245,6 +259,8 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
     ok = np.isfinite(ugv).all(axis=1)
     path = path_length_m(ugv[:, :2], deadband_m=0.0)
     horiz = np.hypot(*(ugv[ok, :2] - r["uav_true_enu_m"][ok, :2]).T)
+    radius = r["keepout_radius_m"]
+    inside = int(np.count_nonzero(horiz < radius)) if moved and radius > 0 else 0
     d3 = np.linalg.norm(e, axis=1)
     return {
         "seed": r["seed"],
@@ -267,6 +283,8 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "ugv_path_m": path if moved else None,
         "ugv_min_distance_m": finite_or_none(float(horiz.min())) if horiz.size and moved else None,
         "ugv_final_distance_m": finite_or_none(float(horiz[-1])) if horiz.size and moved else None,
+        "keepout_radius_m": radius if moved else None,
+        "keepout_violation_s": inside * r["epoch_s"] if moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
     }  # fmt: skip
 
@@ -274,6 +292,81 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
 def _mean(values: list) -> float | None:
     v = [x for x in values if x is not None]
     return float(np.mean(v)) if v else None
+
+
+def _keepout_summary(per: list[dict]) -> dict:
+    """The keep-out over a row's runs: its radius, the seconds spent inside it (all runs),
+    how many runs went inside, the closest true approach of any (None without a UGV)."""
+    runs = [p for p in per if p["keepout_radius_m"] is not None]
+    if not runs:
+        return {"keepout_radius_m": None, "keepout_violation_s": None,
+                "keepout_runs_violated": None, "ugv_min_distance_m": None}  # fmt: skip
+    dmin = [p["ugv_min_distance_m"] for p in runs if p["ugv_min_distance_m"] is not None]
+    return {
+        "keepout_radius_m": runs[0]["keepout_radius_m"],
+        "keepout_violation_s": float(sum(p["keepout_violation_s"] for p in runs)),
+        "keepout_runs_violated": int(sum(p["keepout_violation_s"] > 0 for p in runs)),
+        "ugv_min_distance_m": min(dmin) if dmin else None,
+    }
+
+
+BOOTSTRAP_RESAMPLES = 10000
+BOOTSTRAP_SEED = 0
+"""The bootstrap's own seed: a table's intervals are the same every time it is made."""
+PAPER_ROWS = ("greedy", "regional")
+
+
+def paired_comparison(rows: dict, name: str, ref: str) -> dict | None:
+    """Row ``name`` against row ``ref`` over the seeds both have a 3D RMS for: the mean of
+    the per-seed differences (m) and the ratio of the mean RMS, each with a paired
+    bootstrap 95 % interval (:func:`scipy.stats.bootstrap`, percentile, the seeds resampled
+    together; seeded: :data:`BOOTSTRAP_SEED`), the number of seeds and on how many ``name``
+    is the better.  None with fewer than two such seeds."""
+    from scipy import stats
+
+    a = {p["seed"]: p["rms_3d_m"] for p in rows[name]["per_run"] if p["rms_3d_m"] is not None}
+    b = {p["seed"]: p["rms_3d_m"] for p in rows[ref]["per_run"] if p["rms_3d_m"] is not None}
+    seeds = sorted(set(a) & set(b))
+    if len(seeds) < 2:
+        return None
+    x = np.array([a[k] for k in seeds])
+    y = np.array([b[k] for k in seeds])
+
+    def ci(stat) -> list[float]:
+        r = stats.bootstrap((x, y), stat, paired=True, vectorized=True, method="percentile",
+                            n_resamples=BOOTSTRAP_RESAMPLES,
+                            random_state=np.random.default_rng(BOOTSTRAP_SEED))  # fmt: skip
+        return [float(r.confidence_interval.low), float(r.confidence_interval.high)]
+
+    diff_ci = ci(lambda u, v, axis=-1: np.mean(u - v, axis=axis))
+    ratio_ci = ci(lambda u, v, axis=-1: np.mean(u, axis=axis) / np.mean(v, axis=axis))
+    return {
+        "ref": ref,
+        "n": len(seeds),
+        "mean_diff_m": float(np.mean(x - y)),
+        "diff_ci95_m": diff_ci,
+        "ratio": float(np.mean(x) / np.mean(y)),
+        "ratio_ci95": ratio_ci,
+        "better_runs": int(np.sum(x < y)),
+        "ci_excludes_0": bool(diff_ci[0] > 0 or diff_ci[1] < 0),
+    }
+
+
+def comparisons(rows: dict) -> dict:
+    """Each row against ``parked`` and against the better (lower mean 3D RMS over the seeds
+    both have) of the paper's two strategies, when those rows were flown."""
+    out: dict = {}
+    paper = [n for n in PAPER_ROWS if n in rows and rows[n]["rms_3d_m"] is not None]
+    best = min(paper, key=lambda n: rows[n]["rms_3d_m"]) if paper else None
+    for name in rows:
+        c = {}
+        if "parked" in rows and name != "parked":
+            c["vs_parked"] = paired_comparison(rows, name, "parked")
+        if best is not None and name not in (best, "absent"):
+            c["vs_paper"] = paired_comparison(rows, name, best)
+        if c:
+            out[name] = c
+    return out
 
 
 def common_epochs(results: Sequence[dict]) -> dict[int, np.ndarray]:
@@ -316,10 +409,12 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "median_3d_m": median_finite(np.linalg.norm(err, axis=1)),
             **consistency.summary([_consistency_input(a) for a in on]),
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
+            **_keepout_summary(per),
             "pdop_gnss_median": median_finite(cat("pdop_gnss")),
             "pdop_aug_median": median_finite(cat("pdop_aug")),
             "per_run": per,
         }
+    out["comparisons"] = comparisons(out["strategies"])
     return out
 
 
@@ -406,7 +501,8 @@ def parse_strategies(text: str) -> tuple[str, ...]:
 
 def add_run_args(p: argparse.ArgumentParser) -> None:
     """``--runs --seed --duration`` and ``--workers | --dask`` (shared with ``all``)."""
-    p.add_argument("--runs", type=positive_int, default=10, metavar="N", help="runs (default 10)")
+    p.add_argument("--runs", type=positive_int, default=DEFAULT_RUNS, metavar="N",
+                   help=f"runs (default {DEFAULT_RUNS})")  # fmt: skip
     p.add_argument(
         "--seed",
         type=int,
@@ -456,7 +552,8 @@ def print_table(res: dict) -> None:
     t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
                     f"{res['duration_s']:g} s (mean of the runs' RMS)")  # fmt: skip
     for c in ("row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
-              "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug"):  # fmt: skip
+              "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug", "closest (m)",
+              "inside (s)"):  # fmt: skip
         t.add_column(c, justify="right")
     f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
     pc = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
@@ -466,5 +563,28 @@ def print_table(res: dict) -> None:
         t.add_row(name, f(s["rms_e_m"]), f(s["rms_n_m"]), f(s["rms_v_m"]), f(s["rms_3d_m"]),
                   f(s["median_3d_m"]), anees, pc(s["nees_ratio_in_range"]),
                   f"{pc(s['tail_low'])}/{pc(s['tail_high'])}",
-                  f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1))  # fmt: skip
-    Console().print(t)
+                  f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1),
+                  f(s["ugv_min_distance_m"], 1), f(s["keepout_violation_s"], 0))  # fmt: skip
+    con = Console()
+    con.print(t)
+    for line in comparison_lines(res):
+        con.print(line, highlight=False)
+
+
+def comparison_lines(res: dict) -> list[str]:
+    """One line per row and reference: the paired difference of the 3D RMS with its 95 %
+    interval, the ratio with its interval, on how many seeds the row is the better."""
+    out = []
+    for name, c in res.get("comparisons", {}).items():
+        for cmp in c.values():
+            if cmp is None:
+                continue
+            lo, hi = cmp["diff_ci95_m"]
+            rlo, rhi = cmp["ratio_ci95"]
+            sure = "" if cmp["ci_excludes_0"] else "  (interval includes 0: no difference shown)"
+            out.append(
+                f"{name} - {cmp['ref']}: {cmp['mean_diff_m']:+.2f} m [{lo:+.2f}, {hi:+.2f}], "
+                f"ratio {cmp['ratio']:.2f} [{rlo:.2f}, {rhi:.2f}], better on "
+                f"{cmp['better_runs']}/{cmp['n']} seeds{sure}"
+            )
+    return out

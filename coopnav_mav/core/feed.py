@@ -37,7 +37,7 @@ from coopnav_mav.core.epochs import EpochAssembler, Release, vehicle_of
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RollingRecord
-from coopnav_mav.core.types import GnssEpoch, SimStatus, Truth, UwbRange
+from coopnav_mav.core.types import GnssEpoch, Mission, SimStatus, Truth, UwbRange
 
 
 def link_of(ev, vehicle: str = "uav") -> str:
@@ -73,7 +73,11 @@ class CompanionFeed:
         self.last_error: str | None = None
 
     def push(self, link: str, item) -> None:
-        """An event or a ``SimStatus`` from ``link`` ("uav" or "ugv")."""
+        """An event or a ``SimStatus`` from ``link`` ("uav" or "ugv").  A ``Mission`` is no
+        measurement of an instant: it goes to the companion as it comes."""
+        if type(item) is Mission:
+            self.step(item)
+            return
         if not self.listens_ugv and (link != "uav" or type(item) is UwbRange):
             return
         self.asm.push(link, item)

@@ -279,8 +279,10 @@ class Navigator:
             t = self._t_imu if self._t_imu is not None else math.nan
             return empty_snapshot(t, MappingProxyType(self.counters), self._health())
         G = self.geometry_enu()
-        return snapshot_of(h, self._reported(), self.ambiguous, G, anchor_pos_ecef_m,
-                           MappingProxyType(self.counters), self._health())  # fmt: skip
+        rep = self._reported()  # (first: the bank's per-hypothesis report is this one's)
+        return snapshot_of(h, rep, self.ambiguous, G, anchor_pos_ecef_m,
+                           MappingProxyType(self.counters), self._health(),
+                           self._bank.reported)  # fmt: skip
 
     def _health(self) -> Mapping[str, bool]:
         h = self._bank.running

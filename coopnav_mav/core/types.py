@@ -177,6 +177,22 @@ class Truth:
     clock_drift_mps: float = 0.0
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class Mission:
+    """A vehicle's mission as its autopilot publishes it over MAVLink's mission protocol
+    (MISSION_COUNT, then one MISSION_ITEM_INT per item): its waypoints in flying order
+    (ECEF), the cruise speed it sets (a DO_CHANGE_SPEED item; NaN when none), whether it
+    repeats (a DO_JUMP back to the first waypoint) and the waypoint it flies to
+    (MISSION_CURRENT's, -1 unknown).  ``t_gps_s`` is when it was received whole."""
+
+    t_gps_s: float
+    vehicle: str
+    waypoints_ecef_m: np.ndarray  # (K, 3)
+    speed_mps: float = math.nan
+    cyclic: bool = False
+    current: int = -1
+
+
 Event = ImuSample | GnssEpoch | StandaloneFix | UwbRange | VehicleState | AttitudeReport | Truth
 
 

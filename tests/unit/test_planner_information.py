@@ -118,15 +118,16 @@ def test_plan_step_uses_the_previous_range_and_the_anchor():
     uav, ugv = np.array([0.0, 0.0, 30.0]), np.array([90.0, 0.0, 0.0])
     P = np.diag([16.0, 16.0, 36.0])
     A = np.diag([1.0, 1.0, 4.0])
-    cfg = PlannerConfig(strategy="feasible", reach_epochs=30)
+    cfg = PlannerConfig(strategy="feasible", horizon_s=30.0)
     kw = dict(P_pos_enu_m2=P, sigma_uwb_m=SIG, anchor_cov_enu_m2=A)
     fresh = plan_step(cfg, G, uav, ugv, **kw)
     held = plan_step(cfg, G, uav, ugv, prev_anchor_enu_m=ugv, **kw)
     assert held.objective == fresh.objective == "filter"
     # a first range from here is worth metres^2; once it is in, the same one is worth ~0
     assert np.trace(P) - fresh.objective_now > 5.0
-    assert held.objective_now == pytest.approx(held.candidate_values[0], abs=1e-12)  # staying
-    assert held.objective_now > held.objective_value + 1.0
+    assert held.objective_now > np.trace(P) - 1e-3
+    # over the horizon, staying (row 0) is beaten by moving to change the line of sight
+    assert held.candidate_values[0] > held.objective_value + 1.0
     assert not np.allclose(held.target_enu_m, ugv)
     assert np.linalg.norm(held.next_pos_ugv_enu_m - ugv) == pytest.approx(1.0, abs=1e-9)
     with pytest.raises(ValueError, match="anchor_cov_enu_m2"):

@@ -170,6 +170,9 @@ class HypothesisBank:
         self.counters = dict.fromkeys(BANK_COUNTERS, 0)
         self._ugv_epoch: GnssEpoch | None = None
         self._ugv_fix: StandaloneFix | None = None
+        self.reported: tuple[tuple[np.ndarray, np.ndarray, float], ...] = ()
+        """Each hypothesis as :meth:`report` last had it: (position, position covariance
+        (ECEF), weight), the running one first."""
 
     @property
     def running(self) -> Hypothesis | None:
@@ -299,10 +302,13 @@ class HypothesisBank:
             self.counters["sphere_failed"] += failed
             rep.append((pos, P))
         pos, P = rep[0]
+        w = self.weights()
+        self.reported = tuple(
+            (p, Pi[POS, POS].copy(), float(wi)) for (p, Pi), wi in zip(rep, w, strict=True)
+        )
         if len(rep) < 2:
             return pos, P, pos, P[POS, POS]
         run_pos, P_run = pos, P[POS, POS].copy()
-        w = self.weights()
         r = np.array([p for p, _ in rep])
         mean = w @ r
         dr = r - mean

@@ -60,6 +60,9 @@ class NavSnapshot:
     # that needs one Gaussian plans for
     pos_mode_ecef_m: np.ndarray | None = None
     pos_cov_mode_enu_m2: np.ndarray | None = None
+    # every live hypothesis: (position ECEF, position covariance ENU at it, weight), the
+    # running one first -- what a keep-out that must hold for each of them reads
+    hypotheses: tuple[tuple[np.ndarray, np.ndarray, float], ...] = ()
 
     @property
     def pos_mode(self) -> tuple[np.ndarray, np.ndarray]:
@@ -102,12 +105,14 @@ def snapshot_of(
     anchor_pos_ecef_m: np.ndarray | None,
     counters: Mapping[str, int],
     health: Mapping[str, bool],
+    hypotheses: tuple = (),
 ) -> NavSnapshot:
     """The snapshot of the running hypothesis ``h`` (:class:`~.hypotheses.Hypothesis`) with
     the reported solution ``report`` (:meth:`~.hypotheses.HypothesisBank.report`: the
     position, the covariance, the running hypothesis' own position and covariance), copied;
     the PDOPs of the last epoch's geometry ``G`` (ENU), with a range to the anchor at
-    ``anchor_pos_ecef_m`` for the augmented one (the GNSS PDOP without an anchor)."""
+    ``anchor_pos_ecef_m`` for the augmented one (the GNSS PDOP without an anchor);
+    ``hypotheses``: each live one's (position, ECEF covariance, weight)."""
     pos, P, run_pos, P_run = report
     pos, P = pos.copy(), P.copy()
     fs, g, w = h.fs, h.gnss, h.uwb
@@ -161,4 +166,10 @@ def snapshot_of(
         health=health,
         pos_mode_ecef_m=mode_pos,
         pos_cov_mode_enu_m2=mode_cov,
+        hypotheses=tuple((p.copy(), _enu_cov(p, C), w) for p, C, w in hypotheses),
     )
+
+
+def _enu_cov(pos_ecef_m: np.ndarray, cov_ecef_m2: np.ndarray) -> np.ndarray:
+    R = R_enu2ecef(*(float(v) for v in ecef2lla(pos_ecef_m)[:2]))
+    return R.T @ cov_ecef_m2 @ R

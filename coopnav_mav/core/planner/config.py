@@ -66,12 +66,22 @@ class PlannerConfig:
       from ``plan_step``'s ``sigma_uwb_m`` and ``sigma_ure_m``.
     * ``sigma_ure_m``: user range error; also scales the GNSS-only covariance the
       ``covariance`` objective falls back on when no filter covariance is given.
-    * ``reach_epochs``: ``feasible`` considers positions reachable within this many steps
-      (60, a minute at 1 Hz: a shorter reach gets stuck in local optima along the zone's
-      boundary, a longer one spends the run travelling); ``feasible_step_m`` is the
-      spacing of its candidate lattice.
+    * ``horizon_s``: ``feasible``'s receding horizon (30-120 s: shorter sees no further
+      than the next corner of the zone, longer plans on a prediction of the UAV and of the
+      errors that no longer holds), sampled every ``horizon_step_s``; the UGV can reach
+      ``horizon_s * d_m / epoch_s`` metres of path in it.  ``feasible_step_m``: the spacing
+      of its grid of places (:mod:`.reach`).
+    * ``epoch_s``: the planning period (one GNSS epoch); ``d_m / epoch_s`` is the UGV's speed.
+    * ``max_turn_rate_dps``: the UGV turns in place at most this fast (a plan pays for its
+      turns in time).
+    * ``obstacles_enu_m``: polygons ``(N, 2)`` (a map's building footprints) the UGV keeps
+      out of by ``obstacle_margin_m`` (its own navigation error and a cell's half-diagonal).
     * ``anchor_white_m``: for ``filter``, the part of the UGV's reported-position error that
       changes from one range to the next (per axis, m; :data:`DEFAULT_ANCHOR_WHITE_M`).
+    * ``uav_error_tau_s``, ``anchor_error_tau_s``: the correlation times the horizon's
+      information assumes for the UAV's GNSS error (the multipath's) and the anchor's
+      (:func:`.information.horizon_trace`); ``ranges_per_s`` the UWB rate, ``max_range_m``
+      the radio's range.
     * ``feasible_commit``: ``feasible`` keeps its previous target unless the best candidate
       beats it by more than this share of the best's gain over staying (0: no commitment).
     """
@@ -86,9 +96,18 @@ class PlannerConfig:
     geofence_enu_m: np.ndarray | None = None
     uwb_sigma_ratio: float | None = None
     sigma_ure_m: float = DEFAULT_SIGMA_URE_M
-    reach_epochs: int = 60
-    feasible_step_m: float = 2.0
+    horizon_s: float = 60.0
+    horizon_step_s: float = 5.0
+    feasible_step_m: float = 3.0
+    epoch_s: float = 1.0
+    max_turn_rate_dps: float = 45.0
+    obstacles_enu_m: tuple[np.ndarray, ...] | None = None
+    obstacle_margin_m: float = 3.0
     anchor_white_m: float = DEFAULT_ANCHOR_WHITE_M
+    uav_error_tau_s: float = 120.0
+    anchor_error_tau_s: float = 120.0
+    ranges_per_s: float = 1.0
+    max_range_m: float = 500.0
     feasible_commit: float = 0.2
 
     def __post_init__(self) -> None:
@@ -110,6 +129,13 @@ class PlannerConfig:
         _positive("keepout_radius_m", self.keepout_radius_m, allow_zero=True)
         _positive("sigma_ure_m", self.sigma_ure_m)
         _positive("feasible_step_m", self.feasible_step_m)
+        for name in ("horizon_s", "horizon_step_s", "epoch_s", "max_turn_rate_dps",
+                     "uav_error_tau_s", "anchor_error_tau_s", "max_range_m"):  # fmt: skip
+            _positive(name, getattr(self, name))
+        _positive("obstacle_margin_m", self.obstacle_margin_m, allow_zero=True)
+        _positive("ranges_per_s", self.ranges_per_s, allow_zero=True)
+        if self.horizon_step_s > self.horizon_s:
+            raise ValueError("planner: horizon_step_s must not exceed horizon_s")
         _positive("anchor_white_m", self.anchor_white_m, allow_zero=True)
         _positive("feasible_commit", self.feasible_commit, allow_zero=True)
         if self.grid_step_m > self.grid_size_m:
@@ -120,14 +146,6 @@ class PlannerConfig:
             or self.n_headings < 1
         ):
             raise ValueError(f"planner: n_headings must be an integer >= 1 ({self.n_headings!r})")
-        if (
-            not _is_number(self.reach_epochs)
-            or self.reach_epochs != int(self.reach_epochs)
-            or self.reach_epochs < 1
-        ):
-            raise ValueError(
-                f"planner: reach_epochs must be an integer >= 1 ({self.reach_epochs!r})"
-            )
         if self.uwb_sigma_ratio is not None:
             _positive("uwb_sigma_ratio", self.uwb_sigma_ratio)
         if self.geofence_enu_m is not None:
@@ -138,6 +156,18 @@ class PlannerConfig:
                 raise ValueError("planner: geofence_enu_m has non-finite vertices")
             poly.setflags(write=False)
             object.__setattr__(self, "geofence_enu_m", poly)
+        if self.obstacles_enu_m is not None:
+            object.__setattr__(self, "obstacles_enu_m", _polygons(self.obstacles_enu_m))
+
+    @property
+    def speed_mps(self) -> float:
+        """The UGV's speed: ``d_m`` per planning period."""
+        return self.d_m / self.epoch_s
+
+    @property
+    def reach_m(self) -> float:
+        """The path length the UGV covers over the horizon."""
+        return self.speed_mps * self.horizon_s
 
     def weighted_ratio(self, sigma_uwb_m: float) -> float:
         """``sigma_uwb / sigma_URE`` used by the ``weighted-pdop`` objective."""
@@ -145,6 +175,19 @@ class PlannerConfig:
             return float(self.uwb_sigma_ratio)
         _positive("sigma_uwb_m", sigma_uwb_m)
         return float(sigma_uwb_m) / self.sigma_ure_m
+
+
+def _polygons(value) -> tuple[np.ndarray, ...]:
+    out = []
+    for i, p in enumerate(value):
+        poly = np.array(p, dtype=float)
+        if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3:
+            raise ValueError(f"planner: obstacles_enu_m[{i}] must be an (N >= 3, 2) polygon")
+        if not np.all(np.isfinite(poly)):
+            raise ValueError(f"planner: obstacles_enu_m[{i}] has non-finite vertices")
+        poly.setflags(write=False)
+        out.append(poly)
+    return tuple(out)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -169,3 +212,5 @@ class PlanResult:
     strategy: str
     objective: str
     reason: str = ""
+    plan_enu_m: np.ndarray | None = None  # (J, 3) feasible: where the plan has the UGV
+    # at each sample of the horizon (the next step first)

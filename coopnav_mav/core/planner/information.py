@@ -58,11 +58,16 @@ def relative_cov(Z: np.ndarray) -> np.ndarray:
 
 def curvature_var(Q: np.ndarray, u: np.ndarray, rho_m: np.ndarray) -> np.ndarray:
     """``var c = tr((Pi Q Pi)^2) / (2 rho^2)`` for each unit ``u`` (M, 3) and range ``rho``
-    (M,), m^2 (module docstring, 3)."""
-    Qu = u @ Q  # (M, 3): rows (Q u)^T, Q symmetric
+    (M,), m^2 (module docstring, 3); ``Q`` one (3, 3) or one per row (M, 3, 3)."""
+    if Q.ndim == 2:
+        Qu = u @ Q  # (M, 3): rows (Q u)^T, Q symmetric
+        trQ2 = float(np.sum(Q * Q))
+    else:
+        Qu = np.einsum("mij,mj->mi", Q, u)
+        trQ2 = np.einsum("mij,mij->m", Q, Q)
     uQu = np.einsum("ij,ij->i", u, Qu)
     uQ2u = np.einsum("ij,ij->i", Qu, Qu)
-    t = float(np.sum(Q * Q)) - 2.0 * uQ2u + uQu * uQu
+    t = trQ2 - 2.0 * uQ2u + uQu * uQu
     return np.maximum(t, 0.0) / (2.0 * rho_m * rho_m)
 
 
@@ -110,3 +115,79 @@ def trace_after_range(
     out = np.trace(Z0[:3, :3]) - np.einsum("ij,ij->i", Zh[:, :3], Zh[:, :3]) / (hZh + R)
     out[bad] = np.inf
     return out
+
+
+def horizon_trace(
+    Z0: np.ndarray,
+    uav_enu_m: np.ndarray,
+    ugv_enu_m: np.ndarray,
+    dt_s: np.ndarray,
+    P_ss_enu_m2: np.ndarray,
+    tau_uav_s: float,
+    anchor_cov_enu_m2: np.ndarray,
+    tau_anchor_s: float,
+    sigma_range_m: float,
+    ranges_per_s: float = 1.0,
+    max_range_m: float = np.inf,
+) -> np.ndarray:
+    """The UAV's mean position variance over a planning horizon (m^2, lower is better) for
+    each of ``M`` plans of ``U`` UGVs (a receding-horizon Kalman recursion, vectorised over
+    the plans: one array step per horizon sample).
+
+    State ``[dr, b_1 .. b_U]`` (the UAV's position error, each anchor's reported-position
+    error; ``Z0`` its prior, :func:`joint_prior`'s for one UGV).  At each sample ``j``, after
+    ``dt_s[j]`` seconds:
+
+    * propagation: each error is first-order Gauss-Markov toward its own level, ``dr`` with
+      ``tau_uav_s`` toward ``P_ss`` (what the satellites alone hold the UAV to: its
+      multipath's correlation time and the GNSS-only covariance), each ``b_i`` with
+      ``tau_anchor_s`` toward ``anchor_cov``: ``Z <- F Z F + (1 - phi^2) S``;
+    * update: the ``dt * ranges_per_s`` ranges of the interval from each UGV at its planned
+      position ``ugv_enu_m[:, j, i]`` to the UAV's predicted ``uav_enu_m[j]``, one row
+      ``[u, .., -u, ..]`` with the noise ``(sigma_range^2 + var c) / n`` (none beyond
+      ``max_range_m``), ``var c`` the curvature's from the plan's own covariance of
+      ``dr - b_i`` then (it shrinks as the plan's ranges come in);
+
+    and the score is ``sum_j dt_j tr(Z_j[dr]) / sum_j dt_j``.  ``ugv_enu_m``: ``(M, J, 3)``
+    for one UGV or ``(M, J, U, 3)``."""
+    U3 = np.asarray(ugv_enu_m, dtype=float)
+    if U3.ndim == 3:
+        U3 = U3[:, :, None, :]
+    M, J, U, _ = U3.shape
+    n = 3 + 3 * U
+    Z0 = np.asarray(Z0, dtype=float)
+    if Z0.shape != (n, n):
+        raise ValueError(f"planner: Z0 must be ({n}, {n}) for {U} UGV(s) (got {Z0.shape})")
+    dt = np.asarray(dt_s, dtype=float)
+    uav = np.asarray(uav_enu_m, dtype=float)
+    A = np.asarray(anchor_cov_enu_m2, dtype=float)
+    S = np.zeros((n, n))
+    S[:3, :3] = P_ss_enu_m2
+    for i in range(U):
+        S[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A
+    Z = np.broadcast_to(Z0, (M, n, n)).copy()
+    acc = np.zeros(M)
+    for j in range(J):  # the horizon's samples (about ten), each vectorised over the plans
+        phi = np.empty(n)
+        phi[:3] = np.exp(-dt[j] / tau_uav_s)
+        phi[3:] = np.exp(-dt[j] / tau_anchor_s)
+        Z = Z * np.outer(phi, phi) + (1.0 - np.outer(phi, phi)) * S
+        n_rng = dt[j] * ranges_per_s
+        if n_rng > 0:
+            for i in range(U):
+                d = uav[j][None, :] - U3[:, j, i, :]
+                rho = np.linalg.norm(d, axis=1)
+                ok = (rho > 1.0) & (rho <= max_range_m)
+                u = d / np.where(ok, rho, 1.0)[:, None]
+                b = slice(3 + 3 * i, 6 + 3 * i)
+                Q = Z[:, :3, :3] - Z[:, :3, b] - Z[:, b, :3] + Z[:, b, b]  # of dr - b_i
+                R = (sigma_range_m**2 + curvature_var(Q, u, np.where(ok, rho, 1.0))) / n_rng
+                h = np.zeros((M, n))
+                h[:, :3] = u
+                h[:, 3 + 3 * i : 6 + 3 * i] = -u
+                h[~ok] = 0.0
+                Zh = np.einsum("mij,mj->mi", Z, h)
+                s = np.einsum("mi,mi->m", h, Zh) + R
+                Z = Z - Zh[:, :, None] * Zh[:, None, :] / s[:, None, None]
+        acc += dt[j] * np.trace(Z[:, :3, :3], axis1=1, axis2=2)
+    return acc / max(float(dt.sum()), 1e-12)

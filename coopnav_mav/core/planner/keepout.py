@@ -23,10 +23,14 @@ correction never takes the UGV further from its goal.
 Geometry only at the epochs: a chord between two points on or outside the circle can dip
 inside it by its sagitta, ``d^2 / (8 R)`` (1.8 mm for 1 m and 70 m), which we ignore.
 
-Also here: the shortest path around the circle (the ``feasible`` planner's reach).
+Also here: :class:`Zone`, the keep-out swept over the UAV's predicted track (the companion's
+safety rule and the ``feasible`` planner's), with the range's own proof of clearance.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -105,69 +109,6 @@ def outside_keepout(points_en_m: np.ndarray, center_en_m: np.ndarray, radius_m: 
     return np.hypot(P[:, 0] - c[0], P[:, 1] - c[1]) - float(radius_m)
 
 
-def path_length_around(
-    pos_ugv_en_m: np.ndarray, points_en_m: np.ndarray, center_en_m: np.ndarray, radius_m: float
-) -> np.ndarray:
-    """Length of the shortest path from ``p`` to each point ``(M, 2)`` that avoids the open disc.
-
-    With ``a = |p - c|``, ``b = |x - c|`` (both >= R), the angle ``theta`` between them and
-    the tangent angles ``alpha_p = acos(R / a)``, ``alpha_x = acos(R / b)``: if
-    ``theta <= alpha_p + alpha_x`` the straight segment clears the disc and the length is
-    ``|x - p|``; else it is tangent + arc + tangent,
-    ``sqrt(a^2 - R^2) + sqrt(b^2 - R^2) + R (theta - alpha_p - alpha_x)``.
-    From inside the disc (the UGV must leave anyway) the straight distance is used."""
-    p = np.asarray(pos_ugv_en_m, dtype=float)[:2]
-    c = np.asarray(center_en_m, dtype=float)[:2]
-    X = np.atleast_2d(np.asarray(points_en_m, dtype=float))[:, :2]
-    R = float(radius_m)
-    straight = np.hypot(X[:, 0] - p[0], X[:, 1] - p[1])
-    vp = p - c
-    a = float(np.hypot(*vp))
-    if R <= 0.0 or a < R:
-        return straight
-    vx = X - c
-    b = np.maximum(np.hypot(vx[:, 0], vx[:, 1]), R)
-    cos_t = (vx @ vp) / np.maximum(a * b, _EPS_M)
-    theta = np.arccos(np.clip(cos_t, -1.0, 1.0))
-    ap = np.arccos(min(R / a, 1.0))
-    ax = np.arccos(np.clip(R / b, -1.0, 1.0))
-    wrap = np.sqrt(a * a - R * R) + np.sqrt(b * b - R * R) + R * (theta - ap - ax)
-    return np.where(theta <= ap + ax, straight, wrap)
-
-
-def heading_around(
-    pos_ugv_en_m: np.ndarray, target_en_m: np.ndarray, center_en_m: np.ndarray, radius_m: float
-) -> np.ndarray:
-    """Unit direction of the first leg of the shortest path to ``target`` around the disc.
-
-    Straight at the target when the segment clears the disc; otherwise toward the tangent
-    point on the short side (along the circle's tangent when the UGV is on the circle)."""
-    p = np.asarray(pos_ugv_en_m, dtype=float)[:2]
-    t = np.asarray(target_en_m, dtype=float)[:2]
-    c = np.asarray(center_en_m, dtype=float)[:2]
-    R = float(radius_m)
-    straight, _ = _unit(t - p)
-    vp, vt = p - c, t - c
-    a = float(np.hypot(*vp))
-    if R <= 0.0 or a < R:
-        return straight
-    b = max(float(np.hypot(*vt)), R)
-    theta = float(np.arccos(np.clip(vp @ vt / max(a * b, _EPS_M), -1.0, 1.0)))
-    ap = float(np.arccos(min(R / a, 1.0)))
-    ax = float(np.arccos(min(R / b, 1.0)))
-    if theta <= ap + ax:
-        return straight
-    # Counter-clockwise (seen from above, E-N) when the target lies to the left of c->p.
-    s = 1.0 if vp[0] * vt[1] - vp[1] * vt[0] >= 0.0 else -1.0
-    e = vp / a
-    rot = np.array([[np.cos(s * ap), -np.sin(s * ap)], [np.sin(s * ap), np.cos(s * ap)]])
-    tangent_pt = c + R * (rot @ e)
-    u, n = _unit(tangent_pt - p)
-    if n > _EPS_M:
-        return u
-    return s * np.array([-e[1], e[0]])  # on the circle: along its tangent
-
-
 def arc_points_within(
     pos_ugv_en_m: np.ndarray,
     center_en_m: np.ndarray,
@@ -197,3 +138,92 @@ def arc_points_within(
     n = max(int(np.ceil(2.0 * half * R / spacing_m)) + 1, 2)
     phi = phi0 + np.linspace(-half, half, n)
     return c + R * np.column_stack((np.cos(phi), np.sin(phi)))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Zone:
+    """The keep-out zone swept over one or more predicted tracks: the union of capsules, one
+    per leg ``a_i -> b_i`` of each track's sweep (:class:`~.track.Track`), of radius
+    ``radius_i`` -- the keep-out radius plus the larger spread of the leg's two ends and
+    the inflation for the estimate's uncertainty.  Horizontal (E, N) metres.
+
+    The union of the discs centred anywhere on a leg is exactly its capsule, so no place
+    between two predicted points is missed however far apart they are.
+
+    ``range_bound``: ``(p, b)``, a second proof of clearance that does not rest on the
+    estimate: a point ``x`` is at least ``b - |x - p|`` outside the zone (``p`` the UGV's
+    reported position; :func:`range_bound`).  A point is as far outside the zone as the
+    better of the two proofs says."""
+
+    a_en_m: np.ndarray  # (S, 2)
+    b_en_m: np.ndarray  # (S, 2)
+    radius_m: np.ndarray  # (S,)
+    range_bound: tuple[np.ndarray, float] | None = None
+
+    @classmethod
+    def swept(
+        cls,
+        tracks: Sequence,
+        radius_m: float,
+        inflation_m: Sequence[float] | float = 0.0,
+        range_bound: tuple[np.ndarray, float] | None = None,
+    ) -> Zone:
+        """The zone of radius ``radius_m`` swept over ``tracks``, each inflated by its own
+        ``inflation_m`` (one value for all, or one per track)."""
+        infl = np.broadcast_to(np.asarray(inflation_m, dtype=float), (len(tracks),))
+        A, B, R = [], [], []
+        for tr, k in zip(tracks, infl, strict=True):
+            P = np.asarray(tr.sweep_enu_m, dtype=float)[:, :2]
+            sp = np.asarray(tr.sweep_spread_m, dtype=float)
+            if len(P) == 1:
+                P, sp = np.vstack((P, P)), np.concatenate((sp, sp))
+            A.append(P[:-1])
+            B.append(P[1:])
+            R.append(radius_m + k + np.maximum(sp[:-1], sp[1:]))
+        if not A:
+            return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), range_bound)
+        return cls(np.vstack(A), np.vstack(B), np.concatenate(R), range_bound)
+
+    @property
+    def empty(self) -> bool:
+        return self.radius_m.size == 0
+
+    def clearance(self, points_en_m: np.ndarray) -> np.ndarray:
+        """How far each point ``(M, 2+)`` is outside the zone (m; negative inside, +inf
+        for an empty zone): ``min_i (dist(p, leg_i) - radius_i)``, or the range bound's
+        figure when that is larger."""
+        P = np.atleast_2d(np.asarray(points_en_m, dtype=float))[:, :2]
+        if self.empty:
+            return np.full(len(P), np.inf)
+        a, ab = self.a_en_m, self.b_en_m - self.a_en_m
+        L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), _EPS_M)
+        ap = P[:, None, :] - a[None, :, :]  # (M, S, 2)
+        f = np.clip(np.einsum("msk,sk->ms", ap, ab) / L2, 0.0, 1.0)
+        d = ap - f[:, :, None] * ab[None, :, :]
+        out = np.min(np.hypot(d[..., 0], d[..., 1]) - self.radius_m[None, :], axis=1)
+        if self.range_bound is not None:
+            p, b = self.range_bound
+            out = np.maximum(out, b - np.hypot(P[:, 0] - p[0], P[:, 1] - p[1]))
+        return out
+
+
+def range_bound(
+    range_m: float,
+    sigma_range_m: float,
+    dz_max_m: float,
+    reach_m: float,
+    radius_m: float,
+    k_sigma: float = 3.0,
+) -> float | None:
+    """The range's proof of clearance (:class:`Zone`'s ``range_bound`` figure), or None.
+
+    A range ``r`` (to the UGV's real antenna) with the UAV at most ``dz_max`` above it puts
+    the UAV at least ``h = sqrt((r - k sigma)^2 - dz_max^2)`` away horizontally, whatever its
+    estimate says; the UGV moving by ``x - p`` (its real position moves as its reported one:
+    it steers on its estimate) and the UAV by at most ``reach`` over the zone's time, the UAV
+    is then at least ``h - |x - p| - reach`` from ``x``: clear by that minus the radius."""
+    r = float(range_m) - k_sigma * float(sigma_range_m)
+    if not (np.isfinite(r) and np.isfinite(dz_max_m)) or r <= max(dz_max_m, 0.0):
+        return None
+    h = float(np.sqrt(r * r - max(dz_max_m, 0.0) ** 2))
+    return h - float(reach_m) - float(radius_m)

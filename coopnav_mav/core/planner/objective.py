@@ -21,7 +21,7 @@ Every objective evaluates all candidates in one batched call (the Sherman-Morris
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -67,10 +67,6 @@ class Objective:
         if self.kind == "covariance":
             return (self.sigma_ure_m * vals) ** 2
         return vals
-
-    def with_geometry(self, G: np.ndarray) -> Objective:
-        """The same objective for another epoch's geometry (the planning horizon)."""
-        return replace(self, G=_check_G(G))
 
 
 def covariance_trace_after_range(
@@ -124,7 +120,7 @@ def make_objective(
     if cfg.objective == "covariance":
         return Objective("covariance", G, ratio, P, s_uwb, cfg.sigma_ure_m, note)
     if P is None:
-        P = _gnss_cov(G, cfg.sigma_ure_m)
+        P = gnss_cov(G, cfg.sigma_ure_m)
     A = None if anchor_cov_enu_m2 is None else _sym33("anchor_cov_enu_m2", anchor_cov_enu_m2)
     u0, rho0 = (None, None) if prev_los is None else prev_los
     s_range = float(np.hypot(s_uwb, cfg.anchor_white_m))
@@ -150,7 +146,7 @@ def _filter_cov(P_pos_enu_m2) -> tuple[np.ndarray | None, str]:
     return _sym33("P_pos_enu_m2", P), ""
 
 
-def _gnss_cov(G: np.ndarray, sigma_ure_m: float) -> np.ndarray:
+def gnss_cov(G: np.ndarray, sigma_ure_m: float) -> np.ndarray:
     """``sigma_URE^2 (G^T G)^-1`` position block, or a wide prior where ``G`` is singular."""
     H, _ = dop.normal_inverse(G)
     if H is None:

@@ -9,14 +9,15 @@ the keep-out zone and the geofence.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
-from coopnav_mav.core.planner import feasible, greedy, keepout, regional
+from coopnav_mav.core.planner import feasible, greedy, regional
 from coopnav_mav.core.planner.config import PlannerConfig, PlanResult
+from coopnav_mav.core.planner.keepout import Zone
 from coopnav_mav.core.planner.motion import constrained_step
-from coopnav_mav.core.planner.objective import Objective, make_objective
+from coopnav_mav.core.planner.objective import gnss_cov, make_objective
+from coopnav_mav.core.planner.reach import point_along
+from coopnav_mav.core.planner.track import Track
 
 
 def _pos3(name: str, v) -> np.ndarray:
@@ -43,22 +44,27 @@ def plan_step(
     pos_ugv_enu_m,
     P_pos_enu_m2: np.ndarray | None = None,
     sigma_uwb_m: float | None = None,
-    G_future: Sequence[np.ndarray] | None = None,
     anchor_cov_enu_m2: np.ndarray | None = None,
     prev_anchor_enu_m=None,
     prev_target_enu_m=None,
+    *,
+    uav_track: Track | None = None,
+    zone: Zone | None = None,
+    heading_rad: float | None = None,
 ) -> PlanResult:
     """Choose the UGV's next position.
 
     ``P_pos_enu_m2``: the filter's ENU position covariance (``covariance``, ``filter``);
     ``sigma_uwb_m``: the range sigma (default: the paper's filter value, 5 cm);
-    ``G_future``: geometry matrices of the next epochs (``feasible`` only; others ignore it);
     ``anchor_cov_enu_m2``: the UGV's reported position covariance, ENU (``filter``; None:
     exact); ``prev_anchor_enu_m``: where the UGV stood for the recent ranges the filter
     fused, ``(3,)`` or ``(K, 3)`` (``filter``: those lines of sight are already in ``P``;
     None: no recent range);
     ``prev_target_enu_m``: the previous step's target (``feasible``: kept unless clearly
-    beaten, :mod:`.feasible`).
+    beaten, :mod:`.feasible`).  ``feasible`` only: ``uav_track`` the UAV's predicted track
+    (:mod:`.track`; None: it stays where it is), ``zone`` the keep-out swept over it
+    (:class:`.keepout.Zone`; None: the circle of ``cfg.keepout_radius_m`` round the UAV),
+    ``heading_rad`` the UGV's heading (ENU, from east; None: unknown).
     Raises ValueError on malformed input (wrong shapes, non-finite positions)."""
     uav = _pos3("pos_uav_enu_m", pos_uav_enu_m)
     ugv = _pos3("pos_ugv_enu_m", pos_ugv_enu_m)
@@ -75,50 +81,43 @@ def plan_step(
     p = ugv[:2]
     note = obj.note
     empty = np.zeros((0, 3))
-    kept_idx: int | None = None
+    plan_enu = None
 
     if cfg.strategy == "greedy":
         cands = greedy.greedy_candidates(ugv, cfg.d_m, cfg.n_headings)
         vals = obj.evaluate(uav, cands)
+        best = _argmin_finite(vals)
     elif cfg.strategy == "regional":
         cands = regional.regional_candidates(uav, ugv[2], cfg.grid_size_m, cfg.grid_step_m)
         vals = obj.evaluate(uav, cands)
+        best = _argmin_finite(vals)
     elif cfg.strategy == "feasible":
-        cands, _ = feasible.feasible_candidates(cfg, uav, ugv)
         if prev_target_enu_m is not None:
-            kept = _pos3("prev_target_enu_m", prev_target_enu_m)
-            kept[2] = ugv[2]
-            if feasible.reachable(cfg, uav, ugv, kept[None, :2])[0][0]:
-                cands, kept_idx = np.vstack((cands, kept)), len(cands)
-        vals = _horizon_values(obj, uav, cands, G_future)
+            prev_target_enu_m = _pos3("prev_target_enu_m", prev_target_enu_m)
+        P_ss = gnss_cov(obj.G, cfg.sigma_ure_m)
+        cands, vals, best, plans, R = feasible.plan(
+            cfg, obj, uav, ugv, uav_track=uav_track, zone=zone, heading_rad=heading_rad,
+            prev_target_enu_m=prev_target_enu_m, P_ss_enu_m2=P_ss,
+            anchor_cov_enu_m2=anchor_cov_enu_m2,
+        )  # fmt: skip
     else:
-        cands, vals = empty, np.zeros(0)
+        cands, vals, best = empty, np.zeros(0), None
 
-    best = _argmin_finite(vals)
-    if best is not None and kept_idx is not None:
-        # staying scored on its own: the UGV's point is not a candidate when it is illegal
-        # (inside a widened keep-out), so cands[0] need not be where it stands
-        stay = float(_horizon_values(obj, uav, ugv[None], G_future)[0])
-        best = _committed(vals, best, kept_idx, cfg.feasible_commit, stay)
+    why = ""
     if best is None:
-        target, goal = ugv.copy(), p
+        target, nxt_en = ugv.copy(), p.copy()
         why_not = "no finite objective" if cands.shape[0] else "no reachable legal position"
         note = _join(note, f"{why_not}: holding")
-    else:
+    elif cfg.strategy == "feasible":
         target = cands[best].copy()
-        if cfg.strategy == "greedy":
-            goal = target[:2]
-        elif cfg.strategy == "regional":
-            # The target itself: the step of at most d toward it (Eq. 19-23, toward) is
-            # what the motion rules produce when nothing is in the way, and with the
-            # keep-out zone in the way the UGV slides along it toward the target.
-            goal = target[:2]
-        else:
-            lead = keepout.heading_around(p, target[:2], uav[:2], cfg.keepout_radius_m)
-            length = keepout.path_length_around(p, target[None, :2], uav[:2], cfg.keepout_radius_m)
-            goal = p + min(cfg.d_m, float(length[0])) * lead
-
-    nxt_en, why = constrained_step(cfg, p, goal, uav[:2])
+        nxt_en = point_along(R.chain_en_m[best], cfg.d_m)
+        plan_enu = plans[best]
+    else:
+        # greedy: the chosen candidate; regional: the target itself -- the step of at most
+        # d toward it (Eq. 19-23, toward) is what the motion rules produce when nothing is
+        # in the way, and with the keep-out zone in the way the UGV slides along it
+        target = cands[best].copy()
+        nxt_en, why = constrained_step(cfg, p, target[:2], uav[:2])
     nxt = np.array([nxt_en[0], nxt_en[1], ugv[2]])
     now_next = obj.evaluate(uav, np.vstack((ugv, nxt)))
     return PlanResult(
@@ -132,36 +131,5 @@ def plan_step(
         strategy=cfg.strategy,
         objective=cfg.objective,
         reason=_join(note, why),
+        plan_enu_m=plan_enu,
     )
-
-
-def _committed(vals: np.ndarray, best: int, kept: int, commit: float, stay: float) -> int:
-    """The kept target's index unless the best beats it by more than ``commit`` of the
-    best's gain over staying (``stay``: the objective at the UGV's own position)."""
-    if not np.isfinite(vals[kept]):
-        return best
-    gain = max(stay - float(vals[best]), 0.0)
-    return kept if vals[kept] - vals[best] <= commit * gain else best
-
-
-def _horizon_values(
-    obj: Objective,
-    pos_uav_enu_m: np.ndarray,
-    cands: np.ndarray,
-    G_future: Sequence[np.ndarray] | None,
-) -> np.ndarray:
-    """Mean objective over the current and future geometries (inf if singular at any).
-
-    ``filter`` scores the filter's covariance, which already holds the satellites; its
-    horizon is the line of sight it remembers (:mod:`.information`), so the future
-    geometries are checked and not used."""
-    vals = obj.evaluate(pos_uav_enu_m, cands)
-    if obj.kind == "filter":
-        for G in G_future or ():
-            obj.with_geometry(G)  # the same validation as the other objectives
-        return vals
-    if not G_future:
-        return vals
-    for G in G_future:
-        vals = vals + obj.with_geometry(G).evaluate(pos_uav_enu_m, cands)
-    return vals / (1 + len(G_future))
