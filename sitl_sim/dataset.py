@@ -203,11 +203,11 @@ def attitude_event(att: dict, e: int, t_gps_s: float) -> AttitudeReport:
     return AttitudeReport(float(t_gps_s), "uav", r, p, y)
 
 
-def state_event(st: dict, e: int, t_gps_s: float) -> VehicleState:
+def state_event(st: dict, e: int, t_gps_s: float, vehicle: str = "ugv") -> VehicleState:
     tgt = st["target_pos_ecef_m"][e]
     return VehicleState(
         t_gps_s=float(t_gps_s),
-        vehicle="ugv",
+        vehicle=vehicle,
         pos_ecef_m=st["pos_ecef_m"][e],
         vel_ecef_mps=st["vel_ecef_mps"][e],
         mode=str(st["mode"][e]),

@@ -59,7 +59,7 @@ GNSS_SUB = {
     "slip_f2": 13,
 }
 UWB_SUB = {"noise": 0, "outlier_u": 1, "outlier_sign": 2}
-RECEIVER_INDEX = {"uav": 0, "ugv": 1}
+RECEIVER_INDEX = {"uav": 0, "ugv": 1, "ugv2": 2}
 
 
 def stream(seed: int, name: str, *sub: int) -> np.random.Generator:

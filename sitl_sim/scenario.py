@@ -23,6 +23,7 @@ TOML layout (every key optional; unknown keys are an error)::
     [uav_gnss] preset = "challenged" | "open-sky", then any GnssNoiseSpec field
     [ugv_gnss] (same; "open-sky" by default)     [clock] ClockSpec   [uwb] UwbSpec
     [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  nav_tau_s = 5  fs_gcs_enable = true ...
+    [ugv2]     a second UGV (the same keys; none by default)
     [expect]   gnss_only_rms_3d_m = [lo, hi]  pdop_rms = [lo, hi]  runs = 8 ... (ExpectSpec)
     slips = [[120.0, "G05"]]   # (t_rel_s, sat_id) cycle slips injected on the UAV receiver
 """
@@ -60,6 +61,9 @@ from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory, mission_of
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PRESETS = ("urban-canyon", "building", "open-sky")
+"""The scenarios that state their GNSS-only expectation (``[expect]``)."""
+NAMED = (*PRESETS, "paper-building", "paper-canyon", "building-two-ugvs")
+"""Every scenario known by name (the paper's regime needs the repository's tests/data)."""
 MAX_GNSS_HZ = 10.0
 
 
@@ -274,6 +278,7 @@ class Scenario:
     clock: ClockSpec = field(default_factory=ClockSpec)
     uwb: UwbSpec = field(default_factory=UwbSpec)
     ugv: UgvSpec = field(default_factory=UgvSpec)
+    ugv2: UgvSpec | None = None
     expect: ExpectSpec = field(default_factory=ExpectSpec)
     slips: tuple[tuple[float, str], ...] = ()
     ugv_slips: tuple[tuple[float, str], ...] = ()
@@ -346,6 +351,7 @@ _NESTED: dict[str, type] = {
     "clock": ClockSpec,
     "uwb": UwbSpec,
     "ugv": UgvSpec,
+    "ugv2": UgvSpec,
     "expect": ExpectSpec,
 }
 
@@ -401,18 +407,22 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
             "the failsafe is a lost GCS heartbeat (ugv.fs_gcs_enable, ugv.fs_gcs_timeout_s, "
             "ugv.fs_timeout_s)"
         )
-    if isinstance(ugv, dict) and _is_one_polygon(ugv.get("geofence_enu_m")):
-        data["ugv"] = {**ugv, "geofence_enu_m": [ugv["geofence_enu_m"]]}
+    for key in ("ugv", "ugv2"):
+        spec = data.get(key)
+        if isinstance(spec, dict) and _is_one_polygon(spec.get("geofence_enu_m")):
+            data[key] = {**spec, "geofence_enu_m": [spec["geofence_enu_m"]]}
     nested = {k: _nested_spec(k, data.pop(k)) for k in list(data) if k in _NESTED}
     for key in ("slips", "ugv_slips"):
         if key in data:
             data[key] = _coerce_slips(data[key], key)
     sc = _build(Scenario, {k: v for k, v in data.items() if k not in ("slips", "ugv_slips")}, "")
     sc = replace(sc, **nested, **{k: data[k] for k in ("slips", "ugv_slips") if k in data})
-    if sc.ugv.geofence_enu_m is not None:
-        sc = replace(
-            sc, ugv=replace(sc.ugv, geofence_enu_m=_normalise_polys(sc.ugv.geofence_enu_m))
-        )
+    for key in ("ugv", "ugv2"):
+        spec = getattr(sc, key)
+        if spec is not None and spec.geofence_enu_m is not None:
+            sc = replace(
+                sc, **{key: replace(spec, geofence_enu_m=_normalise_polys(spec.geofence_enu_m))}
+            )
     _validate(sc)
     return sc
 
@@ -488,13 +498,16 @@ def _validate(sc: Scenario) -> None:
     low = sc.uav.height_agl_m - sc.uav.height_amp_m - sc.uav.sway_m
     if low < 2.0:
         bad(f"uav: the flight comes within {low:.1f} m of the ground (keep >= 2 m)")
-    u = sc.ugv
-    if u.max_step_m < 0 or u.arrive_tol_m <= 0 or u.nav_tau_s < 0:
-        bad("ugv: max_step_m and nav_tau_s must be >= 0 and arrive_tol_m > 0")
-    if u.fs_gcs_timeout_s <= 0 or u.fs_timeout_s < 0:
-        bad("ugv: fs_gcs_timeout_s must be > 0 and fs_timeout_s >= 0")
-    if sc.ugv.initial_mode not in UGV_MODES:
-        bad(f"ugv.initial_mode: {sc.ugv.initial_mode!r} is not one of {', '.join(UGV_MODES)}")
+    for key in ("ugv", "ugv2"):
+        u = getattr(sc, key)
+        if u is None:
+            continue
+        if u.max_step_m < 0 or u.arrive_tol_m <= 0 or u.nav_tau_s < 0:
+            bad(f"{key}: max_step_m and nav_tau_s must be >= 0 and arrive_tol_m > 0")
+        if u.fs_gcs_timeout_s <= 0 or u.fs_timeout_s < 0:
+            bad(f"{key}: fs_gcs_timeout_s must be > 0 and fs_timeout_s >= 0")
+        if u.initial_mode not in UGV_MODES:
+            bad(f"{key}.initial_mode: {u.initial_mode!r} is not one of {', '.join(UGV_MODES)}")
     if sc.uav.ahrs_tilt_sigma_deg < 0 or sc.uav.ahrs_heading_sigma_deg < 0:
         bad("uav: ahrs_tilt_sigma_deg and ahrs_heading_sigma_deg must be >= 0")
     _validate_expect(sc.expect, bad)
@@ -525,6 +538,8 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
     ugv_u = float(rng.uniform(-1.0, 1.0))
     ugv_side = 1.0 if rng.uniform() < 0.5 else -1.0
     t_in_nav = float(rng.uniform())  # where in a navigation file's coverage to start
+    ugv2_draw = (float(rng.uniform()), float(rng.uniform(-1.0, 1.0)),
+                 1.0 if rng.uniform() < 0.5 else -1.0)  # fmt: skip
     site = sc.site
     site = replace(
         site,
@@ -534,7 +549,7 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
     t_start = sc.t_start_gps_s
     if t_start is None:
         if sc.nav_file is not None:
-            t0, t1 = nav_coverage(sc.nav_file)
+            t0, t1 = nav_coverage(sc.nav_file, sc.systems)
             hi = t1 - sc.duration_s - 1.0
             if hi < t0:
                 raise ScenarioError(f"nav_file {sc.nav_file}: covers less than duration_s")
@@ -542,22 +557,12 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
         else:
             t_start = ot.t_gps_s
         t_start = float(np.floor(t_start))
-    ugv = sc.ugv
-    if ugv.start_enu_m is None:
-        ce = np.asarray(sc.uav.center_en_m, float)
-        if site.mask == "urban-canyon":
-            hd = np.radians(site.street_heading_deg)
-            axis = np.array([np.sin(hd), np.cos(hd)])
-            right = np.array([np.cos(hd), -np.sin(hd)])
-            half_w = 0.4 * min(site.dist_right_m, site.dist_left_m)
-            st = ce + ugv_side * ugv_dist * axis + ugv_u * half_w * right
-        else:
-            if site.mask == "building":  # on the open side, away from the wall
-                bearing = np.radians(site.wall_az_deg + 180.0 + 80.0 * ugv_u)
-            else:
-                bearing = np.pi * ugv_u
-            st = ce + ugv_dist * np.array([np.sin(bearing), np.cos(bearing)])
-        ugv = replace(ugv, start_enu_m=(float(st[0]), float(st[1])))
+    ugv = _ugv_start(sc.ugv, sc, site, ugv_dist, ugv_u, ugv_side)
+    ugv2 = sc.ugv2
+    if ugv2 is not None:
+        f, u2, side2 = ugv2_draw
+        lo, hi = ugv2.start_dist_m
+        ugv2 = _ugv_start(ugv2, sc, site, lo + f * (hi - lo), u2, side2)
     return replace(
         sc,
         seed=int(seed),
@@ -568,12 +573,62 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
         rel_humidity=humidity if sc.rel_humidity is None else sc.rel_humidity,
         site=site,
         ugv=ugv,
+        ugv2=ugv2,
     )
 
 
-def nav_coverage(nav_file: str) -> tuple[float, float]:
-    """GPS-time coverage of a RINEX navigation file (via ``coopnav_mav.gnss_files``)."""
-    return load_orbit_file(nav_file).coverage()
+def _ugv_start(ugv: UgvSpec, sc: Scenario, site: SiteSpec, dist: float, u: float, side: float):
+    """The UGV with its start drawn (when open): ``dist`` from the UAV, on the street for
+    the canyon (``side`` the end, ``u`` across), on the open side for the building."""
+    if ugv.start_enu_m is not None:
+        return ugv
+    ce = np.asarray(sc.uav.center_en_m, float)
+    if site.mask == "urban-canyon":
+        hd = np.radians(site.street_heading_deg)
+        axis = np.array([np.sin(hd), np.cos(hd)])
+        right = np.array([np.cos(hd), -np.sin(hd)])
+        half_w = 0.4 * min(site.dist_right_m, site.dist_left_m)
+        st = ce + side * dist * axis + u * half_w * right
+    else:
+        if site.mask == "building":  # on the open side, away from the wall
+            bearing = np.radians(site.wall_az_deg + 180.0 + 80.0 * u)
+        else:
+            bearing = np.pi * u
+        st = ce + dist * np.array([np.sin(bearing), np.cos(bearing)])
+    return replace(ugv, start_enu_m=(float(st[0]), float(st[1])))
+
+
+NAV_DENSE_SHARE = 0.8
+"""A flight under a navigation file starts where at least this share of the file's most
+satellites at once have an ephemeris (a station's file has stray records hours out)."""
+
+
+def nav_coverage(nav_file: str, systems: tuple[str, ...] | None = None) -> tuple[float, float]:
+    """GPS-time span of a RINEX navigation file (via ``coopnav_mav.gnss_files``) over which
+    the satellites of ``systems`` (None: all) are there: the longest stretch, sampled every
+    ten minutes, with at least :data:`NAV_DENSE_SHARE` of the most seen at once."""
+    src = load_orbit_file(nav_file)
+    t0, t1 = src.coverage()
+    t = np.arange(t0, t1 + 1.0, 600.0)
+    ids = np.array(src.sat_ids)
+    sel = (
+        np.ones(len(ids), dtype=bool)
+        if systems is None
+        else np.isin(np.array([s[0] for s in ids]), systems)
+    )
+    n = np.array([int(np.sum(src.states(float(x)).valid & sel)) for x in t])  # a day: 150
+    if n.max() == 0:
+        return t0, t1
+    ok = n >= NAV_DENSE_SHARE * n.max()
+    best, start, run = (0, 0), None, 0
+    for i, v in enumerate(ok):
+        if v and start is None:
+            start = i
+        if not v and start is not None:
+            start = None
+        if start is not None and i - start + 1 > run:
+            run, best = i - start + 1, (start, i)
+    return float(t[best[0]]), float(t[best[1]])
 
 
 @functools.lru_cache(maxsize=4)
@@ -604,7 +659,7 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
 
 
 def scenario_path(name_or_path: str) -> Path:
-    if name_or_path in PRESETS:
+    if name_or_path in NAMED:
         return SCENARIO_DIR / f"{name_or_path}.toml"
     p = Path(name_or_path)
     if p.suffix == ".toml":
@@ -612,7 +667,7 @@ def scenario_path(name_or_path: str) -> Path:
             raise ScenarioError(f"scenario file not found: {name_or_path}")
         return p
     raise ScenarioError(
-        f"unknown scenario {name_or_path!r} (choose from {', '.join(PRESETS)} or give a .toml path)"
+        f"unknown scenario {name_or_path!r} (choose from {', '.join(NAMED)} or give a .toml path)"
     )
 
 
@@ -628,9 +683,20 @@ def load_scenario(name_or_path: str = "urban-canyon", seed: int = 0, **overrides
         raise ScenarioError(str(exc)) from None
     for k, v in overrides.items():
         _set_dotted(data, k, v)
+    files = data.pop("nav_files", None)
+    if files is not None:
+        con = str(data.get("constellation", "gps"))
+        if not isinstance(files, dict) or con not in files:
+            raise ScenarioError(f"nav_files: no navigation file for constellation {con!r}")
+        data.setdefault("nav_file", files[con])
     if data.get("nav_file") and not Path(data["nav_file"]).is_absolute():
         cand = (path.parent / data["nav_file"]).resolve()
         if cand.exists():
             data["nav_file"] = str(cand)
+        elif path.parent == SCENARIO_DIR:
+            raise ScenarioError(
+                f"{path.stem}: its navigation file {data['nav_file']} is not here (it is read "
+                "from the repository's tests/data: run from a source checkout)"
+            )
     sc = scenario_from_dict(data)
     return resolve(sc, seed)

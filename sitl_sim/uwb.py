@@ -73,12 +73,16 @@ class UwbBatch:
 
 
 class UwbModel:
-    """Seeded UWB radio pair: three unit draws per epoch (noise, outlier test, sign)."""
+    """Seeded UWB radio pair: three unit draws per epoch (noise, outlier test, sign);
+    ``pair`` numbers the UGV (0 the first), each pair with its own streams."""
 
-    def __init__(self, spec: UwbSpec, buildings: Sequence[Building], seed: int):
+    def __init__(self, spec: UwbSpec, buildings: Sequence[Building], seed: int, pair: int = 0):
         self.spec = spec
         self.buildings = tuple(buildings)
-        self._rng = {k: stream(seed, "uwb", v) for k, v in UWB_SUB.items()}
+        # the first pair (the UAV's and the first UGV's radios) keeps the streams it had
+        # before a second UGV could be simulated; each further pair has its own
+        sub = () if pair == 0 else (int(pair),)
+        self._rng = {k: stream(seed, "uwb", v, *sub) for k, v in UWB_SUB.items()}
 
     def measure(self, pos_uav_enu_m, pos_ugv_enu_m) -> UwbBatch:
         """Ranges for E epochs of ENU antenna positions (E, 3) (the ENU frame is rigid, so

@@ -9,7 +9,9 @@ advances one tick and returns the events stamped at the new time, in this order:
     Truth(uav), AttitudeReport(uav),                    every imu_hz/gnss_hz ticks
     GnssEpoch(uav), StandaloneFix(uav), [Mission(uav)   the first epoch only]
     Truth(ugv), GnssEpoch(ugv), StandaloneFix(ugv), VehicleState(ugv),
-    UwbRange                                            every gnss_hz/uwb_hz epochs, in range
+    [the same of ugv2, when the scenario has a second UGV]
+    UwbRange(s)                                         every gnss_hz/uwb_hz epochs, in range
+                                                        (anchor id 2 the UGV's, 3 ugv2's)
 
 GNSS epoch ``seq`` 0 is at ``t_start + 1/gnss_hz``.  The UAV's trajectory, IMU and GNSS do
 not depend on the UGV, so they are computed vectorised in blocks of ``CHUNK_S`` seconds;
@@ -45,12 +47,14 @@ from sitl_sim.errors import AhrsModel, OrbitErrorModel, stream
 from sitl_sim.imu import ImuModel
 from sitl_sim.orbits import NominalSky
 from sitl_sim.receiver import ObsBatch, Receiver, Sky
-from sitl_sim.scenario import Scenario, load_orbit_file
+from sitl_sim.scenario import Scenario, ScenarioError, load_orbit_file
 from sitl_sim.trajectory import dcm_b2ned, euler_from_kinematics, truth_ecef
 from sitl_sim.ugv import Ugv
 from sitl_sim.uwb import UwbModel
 
 CHUNK_S = 10.0
+ANCHOR_IDS = {"ugv": 2, "ugv2": 3}
+"""Each UGV's radio's id in its ranges (RANGING_BEACON's beacon_id: its MAVLink system)."""
 
 
 def make_sky(sc: Scenario, seed: int) -> Sky:
@@ -98,15 +102,16 @@ class World:
         self.t_start_gps_s = float(sc.t_start_gps_s)
         self.sky = make_sky(sc, self.seed)
         hum = float(sc.rel_humidity)
+        specs = {"ugv": sc.ugv, **({"ugv2": sc.ugv2} if sc.ugv2 is not None else {})}
         self.receivers = {
             "uav": Receiver(
                 "uav", self.sky, sc.uav_gnss, sc.clock, self.mask, self.dt_gnss_s, self.seed,
                 hum, _slip_seqs(sc.slips, sc.gnss_hz), sc.dual_frequency,
             ),
-            "ugv": Receiver(
-                "ugv", self.sky, sc.ugv_gnss, sc.clock, self.ugv_mask, self.dt_gnss_s, self.seed,
+            **{name: Receiver(
+                name, self.sky, sc.ugv_gnss, sc.clock, self.ugv_mask, self.dt_gnss_s, self.seed,
                 hum, _slip_seqs(sc.ugv_slips, sc.gnss_hz), sc.dual_frequency,
-            ),
+            ) for name in specs},
         }  # fmt: skip
         self.imu = ImuModel(sc.imu, self.dt_imu_s, self.seed)
         self.ahrs = AhrsModel(
@@ -114,11 +119,16 @@ class World:
             np.radians(sc.uav.ahrs_heading_sigma_deg),
             self.seed,
         )
-        obstacles = list(sc.ugv.geofence_enu_m or ())
-        if sc.ugv.geofence_buildings:
-            obstacles += [b.footprint_en_m for b in self.buildings]
-        self.ugv = Ugv(sc.ugv, self.frame, obstacles)
-        self.uwb = UwbModel(sc.uwb, self.buildings, self.seed)
+        self.ugvs: dict[str, Ugv] = {}
+        self.uwbs: dict[str, UwbModel] = {}
+        for i, (name, spec) in enumerate(specs.items()):
+            obstacles = list(spec.geofence_enu_m or ())
+            if spec.geofence_buildings:
+                obstacles += [b.footprint_en_m for b in self.buildings]
+            self.ugvs[name] = Ugv(spec, self.frame, obstacles)
+            self.uwbs[name] = UwbModel(sc.uwb, self.buildings, self.seed, pair=i)
+        self.ugv = self.ugvs["ugv"]
+        self.uwb = self.uwbs["ugv"]
         self.tick = 0
         self.n_ticks = int(round(sc.duration_s * sc.imu_hz))
         self._pending: list[UgvGoto | UgvHold] = []
@@ -144,13 +154,16 @@ class World:
 
     # --- commands ------------------------------------------------------------------------
     def command(self, cmd: UgvGoto | UgvHold) -> None:
-        """Queue a UGV command; it takes effect at the next GNSS epoch."""
+        """Queue a UGV command (for the UGV it names); it takes effect at the next GNSS
+        epoch.  A command for a UGV the world does not have is refused (ValueError)."""
         if not isinstance(cmd, UgvGoto | UgvHold):
             raise TypeError(f"not a UGV command: {cmd!r}")
+        if cmd.vehicle not in self.ugvs:
+            raise ValueError(f"no UGV named {cmd.vehicle!r} in this world")
         self._pending.append(cmd)
 
-    def set_ugv_mode(self, mode: str, armed: bool) -> None:
-        self.ugv.set_mode(mode, armed)
+    def set_ugv_mode(self, mode: str, armed: bool, vehicle: str = "ugv") -> None:
+        self.ugvs[vehicle].set_mode(mode, armed)
 
     # --- stepping ------------------------------------------------------------------------
     def step(self) -> list[Event]:
@@ -190,23 +203,25 @@ class World:
 
     def _ugv_epoch(self, t: float, seq: int, uav_enu: np.ndarray) -> list[Event]:
         for cmd in self._pending:
-            self.ugv.apply(cmd)
+            self.ugvs[cmd.vehicle].apply(cmd)
         self._pending.clear()
-        self.ugv.step(self.dt_gnss_s)  # on the estimate of the previous epoch
-        rec = ugv_records(self, np.array([t]), np.array([seq]), self.ugv.pos_enu_m[None, :],
-                          self.ugv.vel_enu_mps[None, :], np.array([self.ugv.heading_rad]),
-                          [self.ugv.mode], [self.ugv.armed],
-                          None if self.ugv.target_enu_m is None else self.ugv.target_enu_m[None, :],
-                          uav_enu[None, :])  # fmt: skip
-        out: list[Event] = [
-            ds.truth_event(rec["truth"], 0, t, "ugv"),
-            ds.gnss_event(rec["tab"]["gnss"], 0, "ugv"),
-            ds.fix_event(rec["tab"]["gnss"], rec["tab"]["fix"], 0, "ugv"),
-            ds.state_event(rec["state"], 0, t),
-        ]
-        if len(rec["uwb"]["t_gps_s"]):
-            out.append(ds.uwb_event(rec["uwb"], 0))
-        return out
+        out: list[Event] = []
+        ranges: list[Event] = []
+        for name, u in self.ugvs.items():
+            u.step(self.dt_gnss_s)  # on the estimate of the previous epoch
+            rec = ugv_records(self, np.array([t]), np.array([seq]), u.pos_enu_m[None, :],
+                              u.vel_enu_mps[None, :], np.array([u.heading_rad]), [u.mode],
+                              [u.armed], None if u.target_enu_m is None else u.target_enu_m[None, :],
+                              uav_enu[None, :], name)  # fmt: skip
+            out += [
+                ds.truth_event(rec["truth"], 0, t, name),
+                ds.gnss_event(rec["tab"]["gnss"], 0, name),
+                ds.fix_event(rec["tab"]["gnss"], rec["tab"]["fix"], 0, name),
+                ds.state_event(rec["state"], 0, t, name),
+            ]
+            if len(rec["uwb"]["t_gps_s"]):
+                ranges.append(ds.uwb_event(rec["uwb"], 0))
+        return out + ranges
 
 
 def _q_from_heading(frame, heading_rad: np.ndarray) -> np.ndarray:
@@ -273,15 +288,16 @@ def uav_block(w: World, k0: int, k1: int) -> dict:
 
 
 def ugv_records(
-    w: World, t, seq, pos_enu, vel_enu, heading, modes, armed, target_enu, uav_enu
+    w: World, t, seq, pos_enu, vel_enu, heading, modes, armed, target_enu, uav_enu, name="ugv"
 ) -> dict:
-    """The UGV's truth, GNSS, fix, state and the UWB ranges for E epochs (vectorised)."""
+    """The UGV ``name``'s truth, GNSS, fix, state and the UWB ranges for E epochs
+    (vectorised)."""
     t_gps = np.asarray(t, dtype=float)
     seq = np.asarray(seq, dtype=int)
     E = len(t_gps)
     pos = w.frame.enu2ecef(pos_enu)
     vel = w.frame.vec_enu2ecef(vel_enu)
-    ob, tab = _observe(w, "ugv", t_gps, pos, vel, seq)
+    ob, tab = _observe(w, name, t_gps, pos, vel, seq)
     truth = {
         "pos_ecef_m": pos,
         "vel_ecef_mps": vel,
@@ -290,7 +306,7 @@ def ugv_records(
         "clock_drift_mps": ob.clock_drift_mps,
     }
     # the UGV's own navigation solution (sitl_sim.ugv.UgvNav): what it reports everywhere
-    est, vest, hacc, vacc = w.ugv.nav.update(w.dt_gnss_s, pos, vel, tab["fix"])
+    est, vest, hacc, vacc = w.ugvs[name].nav.update(w.dt_gnss_s, pos, vel, tab["fix"])
     tgt = np.full((E, 3), np.nan) if target_enu is None else w.frame.enu2ecef(target_enu)
     state = {
         "pos_ecef_m": est,
@@ -304,7 +320,7 @@ def ugv_records(
         sel = (seq + 1) % w.uwb_every == 0
     else:
         sel = np.zeros(E, dtype=bool)
-    ub = w.uwb.measure(np.asarray(uav_enu)[sel], np.asarray(pos_enu)[sel])
+    ub = w.uwbs[name].measure(np.asarray(uav_enu)[sel], np.asarray(pos_enu)[sel])
     keep = ub.valid & np.all(np.isfinite(est[sel]), axis=1)
     idx = np.flatnonzero(sel)[keep]
     uwb = {
@@ -315,7 +331,7 @@ def ugv_records(
         "anchor_pos_ecef_m": est[idx],
         "anchor_hacc_m": hacc[idx],
         "anchor_vacc_m": vacc[idx],
-        "anchor_id": np.full(len(idx), 2, dtype=np.int64),
+        "anchor_id": np.full(len(idx), ANCHOR_IDS[name], dtype=np.int64),
         "los": ub.los[keep].astype(np.int8),
         "range_true_m": ub.range_true_m[keep],
         "bias_m": ub.bias_m[keep],
@@ -330,7 +346,10 @@ def generate(
 ) -> ds.Dataset:
     """The whole run, vectorised, without commands (the UGV holds its start), as a data set.
 
-    Gives the same events as :class:`World` for the same scenario and seed."""
+    Gives the same events as :class:`World` for the same scenario and seed.  A scenario
+    with a second UGV is the stepped world's only (ScenarioError)."""
+    if scenario.ugv2 is not None:
+        raise ScenarioError("a scenario with two UGVs has no data set: step the World")
     w = World(scenario, seed)
     dur = scenario.duration_s if duration_s is None else float(duration_s)
     n = int(round(dur * scenario.imu_hz))

@@ -370,6 +370,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     check_dir_writable(args.plots)
+    other = table.read_table_json(args.against) if args.against else None
     cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
                             args.duration, args.strategies)  # fmt: skip
     res, results = table.run_table(
@@ -379,6 +380,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         record_seed=args.seed if args.plots else None,
     )
+    if other is not None:
+        res["against"] = table.against(res, other)
     table.print_table(res)
     if args.json:
         _write_json(args.json, res)

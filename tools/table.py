@@ -64,7 +64,16 @@ from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_lengt
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
-SCENARIOS = ("building", "urban-canyon")
+SCENARIOS = ("building", "urban-canyon", "paper-building", "paper-canyon", "building-two-ugvs")
+PAPER_TABLES = {
+    "gps": {"absent": (1.89, 1.47, 4.46), "greedy": (0.92, 0.55, 2.96),
+            "regional": (0.48, 0.47, 1.92)},
+    "gnss": {"absent": (0.47, 0.19, 1.30), "greedy": (0.19, 0.16, 1.03),
+             "regional": (0.22, 0.19, 0.99)},
+}  # fmt: skip
+"""The paper's Tables 1 (GPS) and 2 (multi-GNSS): average RMS of 10 data sets, E/N/V (m);
+its rows no UGV, locally greedy, regionally optimal are our ``absent``, ``greedy``,
+``regional``."""
 DEFAULT_RUNS = 50
 """Runs per table: enough for a paired bootstrap to tell strategies apart that differ by
 a tenth (ten runs cannot: seed to seed the RMS varies by a factor of ten)."""
@@ -149,9 +158,10 @@ def companion_config(sc, row: str):
 
     nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
                     ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent")  # fmt: skip
+    ugvs = {"ugvs": ("ugv", "ugv2"), "anchor_ids": (2, 3)} if sc.ugv2 is not None else {}
     if row in ROLES:
-        return CompanionConfig(nav=nav, ugv_role=ROLES[row])
-    return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row))
+        return CompanionConfig(nav=nav, ugv_role=ROLES[row], **ugvs)
+    return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row), **ugvs)
 
 
 def fly(job: Job) -> dict:
@@ -169,33 +179,37 @@ def fly(job: Job) -> dict:
     frame = sc.frame
     feed = CompanionFeed(companion_config(sc, job.strategy), record=job.record, frame=frame,
                          mask=sc.mask)  # fmt: skip
-    world = World(sc, job.seed) if job.strategy in MOVING or job.world else None
+    stepped = job.strategy in MOVING or job.world or sc.ugv2 is not None
+    world = World(sc, job.seed) if stepped else None
     if world is not None:
         source: Iterable = (world.step() for _ in range(world.n_ticks))
     else:
         source = instants(generate(sc, job.seed, job.duration_s).events())
     rows: list[tuple] = []
     truth = feed.truth
+    ugvs = feed.cfg.ugvs
     for ep in drive(feed, source):
         for out in ep.outputs:
             if isinstance(out, UgvGoto | UgvHold) and world is not None:
                 world.command(out)
             elif isinstance(out, NavSolution):
-                rows.append(_row(frame, out, truth["uav"], truth.get("ugv")))
+                rows.append(_row(frame, out, truth["uav"], [truth.get(v) for v in ugvs]))
     record = feed.record.build() if feed.record is not None else None
     return _result(job, sc, feed.companion, rows, record)
 
 
-def _row(frame, sol, truth_uav, truth_ugv) -> tuple:
+def _row(frame, sol, truth_uav, truth_ugvs) -> tuple:
     from coopnav_mav.core.runrecord import solution_error
 
     e = frame.vec_ecef2enu(np.asarray(sol.pos_ecef_m) - truth_uav.pos_ecef_m)
     nees = solution_error(sol, truth_uav.pos_ecef_m)[1]  # in the covariance's own frame
     P = np.asarray(sol.pos_cov_enu_m2, dtype=float)
     uav = frame.ecef2enu(truth_uav.pos_ecef_m)
-    ugv = frame.ecef2enu(truth_ugv.pos_ecef_m) if truth_ugv is not None else np.full(3, np.nan)
+    ugvs = [frame.ecef2enu(t.pos_ecef_m) if t is not None else np.full(3, np.nan)
+            for t in truth_ugvs]  # fmt: skip
     sigma = np.sqrt(np.clip(np.diag(P), 0.0, None))
-    return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugv, sigma)
+    return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugvs[0], sigma,
+            np.array(ugvs))  # fmt: skip
 
 
 def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
@@ -220,6 +234,7 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "uav_true_enu_m": col(5, 3),
         "ugv_true_enu_m": col(6, 3),
         "sigma_enu_m": col(7, 3),
+        "ugvs_true_enu_m": np.array([r[8] for r in rows], dtype=float).reshape(k, -1, 3),
         "keepout_radius_m": float(comp.cfg.planner.keepout_radius_m),
         "epoch_s": 1.0 / float(sc.gnss_hz),
         "uwb_used": int(c["uwb_used"]),
@@ -256,9 +271,13 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
     e = a["err_enu_m"]
     moved = r["strategy"] != "absent"
     ugv = r["ugv_true_enu_m"]  # the whole run's track for the path
-    ok = np.isfinite(ugv).all(axis=1)
     path = path_length_m(ugv[:, :2], deadband_m=0.0)
-    horiz = np.hypot(*(ugv[ok, :2] - r["uav_true_enu_m"][ok, :2]).T)
+    # the keep-out: every UGV's true horizontal distance to the UAV's true position, the
+    # nearest at each epoch
+    all_ugvs = r["ugvs_true_enu_m"]
+    d = np.hypot(*(all_ugvs[..., :2] - r["uav_true_enu_m"][:, None, :2]).transpose(2, 0, 1))
+    d = np.where(np.isfinite(d), d, np.inf).min(axis=1) if d.size else np.zeros(0)
+    horiz = d[np.isfinite(d)]
     radius = r["keepout_radius_m"]
     inside = int(np.count_nonzero(horiz < radius)) if moved and radius > 0 else 0
     d3 = np.linalg.norm(e, axis=1)
@@ -352,6 +371,35 @@ def paired_comparison(rows: dict, name: str, ref: str) -> dict | None:
     }
 
 
+def read_table_json(path) -> dict:
+    """A table written by ``--json`` (for ``--against``), or a one-line TableError."""
+    import json
+    from pathlib import Path
+
+    try:
+        doc = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise TableError(f"--against: no such file: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TableError(f"--against: cannot read {path}: {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("strategies"), dict):
+        raise TableError(f"--against: {path} is not a table's JSON (no 'strategies')")
+    return doc
+
+
+def against(res: dict, other: dict) -> dict:
+    """Each row of ``res`` against the same row of another table ``other`` (the same seeds:
+    say one UGV against two), :func:`paired_comparison`'s figures."""
+    out = {}
+    for name, row in res["strategies"].items():
+        if name in other.get("strategies", {}):
+            rows = {"this": row, "other": other["strategies"][name]}
+            out[name] = paired_comparison(rows, "this", "other")
+            if out[name] is not None:
+                out[name]["ref"] = f"{name} of {other.get('scenario', 'the other table')}"
+    return out
+
+
 def comparisons(rows: dict) -> dict:
     """Each row against ``parked`` and against the better (lower mean 3D RMS over the seeds
     both have) of the paper's two strategies, when those rows were flown."""
@@ -415,6 +463,29 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "per_run": per,
         }
     out["comparisons"] = comparisons(out["strategies"])
+    out["paper"] = beside_paper(cfg.constellation, out["strategies"])
+    return out
+
+
+def beside_paper(constellation: str, rows: dict) -> dict:
+    """The paper's row of each of ours it has (:data:`PAPER_TABLES`), both as E/N/V and
+    the 3D of those (``sqrt(E^2 + N^2 + V^2)``, the way the paper's rows combine: 5.06 m
+    for its GPS row without a UGV), with our ratio to it."""
+    out = {}
+    for name, env in PAPER_TABLES[constellation].items():
+        if name not in rows:
+            continue
+        r = rows[name]
+        ours = (r["rms_e_m"], r["rms_n_m"], r["rms_v_m"])
+        paper3 = math.sqrt(sum(v * v for v in env))
+        ours3 = math.sqrt(sum(v * v for v in ours)) if None not in ours else None
+        out[name] = {
+            "paper_env_m": list(env),
+            "paper_3d_m": paper3,
+            "ours_env_m": list(ours),
+            "ours_3d_m": ours3,
+            "ratio_3d": None if ours3 is None else ours3 / paper3,
+        }
     return out
 
 
@@ -541,6 +612,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
         help=f"comma-separated, from {','.join(STRATEGIES)} (default all)",
     )
     p.add_argument("--json", metavar="FILE", help="write the table as JSON")
+    p.add_argument("--against", metavar="FILE",
+                   help="also compare each row with the same row of this table's JSON "
+                        "(paired on the seeds: one UGV against two, say)")  # fmt: skip
     p.add_argument("--plots", metavar="DIR", help="write the figures (Figs. 9-13) of the first run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
 
@@ -569,13 +643,25 @@ def print_table(res: dict) -> None:
     con.print(t)
     for line in comparison_lines(res):
         con.print(line, highlight=False)
+    if res.get("paper"):
+        num = "1" if res["constellation"] == "gps" else "2"
+        p = Table(title=f"beside the paper's Table {num} (E/N/V RMS, m; 3D = sqrt(E^2+N^2+V^2))")
+        for c in ("row", "ours E/N/V", "ours 3D", "paper E/N/V", "paper 3D", "ours/paper"):
+            p.add_column(c, justify="right")
+        for name, r in res["paper"].items():
+            env = "/".join(f(v) for v in r["ours_env_m"])
+            p.add_row(name, env, f(r["ours_3d_m"]), "/".join(f"{v:.2f}" for v in r["paper_env_m"]),
+                      f"{r['paper_3d_m']:.2f}", f(r["ratio_3d"]))  # fmt: skip
+        con.print(p)
 
 
 def comparison_lines(res: dict) -> list[str]:
     """One line per row and reference: the paired difference of the 3D RMS with its 95 %
     interval, the ratio with its interval, on how many seeds the row is the better."""
     out = []
-    for name, c in res.get("comparisons", {}).items():
+    groups = list(res.get("comparisons", {}).items())
+    groups += [(name, {"against": c}) for name, c in res.get("against", {}).items()]
+    for name, c in groups:
         for cmp in c.values():
             if cmp is None:
                 continue

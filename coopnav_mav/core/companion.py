@@ -12,9 +12,9 @@ plans the UGV's next position (with the UGV's role ``planned``) and maps the pla
 command:
 
 * ``NavSolution`` -- the navigator's snapshot at the end of the epoch;
-* ``PlannerStatus`` -- the strategy, its target, the keep-out radius in force;
+* ``PlannerStatus`` -- per UGV: the strategy, its target, the keep-out radius in force;
 * ``UgvGoto`` (the next step of the plan, at most ``d_m`` from where the UGV reports it is,
-  in the UGV's own navigation frame -- the frame it steers in) or ``UgvHold``.
+  in the UGV's own navigation frame -- the frame it steers in) or ``UgvHold``, per UGV.
 
 Planning happens only on ``EpochEnd``, so the planner never uses the previous epoch's UGV
 state: each driver decides when an epoch is complete -- lockstep from the simulator's
@@ -22,22 +22,9 @@ handshake, realtime from the app's epoch assembler (``coopnav_mav.app.epochs``: 
 source of the instant in, or a deadline), replay the same, the experiment runner after the
 world's step.
 
-Keep-out, an invariant (:mod:`coopnav_mav.core.planner.safety`): the paper's 70 m circle
-is centred on the UAV's *estimate* and takes the UAV as still.  Here the radius in force is
-the configured one plus :meth:`Companion.keepout_inflation_m` -- ``keepout_sigma_k`` times
-the horizontal sigma of the UAV's estimate and the UGV's report together, and a margin --
-swept over the UAV's predicted track (:mod:`coopnav_mav.core.planner.track`: its published
-mission when it has one, else its velocity): over the UGV's reaction time with the track's
-spread for a UAV that turns or brakes hard (``reaction_s``, ``uav_accel_mps2``), and over the
-plan's horizon.  Every strategy's step passes the safety rule: a step into the reaction
-zone, or deeper into the swept one, is never sent; the UGV holds, or backs away when it
-is inside (``rejected["unsafe_plan"]`` counts the steps replaced).  ``feasible`` plans
-outside the swept zone to begin with.
-
-What the planner is given besides the geometry: the filter's ENU position covariance, the
-anchor's reported accuracy (the last range's hacc/vacc), where the UGV stood for the ranges
-the filter fused over the last ``LOS_MEMORY_S`` (their lines of sight are in the filter
-already) and its own previous target (``feasible``'s ``filter`` objective uses them all).
+The planning half (the keep-out that holds whatever the strategy, the predicted track,
+the plans, one or two UGVs) is :mod:`coopnav_mav.core.planning`; what the companion knows
+of each UGV is a :class:`~coopnav_mav.core.ugvstate.UgvBook` (:attr:`Companion.ugvs`).
 
 The local ENU frame (the planner's) is fixed at the first solution, on the ground below
 the UAV (the UGV's height when known), or at ``CompanionConfig.origin_lla``.
@@ -46,21 +33,18 @@ the UAV (the UGV's height when known), or at ``CompanionConfig.origin_lla``.
 from __future__ import annotations
 
 import math
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from coopnav_mav.core import dop
 from coopnav_mav.core.enums import NO_STRATEGY, UGV_ROLES, NavHealth
 from coopnav_mav.core.frames import LocalFrame, ecef2lla
-from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav.config import NavConfig
 from coopnav_mav.core.navigator import Navigator, NavSnapshot
-from coopnav_mav.core.planner import plan_step, safety, track
 from coopnav_mav.core.planner.config import PlannerConfig
-from coopnav_mav.core.planner.keepout import Zone, range_bound
-from coopnav_mav.core.process import VEL
+from coopnav_mav.core.planning import Planning
+from coopnav_mav.core.sitemap import SiteMap
 from coopnav_mav.core.types import (
     GnssEpoch,
     Mission,
@@ -72,22 +56,10 @@ from coopnav_mav.core.types import (
     UwbRange,
     VehicleState,
 )
+from coopnav_mav.core.ugvstate import UgvBook
 
 DEGRADED_SIGMA_M = 50.0
 """A solution whose horizontal sigma exceeds this is flagged DEGRADED."""
-STALE_RANGE_S = 5.0
-"""The last range's anchor accuracy describes the UGV for this long."""
-LOS_MEMORY_S = 120.0
-"""The planner counts the lines of sight of this long past as already in the filter: the
-correlation time of the UGV's GNSS error (the paper's multipath tau)."""
-LOS_SPACING_M = 2.0
-"""...one per this much of the UGV's travel (a parked UGV: one)."""
-UGV_SIGMA_UNKNOWN_M = 5.0
-"""The UGV's horizontal sigma assumed for the keep-out when no range has said it lately."""
-HYPOTHESIS_MIN_WEIGHT = 1e-3
-"""The keep-out holds for every live hypothesis at least this probable."""
-HEADING_MIN_SPEED_MPS = 0.2
-"""The UGV's heading is its velocity's above this speed (else the last one known)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,7 +79,11 @@ class CompanionConfig:
     ``ugv_role`` (:data:`~coopnav_mav.core.enums.UGV_ROLES`): ``planned`` (the default:
     the planner steers the UGV with ``planner.strategy``), ``parked`` (a ranging anchor the
     companion never commands: a hold each epoch), ``absent`` (no UGV: the feed does not
-    listen to its link, no range is fused).  Keep-out (module docstring):
+    listen to its link, no range is fused).  ``ugvs``: the UGVs, by vehicle (link) name,
+    and ``anchor_ids`` their radios' ids in the ranges (RANGING_BEACON's ``beacon_id``),
+    one each; two are planned jointly.  ``site_map``: the buildings the UGVs cannot enter
+    (the planner's obstacles, in whatever frame the companion fixes).  Keep-out
+    (:mod:`coopnav_mav.core.planning`):
     ``keepout_sigma_k`` sigmas of inflation plus ``keepout_margin_m``; ``reaction_s`` the
     UGV's reaction time; ``uav_accel_mps2`` the hardest turn or stop assumed of the UAV;
     ``mission_cross_track_m`` how far it strays from its mission's line.
@@ -121,6 +97,9 @@ class CompanionConfig:
     reaction_s: float = 3.0
     uav_accel_mps2: float = 4.0
     mission_cross_track_m: float = 5.0
+    ugvs: tuple[str, ...] = ("ugv",)
+    anchor_ids: tuple[int, ...] = (2,)
+    site_map: SiteMap | None = None
     origin_lla: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
@@ -133,6 +112,12 @@ class CompanionConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"companion: {name} must be a finite number >= 0, got {v!r}")
+        if not (1 <= len(self.ugvs) <= 2) or len(set(self.ugvs)) != len(self.ugvs):
+            raise ValueError(f"companion: ugvs must be one or two distinct names, got {self.ugvs}")
+        if "uav" in self.ugvs or self.nav.vehicle in self.ugvs:
+            raise ValueError("companion: a UGV cannot be named as the UAV")
+        if len(self.anchor_ids) != len(self.ugvs) or len(set(self.anchor_ids)) != len(self.ugvs):
+            raise ValueError("companion: anchor_ids must be one distinct id per UGV")
 
     @property
     def strategy(self) -> str:
@@ -154,22 +139,42 @@ class Companion:
         if self.cfg.origin_lla is not None:
             lat, lon, h = self.cfg.origin_lla
             self.frame = LocalFrame(math.radians(lat), math.radians(lon), h)
-        self.ugv: VehicleState | None = None  # the one owner of the UGV's reported state
-        self.ugv_pos_ecef_m: np.ndarray | None = None  # ...and of where it last said it was
+        # the one owner of the UGVs' reported states, by vehicle name
+        self.ugvs: dict[str, UgvBook] = {
+            v: UgvBook(v, a) for v, a in zip(self.cfg.ugvs, self.cfg.anchor_ids, strict=True)
+        }
+        self._by_anchor = {b.anchor_id: b for b in self.ugvs.values()}
+        self.planning = Planning(self.cfg)
+        self._obstacles: tuple | None = None  # (frame, the map's footprints in it)
         self._epoch: GnssEpoch | None = None
-        self._range: UwbRange | None = None
-        self._target: np.ndarray | None = None  # the planner's last target, local ENU
-        self._heading: float | None = None  # the UGV's last known heading (ENU, from east)
-        self.mission: Mission | None = None  # the UAV's, when it published one
-        self._mission_enu: tuple | None = None  # (mission, frame, waypoints ENU)
-        self.last_plan: tuple | None = None  # (zones, the plan's waypoints ENU) for views
-        self._los: deque[tuple[float, np.ndarray]] = deque()  # (t, anchor ENU) of fused ranges
-        self._ugv_t: float | None = None
         self._last_counters = dict(self.nav.counters)
-        self.rejected: Counter[str] = Counter()
         self.last_solution: NavSolution | None = None
-        self.last_status: PlannerStatus | None = None
+        self.last_statuses: dict[str, PlannerStatus] = {}
         self.last_snapshot: NavSnapshot | None = None  # the navigator's, at the last epoch end
+
+    @property
+    def ugv(self) -> VehicleState | None:
+        """The first UGV's last reported state."""
+        return next(iter(self.ugvs.values())).state
+
+    @property
+    def ugv_pos_ecef_m(self) -> np.ndarray | None:
+        """Where the first UGV last said it was (its state or its range's anchor)."""
+        return next(iter(self.ugvs.values())).pos_ecef_m
+
+    @property
+    def last_status(self) -> PlannerStatus | None:
+        """The first UGV's planner status of the last epoch."""
+        return self.last_statuses.get(self.cfg.ugvs[0])
+
+    @property
+    def rejected(self) -> Counter:
+        """What the planning half refused or could not do, by reason."""
+        return self.planning.rejected
+
+    @property
+    def mission(self) -> Mission | None:
+        return self.planning.mission
 
     # ------------------------------------------------------------------------- input
     def step(self, event) -> list[Output]:
@@ -180,21 +185,24 @@ class Companion:
         if tp is Truth:  # the simulator's: never the companion's business
             return []
         if tp is Mission:
-            if event.vehicle == self.cfg.nav.vehicle and len(event.waypoints_ecef_m):
-                self.mission = event
+            if event.vehicle == self.cfg.nav.vehicle:
+                self.planning.on_mission(event)
             return []
         if tp is VehicleState:
-            if event.vehicle != self.cfg.nav.vehicle:
-                self.ugv = event
-                self._ugv_t = event.t_gps_s
-                if np.all(np.isfinite(event.pos_ecef_m)):
-                    self.ugv_pos_ecef_m = np.asarray(event.pos_ecef_m, dtype=float).copy()
+            b = self.ugvs.get(event.vehicle)
+            if b is not None:
+                b.on_state(event)
         elif tp is GnssEpoch and event.vehicle == self.cfg.nav.vehicle:
             self._epoch = event
         elif tp is UwbRange:
-            self._range = event
-            if np.all(np.isfinite(event.anchor_pos_ecef_m)):
-                self.ugv_pos_ecef_m = np.asarray(event.anchor_pos_ecef_m, dtype=float).copy()
+            b = self._by_anchor.get(event.anchor_id)
+            if b is not None:
+                b.on_range(event)
+                used = self.nav.counters.get("uwb_used", 0)
+                self.nav.on_event(event)
+                if self.nav.counters.get("uwb_used", 0) > used:
+                    b.on_fused(event)
+                return []
         self.nav.on_event(event)
         return []
 
@@ -244,7 +252,7 @@ class Companion:
         # the planner plans for the most probable hypothesis: its objectives and its
         # keep-out take one Gaussian, and a two-root mixture's spread (about 100 m in the
         # building's three-satellite start) would push the UGV out of range of the UAV
-        out.extend(self._plan(end, s, d.get("uwb_used", 0) > 0))
+        out.extend(self._plan(end, s))
         return out
 
     def _ensure_frame(self, pos_uav_ecef_m: np.ndarray) -> LocalFrame:
@@ -255,215 +263,37 @@ class Companion:
             self.frame = LocalFrame(lat, lon, h)
         return self.frame
 
-    def keepout_inflation_m(self, pos_cov_enu_m2: np.ndarray, ugv_sigma_h_m: float) -> float:
-        """What the keep-out radius grows by for an estimate of covariance
-        ``pos_cov_enu_m2`` (the UAV's, ENU) and a UGV report of horizontal sigma
-        ``ugv_sigma_h_m``: ``keepout_sigma_k`` sigmas of their horizontal distance (the larger
-        horizontal axis of the UAV's ellipse and the UGV's sigma in quadrature) and the
-        margin; 0 when the keep-out is off."""
-        if self.cfg.planner.keepout_radius_m <= 0.0:
-            return 0.0
-        C = np.asarray(pos_cov_enu_m2, dtype=float)[:2, :2]
-        lam = (
-            float(np.max(np.linalg.eigvalsh(0.5 * (C + C.T))))
-            if np.all(np.isfinite(C))
-            else math.inf
-        )
-        sig = math.sqrt(max(lam, 0.0) + ugv_sigma_h_m**2)
-        return self.cfg.keepout_sigma_k * sig + self.cfg.keepout_margin_m
-
-    def keepout_radius_m(self, pos_cov_enu_m2: np.ndarray, ugv_sigma_h_m: float) -> float:
-        """The keep-out radius in force (the configured one plus the inflation)."""
-        base = self.cfg.planner.keepout_radius_m
-        return base + self.keepout_inflation_m(pos_cov_enu_m2, ugv_sigma_h_m) if base > 0 else 0.0
-
-    def _ugv_sigma_v(self, t: float) -> float:
-        """The UGV's vertical sigma from the last range's vacc, or :data:`UGV_SIGMA_UNKNOWN_M`."""
-        u = self._range
-        if u is None or abs(u.t_gps_s - t) > STALE_RANGE_S or not math.isfinite(u.anchor_vacc_m):
-            return UGV_SIGMA_UNKNOWN_M
-        return float(u.anchor_vacc_m)
-
-    def _ugv_sigma_h(self, t: float) -> float:
-        """The UGV's horizontal sigma per axis from the last range's hacc (the horizontal
-        radial accuracy: hacc / sqrt(2) an axis), or :data:`UGV_SIGMA_UNKNOWN_M`."""
-        u = self._range
-        if u is None or abs(u.t_gps_s - t) > STALE_RANGE_S or not math.isfinite(u.anchor_hacc_m):
-            return UGV_SIGMA_UNKNOWN_M
-        return float(u.anchor_hacc_m) / math.sqrt(2.0)
-
-    def tracks(self, frame: LocalFrame, s: NavSnapshot, pos_enu_m: np.ndarray,
-               horizon_s: float, step_s: float) -> track.Track:  # fmt: skip
-        """The UAV's predicted track from ``pos_enu_m`` over ``horizon_s``
-        (:mod:`~coopnav_mav.core.planner.track`): along its mission when it published one,
-        else from its velocity.  A velocity track's spread is what the velocity's sigma and a
-        turn or stop of ``uav_accel_mps2`` make of the reaction time, and no more beyond it:
-        the sweep is where the UAV is expected to be, made again every epoch."""
-        vel = frame.vec_ecef2enu(s.vel_ecef_mps)
-        times = track.sample_times(horizon_s, step_s)
-        m = self.mission
-        if m is not None:
-            if self._mission_enu is None or self._mission_enu[:2] != (m, frame):
-                self._mission_enu = (m, frame, frame.ecef2enu(m.waypoints_ecef_m))
-            wps = self._mission_enu[2]
-            return track.from_mission(wps, m.cyclic, pos_enu_m, vel, times, m.speed_mps,
-                                      self.cfg.mission_cross_track_m)  # fmt: skip
-        sig_v = 0.0
-        if s.P.shape[0] >= VEL.stop and np.all(np.isfinite(s.P[VEL, VEL])):
-            R = frame.R_enu2ecef
-            Pv = R.T @ s.P[VEL, VEL] @ R
-            sig_v = math.sqrt(max(float(np.max(np.linalg.eigvalsh(Pv[:2, :2]))), 0.0))
-        t_r = np.minimum(times, self.cfg.reaction_s)
-        tr = track.from_velocity(pos_enu_m, vel, times, 0.0, 0.0)
-        spread = self.cfg.keepout_sigma_k * sig_v * t_r + 0.5 * self.cfg.uav_accel_mps2 * t_r**2
-        return replace(tr, spread_m=spread, sweep_spread_m=spread.copy())
-
-    def zones(self, frame: LocalFrame, s: NavSnapshot, ugv_enu_m: np.ndarray, t: float,
-              fused_range: bool) -> tuple[Zone, Zone, track.Track, float]:  # fmt: skip
-        """``(reaction, sweep, the mode's sweep track, the radius in force)``: the keep-out
-        swept over each live hypothesis' predicted track (weight at least
-        :data:`HYPOTHESIS_MIN_WEIGHT`), each inflated by its own uncertainty, with the
-        epoch's fused range as a second proof (:func:`~coopnav_mav.core.planner.keepout.
-        range_bound`)."""
-        pc = self.cfg.planner
-        base = pc.keepout_radius_m
-        mode = frame.ecef2enu(s.pos_mode[0])
-        sweep_tr = self.tracks(frame, s, mode, pc.horizon_s, pc.horizon_step_s)
-        if base <= 0:
-            empty = Zone.swept([], 0.0)
-            return empty, empty, sweep_tr, 0.0
-        react_tr = self.tracks(frame, s, mode, self.cfg.reaction_s, 1.0)
-        sig_g = self._ugv_sigma_h(t)
-        hyps = [(frame.ecef2enu(p), C) for p, C, w in s.hypotheses if w >= HYPOTHESIS_MIN_WEIGHT]
-        if not hyps:
-            hyps = [(mode, s.pos_mode[1])]
-        infl = [self.keepout_inflation_m(C, sig_g) for _, C in hyps]
-        k = self.cfg.keepout_sigma_k
-        u = self._range
-        dz = None
-        if fused_range and u is not None and abs(u.t_gps_s - t) < 0.5:
-            vz = self._ugv_sigma_v(t)
-            dz = max(h[2] - ugv_enu_m[2] + k * math.sqrt(max(C[2, 2], 0.0) + vz**2)
-                     for h, C in hyps)  # fmt: skip
-            if self._mission_enu is not None and self._mission_enu[1] is frame:
-                # the autopilot holds its mission's height on its barometer, not on GNSS
-                top = float(np.max(self._mission_enu[2][:, 2])) + self.cfg.mission_cross_track_m
-                dz = min(dz, top + k * vz - ugv_enu_m[2])
-        out = []
-        for tr in (react_tr, sweep_tr):
-            shifted = [_shifted(tr, h - mode) for h, _ in hyps]
-            bound = None
-            if dz is not None:
-                P = tr.sweep_enu_m[:, :2]
-                reach = float(np.max(np.hypot(*(P - P[0]).T) + tr.sweep_spread_m))
-                b = range_bound(u.range_m, u.range_sigma_m, dz, reach,
-                                base + self.cfg.keepout_margin_m, k)  # fmt: skip
-                bound = None if b is None else (ugv_enu_m[:2].copy(), b)
-            out.append(Zone.swept(shifted, base, infl, bound))
-        return out[0], out[1], sweep_tr, base + max(infl)
-
-    def _plan(self, end: EpochEnd, s: NavSnapshot, fused_range: bool = False) -> list[Output]:
-        pc = self.cfg.planner
-        t, seq = end.t_gps_s, end.epoch_seq
-        ugv = self.ugv
-        sig_g = self._ugv_sigma_h(t)
-        fresh = ugv is not None and self._ugv_t is not None and abs(self._ugv_t - t) < 1.5
+    def _plan(self, end: EpochEnd, s: NavSnapshot) -> list[Output]:
+        """Each UGV's status and command (:mod:`coopnav_mav.core.planning`): a hold and a
+        status without a target for every UGV that cannot be planned."""
+        pl = self.planning
+        t = end.t_gps_s
         planning = self.cfg.ugv_role == "planned"
-        if not planning or not fresh:
-            radius = self.keepout_radius_m(s.pos_cov_enu_m2, sig_g)
-            return self._held(end, radius, "no_ugv_state" if planning else None)
-        if not np.all(np.isfinite(ugv.pos_ecef_m)):
-            radius = self.keepout_radius_m(s.pos_cov_enu_m2, sig_g)
-            return self._held(end, radius, "ugv_position_unknown")
-        # the planner plans for the most probable hypothesis: its objectives take one
-        # Gaussian, and a two-root mixture's spread (about 100 m in the building's
-        # three-satellite start) would push the UGV out of range of the UAV; the keep-out
-        # holds for every live hypothesis
-        pos_mode, cov_mode = s.pos_mode
-        frame = self._ensure_frame(pos_mode)
-        uav = frame.ecef2enu(pos_mode)
-        ugv_enu = frame.ecef2enu(ugv.pos_ecef_m)
-        self._update_heading(frame, ugv)
-        G = self.nav.geometry_enu()
-        react, sweep, sweep_tr, radius = self.zones(frame, s, ugv_enu, t, fused_range)
-        cfg = replace(pc, keepout_radius_m=radius) if radius != pc.keepout_radius_m else pc
-        anchor_cov, prev_anchor = self._anchor_terms(frame, t)
-        try:
-            res = plan_step(cfg, G, uav, ugv_enu, P_pos_enu_m2=cov_mode,
-                            sigma_uwb_m=self.cfg.nav.uwb.filter_sigma_m,
-                            anchor_cov_enu_m2=anchor_cov, prev_anchor_enu_m=prev_anchor,
-                            prev_target_enu_m=self._target, uav_track=sweep_tr,
-                            zone=sweep if pc.keepout_radius_m > 0 else None,
-                            heading_rad=self._heading)  # fmt: skip
-        except ValueError:
-            return self._held(end, radius, "planner_input")
-        self._target = res.target_enu_m if np.all(np.isfinite(res.target_enu_m)) else None
-        nxt_en, why = safety.safe_step(pc, ugv_enu[:2], res.next_pos_ugv_enu_m[:2], react, sweep)
-        nxt = np.array([nxt_en[0], nxt_en[1], ugv_enu[2]])
-        self.last_plan = (react, sweep, res.plan_enu_m, frame)
-        status = PlannerStatus(
-            t, seq, pc.strategy, frame.enu2ecef(res.target_enu_m), radius,
-            predicted_pdop=res.objective_next if res.objective == "pdop" else _pdop(G, uav, nxt),
-            keepout_active=bool(why) or "keep-out" in res.reason,
-        )  # fmt: skip
-        self.last_status = status
-        if why:
-            self.rejected["unsafe_plan"] += 1
-        if why == "keep-out: holding" or np.allclose(nxt[:2], ugv_enu[:2], atol=1e-9):
-            return [status, UgvHold(t, seq)]
-        return [status, UgvGoto(t, frame.enu2ecef(nxt), seq)]
+        out: list[Output] = []
+        ready = []
+        for b in self.ugvs.values():
+            radius = pl.radius_m(s.pos_cov_enu_m2, b.sigma_h_m(t))
+            if not planning or not b.fresh(t):
+                out += pl.held(end, b, radius, "no_ugv_state" if planning else None)
+            elif not np.all(np.isfinite(b.state.pos_ecef_m)):
+                out += pl.held(end, b, radius, "ugv_position_unknown")
+            else:
+                ready.append(b)
+        if ready:
+            frame = self._ensure_frame(s.pos_mode[0])
+            self._set_obstacles(frame)
+            out += pl.plan(end, s, frame, ready, self.nav.geometry_enu())
+        self.last_statuses = {o.vehicle: o for o in out if type(o) is PlannerStatus}
+        return out
 
-    def _update_heading(self, frame: LocalFrame, ugv: VehicleState) -> None:
-        v = frame.vec_ecef2enu(ugv.vel_ecef_mps) if np.all(np.isfinite(ugv.vel_ecef_mps)) else None
-        if v is not None and math.hypot(v[0], v[1]) > HEADING_MIN_SPEED_MPS:
-            self._heading = math.atan2(v[1], v[0])
-
-    def _held(self, end: EpochEnd, radius_m: float, reason: str | None) -> list[Output]:
-        """No plan this epoch: a status without a target, which becomes ``last_status``
-        (what the dashboard shows: never the target of an earlier epoch), and a hold;
-        ``reason`` is counted in :attr:`rejected` when given."""
-        if reason is not None:
-            self.rejected[reason] += 1
-        self.last_status = PlannerStatus(
-            end.t_gps_s, end.epoch_seq, self.cfg.strategy, None, radius_m
-        )
-        return [self.last_status, UgvHold(end.t_gps_s, end.epoch_seq)]
-
-    def _anchor_terms(self, frame: LocalFrame, t: float):
-        """For the ``filter`` objective: the UGV's reported position covariance (ENU, from
-        the last range's hacc/vacc) and where the UGV stood for the ranges the filter
-        fused over the last ``LOS_MEMORY_S`` (their lines of sight are in the filter's P),
-        one point per ``LOS_SPACING_M`` of the UGV's travel."""
-        u = self._range
-        if u is None or abs(u.t_gps_s - t) > STALE_RANGE_S:
-            self._los.clear()
-            return None, None
-        h = u.anchor_hacc_m if math.isfinite(u.anchor_hacc_m) else math.nan
-        v = u.anchor_vacc_m if math.isfinite(u.anchor_vacc_m) else h
-        # hacc read as the navigator reads it: the horizontal radial sigma (hacc^2/2 an axis)
-        ok = math.isfinite(h) and math.isfinite(v)
-        cov = np.diag(uwb_range.anchor_var_enu(h, v)) if ok else None
-        used = self.last_solution is not None and bool(
-            self.last_solution.health & NavHealth.UWB_USED
-        )
-        if used and abs(u.t_gps_s - t) < 1e-3 and np.all(np.isfinite(u.anchor_pos_ecef_m)):
-            a = frame.ecef2enu(u.anchor_pos_ecef_m)
-            if not self._los or np.linalg.norm(a - self._los[-1][1]) >= LOS_SPACING_M:
-                self._los.append((t, a))
-        while self._los and t - self._los[0][0] > LOS_MEMORY_S:
-            self._los.popleft()
-        return cov, np.array([a for _, a in self._los]) if self._los else None
-
-
-def _pdop(G: np.ndarray, uav_enu: np.ndarray, ugv_enu: np.ndarray) -> float:
-    if G.shape[0] == 0:
-        return math.inf
-    u = dop.uwb_unit_vectors(uav_enu, ugv_enu[None, :])
-    return float(dop.augmented_pdop_batch(G, u)[0])
-
-
-def _shifted(tr: track.Track, d_enu_m: np.ndarray) -> track.Track:
-    """The same track moved by ``d_enu_m`` (another hypothesis' place)."""
-    if not np.any(d_enu_m):
-        return tr
-    return replace(tr, pos_enu_m=tr.pos_enu_m + d_enu_m, sweep_enu_m=tr.sweep_enu_m + d_enu_m[:2])
+    def _set_obstacles(self, frame: LocalFrame) -> None:
+        """The map's footprints as the planner's obstacles, once the frame is fixed."""
+        m = self.cfg.site_map
+        if m is None or (self._obstacles is not None and self._obstacles[0] is frame):
+            return
+        polys = m.footprints_enu(frame)
+        self._obstacles = (frame, polys)
+        pc = self.planning.cfg.planner
+        extra = tuple(pc.obstacles_enu_m or ())
+        self.planning.cfg = replace(self.planning.cfg,
+                                    planner=replace(pc, obstacles_enu_m=extra + polys))  # fmt: skip

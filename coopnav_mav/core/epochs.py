@@ -99,7 +99,7 @@ class _Instant:
     t_gps_s: float
     seq: int | None = None
     has_epoch: bool = False
-    ugv_done: bool = False  # the UGV's state of this instant has arrived
+    ugv_done: set = field(default_factory=set)  # the UGVs whose state of it has arrived
     uav_done: bool = False  # lockstep: the UAV link's WAITING for it has arrived
     released: int = -1  # the highest rank released so far
 
@@ -116,33 +116,38 @@ class EpochAssembler:
     """Both links' events -> ordered releases with epoch ends (module docstring).
 
     ``push(link, item)`` with ``link`` "uav" or "ugv" and ``item`` a core event or a
-    :class:`SimStatus`; :meth:`pop` gives what may be fed now.  ``with_ugv`` False: no UGV
-    link (the UGV's role ``absent``), its rules are met by the UAV's link alone.  ``counters`` counts
-    ``stale`` and ``duplicate`` drops and the epochs closed by each rule."""
+    :class:`SimStatus`; :meth:`pop` gives what may be fed now.  ``ugv_links``: the UGVs'
+    links, each named as its vehicle (``("ugv",)``; two UGVs ``("ugv", "ugv2")``: an
+    instant waits for each one's state, lockstep for each one's WAITING); ``with_ugv``
+    False: none (the UGV's role ``absent``), the rules are met by the UAV's link alone.
+    ``counters`` counts ``stale`` and ``duplicate`` drops and the epochs closed by each
+    rule."""
 
     def __init__(
         self,
         vehicle: str = "uav",
         *,
         with_ugv: bool = True,
+        ugv_links: tuple[str, ...] = ("ugv",),
         bucket_s: float = BUCKET_S,
         data_deadline_s: float = DATA_DEADLINE_S,
     ):
         self.vehicle = vehicle
         self.with_ugv = bool(with_ugv)
+        self.ugv_links = tuple(ugv_links) if with_ugv else ()
         self.bucket_s = float(bucket_s)
         self.data_deadline_s = float(data_deadline_s)
         self.lockstep = False
         self.finished = False
         self.counters: Counter[str] = Counter()
-        self.waiting = {"uav": -1, "ugv": -1}
+        self.waiting = {"uav": -1, **dict.fromkeys(ugv_links, -1)}
         self._held: list[tuple[int, int, int, object]] = []  # (bucket, rank, n, event)
         self._n = 0
         self._open: dict[int, _Instant] = {}
         self._closed = -(2**62)  # the last bucket closed
         self._seen: set[tuple] = set()
         self._uav_b = -(2**62)  # the latest bucket seen on each link
-        self._ugv_b = -(2**62)
+        self._ugv_b = dict.fromkeys(self.ugv_links, -(2**62))
         self._uav_t = float("-inf")
         self._uav_rank: dict[int, int] = {}  # bucket -> highest rank seen there on the UAV link
 
@@ -181,14 +186,14 @@ class EpochAssembler:
                 if inst.seq is None:
                     inst.seq = int(item.epoch_seq)
             elif tp is VehicleState and item.vehicle != self.vehicle and b in self._open:
-                self._open[b].ugv_done = True
+                self._open[b].ugv_done.add(item.vehicle)
         if link == "uav":
             self._uav_b = max(self._uav_b, b)
             self._uav_t = max(self._uav_t, item.t_gps_s)
             if r > self._uav_rank.get(b, 0):  # (IMU samples, rank 0, are not kept)
                 self._uav_rank[b] = r
-        else:
-            self._ugv_b = max(self._ugv_b, b)
+        elif link in self._ugv_b:
+            self._ugv_b[link] = max(self._ugv_b[link], b)
         self._held.append((b, r, self._n, item))
         self._n += 1
 
@@ -196,11 +201,12 @@ class EpochAssembler:
         inst = self._open.get(b)
         if inst is None:
             inst = _Instant(t_gps_s)
-            # the UGV's state of this instant may have come first
-            inst.ugv_done = any(
-                type(e) is VehicleState and e.vehicle != self.vehicle and hb == b
+            # the UGVs' states of this instant may have come first
+            inst.ugv_done = {
+                e.vehicle
                 for hb, _r, _n, e in self._held
-            )
+                if type(e) is VehicleState and e.vehicle != self.vehicle and hb == b
+            }
             self._open[b] = inst
         return inst
 
@@ -256,7 +262,7 @@ class EpochAssembler:
         """The highest rank of instant ``b`` that nothing can still come before."""
         uav = self._uav_rank.get(b, -1)
         uav_past = uav > UAV_PREFIX_RANK or inst.uav_done or self._uav_b > b
-        if uav_past and (not self.with_ugv or inst.ugv_done or self._ugv_b > b):
+        if uav_past and all(v in inst.ugv_done or self._ugv_b[v] > b for v in self.ugv_links):
             return LAST_RANK
         return min(uav, UAV_PREFIX_RANK)
 
@@ -269,7 +275,7 @@ class EpochAssembler:
         return out
 
     def _answered(self, k: int) -> bool:
-        return self.waiting["uav"] >= k and (not self.with_ugv or self.waiting["ugv"] >= k)
+        return self.waiting["uav"] >= k and all(self.waiting[v] >= k for v in self.ugv_links)
 
     def _realtime_close(self, b: int) -> str | None:
         inst = self._open[b]

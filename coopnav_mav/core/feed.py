@@ -41,11 +41,13 @@ from coopnav_mav.core.types import GnssEpoch, Mission, SimStatus, Truth, UwbRang
 
 
 def link_of(ev, vehicle: str = "uav") -> str:
-    """The link an event travels on: ``"uav"`` for the UAV's own data and the UWB range (the
-    UAV's radio reports it, RANGING_BEACON), ``"ugv"`` for the other vehicle's."""
+    """The link an event travels on: ``"uav"`` for the UAV's own data and the UWB ranges (the
+    UAV's radio reports them, RANGING_BEACON), the UGV's own name (``"ugv"``, ``"ugv2"``) for
+    a UGV's."""
     if type(ev) is UwbRange:
         return "uav"
-    return "uav" if vehicle_of(ev) == vehicle else "ugv"
+    v = vehicle_of(ev)
+    return "uav" if v == vehicle else v
 
 
 class CompanionFeed:
@@ -66,20 +68,23 @@ class CompanionFeed:
         self.cfg = self.companion.cfg
         self.vehicle = self.cfg.nav.vehicle
         self.listens_ugv = self.cfg.ugv_role != "absent"
-        self.asm = EpochAssembler(self.vehicle, with_ugv=self.listens_ugv)
+        self.ugv_links = self.cfg.ugvs if self.listens_ugv else ()
+        self.asm = EpochAssembler(self.vehicle, with_ugv=self.listens_ugv, ugv_links=self.cfg.ugvs)
         self.record = RollingRecord(frame, mask=mask) if record else None
         self.truth: dict[str, Truth] = {}  # the simulator's, by vehicle: to score and show
         self.errors = 0
         self.last_error: str | None = None
 
     def push(self, link: str, item) -> None:
-        """An event or a ``SimStatus`` from ``link`` ("uav" or "ugv").  A ``Mission`` is no
-        measurement of an instant: it goes to the companion as it comes."""
+        """An event or a ``SimStatus`` from ``link`` ("uav" or a UGV's, :attr:`ugv_links`).  A
+        ``Mission`` is no measurement of an instant: it goes to the companion as it comes."""
         if type(item) is Mission:
             self.step(item)
             return
         if not self.listens_ugv and (link != "uav" or type(item) is UwbRange):
             return
+        if link != "uav" and link not in self.ugv_links:
+            return  # a UGV the companion does not know of
         self.asm.push(link, item)
 
     def releases(self, flush: bool = False) -> list[Release]:
@@ -173,7 +178,8 @@ def drive(feed: CompanionFeed, instants: Iterable[Sequence]) -> Iterator[FedEpoc
         if epoch is not None:
             word = SimStatus(epoch.t_gps_s, epoch.epoch_seq, "lockstep", "waiting")
             feed.push("uav", word)
-            feed.push("ugv", word)
+            for link in feed.ugv_links:
+                feed.push(link, word)
         yield from _released(feed, feed.releases(), events)
     yield from _released(feed, feed.releases(flush=True), ())
 

@@ -30,6 +30,7 @@ _AZ_CENTERS = (np.arange(N_AZ) + 0.5) * AZ_BIN_RAD
 
 DEFAULT_EL_MASK_RAD = np.radians(10.0)
 PRESETS = ("open-sky", "building", "urban-canyon")
+"""The named masks; a scenario may also take its mask from its map (``map``)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -117,6 +118,43 @@ def canyon_mask(
         horiz = d / np.abs(s)
     el_wall = np.arctan2(dh, horiz)
     return Mask(np.maximum(el_wall, el_min_rad), "urban-canyon")
+
+
+def from_buildings(
+    footprints_enu_m, heights_m, rx_enu_m, el_min_rad: float = DEFAULT_EL_MASK_RAD
+) -> Mask:
+    """The sky seen from ``rx_enu_m`` among buildings: footprints ``(N_i, 2)`` (E, N m,
+    simple polygons) standing from the ground (up 0) to ``heights_m``.
+
+    Toward each azimuth bin the ray from the receiver first meets a building's footprint
+    at horizontal distance ``t`` (the nearest crossing of its edges); its wall top is then at
+    ``atan2(H - h_rx, t)``, the highest elevation that building hides there (further in,
+    the same roof is lower in the sky).  The mask is the largest of those over the
+    buildings, and the elevation mask.  A receiver inside a footprint below its roof sees
+    nothing.  Vectorised over the bins and every edge at once."""
+    from coopnav_mav.core.planner.geofence import inside_polygon
+
+    rx = np.asarray(rx_enu_m, dtype=float)
+    prof = np.full(N_AZ, float(el_min_rad))
+    if not len(footprints_enu_m):
+        return Mask(prof, "map")
+    d = np.column_stack((np.sin(_AZ_CENTERS), np.cos(_AZ_CENTERS)))  # (N_AZ, 2) east, north
+    for poly, H in zip(footprints_enu_m, heights_m, strict=True):
+        a = np.asarray(poly, dtype=float)[:, :2] - rx[:2]
+        e = np.roll(a, -1, axis=0) - a  # (E, 2)
+        den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # d x e
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / den
+            s = (a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]) / den
+        hit = (den != 0) & (t >= 0) & (s >= 0) & (s <= 1)
+        t_min = np.min(np.where(hit, t, np.inf), axis=1)
+        dh = float(H) - rx[2]
+        inside = bool(inside_polygon(np.zeros((1, 2)), a)[0])
+        if inside and dh > 0:
+            return Mask(np.full(N_AZ, np.pi / 2), "map")
+        el = np.where(np.isfinite(t_min), np.arctan2(dh, np.maximum(t_min, 1e-9)), -np.inf)
+        prof = np.maximum(prof, el)
+    return Mask(prof, "map")
 
 
 def preset(name: str, **kwargs) -> Mask:

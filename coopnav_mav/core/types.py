@@ -203,6 +203,7 @@ class UgvGoto:
     t_gps_s: float
     target_pos_ecef_m: np.ndarray  # (3,)
     epoch_seq: int = -1  # the GNSS epoch this command answers (lockstep handshake)
+    vehicle: str = "ugv"  # which UGV (its link's name)
 
 
 @dataclass(frozen=True, slots=True)
@@ -211,6 +212,7 @@ class UgvHold:
 
     t_gps_s: float
     epoch_seq: int = -1
+    vehicle: str = "ugv"  # which UGV (its link's name)
 
 
 Command = UgvGoto | UgvHold
@@ -254,6 +256,7 @@ class PlannerStatus:
     keepout_radius_m: float
     predicted_pdop: float = math.nan
     keepout_active: bool = False
+    vehicle: str = "ugv"  # the UGV it is for
 
 
 @dataclass(frozen=True, slots=True)

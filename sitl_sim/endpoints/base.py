@@ -1,7 +1,8 @@
 """What every simulated MAVLink system does toward a GCS or companion: HEARTBEAT and
 SYSTEM_TIME, COMMAND_ACK for every command addressed to it, and graceful answers to the
-requests MAVSDK and MAVProxy make on connecting (AUTOPILOT_VERSION, parameters, an empty
-mission, message intervals, TIMESYNC), as an ArduPilot vehicle answers them.
+requests MAVSDK and MAVProxy make on connecting (AUTOPILOT_VERSION, parameters, the mission
+-- empty unless the vehicle has one --, message intervals, TIMESYNC), as an ArduPilot vehicle
+answers them.
 
 Subclasses add their vehicle's telemetry and commands (``handle_command``/``handle``).
 """
@@ -116,11 +117,16 @@ class SimEndpoint:
                 self.params[name] = float(item.param_value)
                 self._send_param(idx)
         elif t == "MISSION_REQUEST_LIST" and self.for_us(item):
+            n = len(self.mission_items(item)) if item.mission_type == 0 else 0
             self.link.send(
                 self.m.MAVLink_mission_count_message(
-                    item.get_srcSystem(), item.get_srcComponent(), 0, item.mission_type
+                    item.get_srcSystem(), item.get_srcComponent(), n, item.mission_type
                 )
             )
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self.for_us(item):
+            items = self.mission_items(item) if item.mission_type == 0 else []
+            if 0 <= item.seq < len(items):
+                self.link.send(items[item.seq])
         elif t == "TIMESYNC" and item.tc1 == 0:
             self.link.send(self.m.MAVLink_timesync_message(time.monotonic_ns(), item.ts1))
         else:
@@ -165,6 +171,11 @@ class SimEndpoint:
 
     def handle(self, item) -> None:
         """Anything else received (decoded dataclasses or pymavlink messages)."""
+
+    def mission_items(self, request) -> list:
+        """The MISSION_ITEM_INT messages of this vehicle's mission, addressed to the sender
+        of ``request`` (none by default: an empty mission, as a vehicle without one)."""
+        return []
 
     def requested_message(self, msgid: int):
         if msgid == self.m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

@@ -5,7 +5,9 @@ HEARTBEAT (MAV_TYPE_QUADROTOR, generic autopilot), HIL_SENSOR at the IMU rate, A
 reports, :meth:`coopnav_mav.link.encode.Encoder._attitude`), GPS_RAW_INT (its standalone
 fix), COOPNAV_GNSS_EPOCH/OBS (raw GNSS), RANGING_BEACON (the UWB range to the UGV, the
 beacon's position being the UGV's own fix), SYSTEM_TIME and COOPNAV_TRUTH (marked truth, for
-scoring).  It consumes the companion's COOPNAV_NAV_SOLUTION (lockstep handshake).
+scoring).  It consumes the companion's COOPNAV_NAV_SOLUTION (lockstep handshake).  Asked for
+its mission (MISSION_REQUEST_LIST), it gives the waypoints it flies
+(:meth:`sitl_sim.scenario.Scenario.mission`, :func:`coopnav_mav.link.mission.mission_items`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ class UavEndpoint(SimEndpoint):
         self.params["GPS_RATE_HZ"] = float(world.scenario.gnss_hz)
         self.gate = gate
         self.last_nav: NavSolution | None = None
+        self._mission: list | None = None
 
     def publish(self, events) -> None:
         send = self.link.send
@@ -51,6 +54,17 @@ class UavEndpoint(SimEndpoint):
                 StandaloneFix,
             ):
                 send(e)
+
+    def mission_items(self, request) -> list:
+        if self._mission is None:
+            from coopnav_mav.link.mission import mission_items
+
+            mission = self.world.scenario.mission(self.boot_t_gps_s)
+            self._mission = mission_items(self.m, mission, 0, 0)
+        src = (request.get_srcSystem(), request.get_srcComponent())
+        for it in self._mission:
+            it.target_system, it.target_component = src
+        return self._mission
 
     def handle(self, item) -> None:
         if isinstance(item, NavSolution):

@@ -125,7 +125,10 @@ def test_plan_step_uses_the_previous_range_and_the_anchor():
     assert held.objective == fresh.objective == "filter"
     # a first range from here is worth metres^2; once it is in, the same one is worth ~0
     assert np.trace(P) - fresh.objective_now > 5.0
-    assert held.objective_now > np.trace(P) - 1e-3
+    d = uav - ugv
+    Z0 = joint_prior(P, A, d / np.linalg.norm(d), np.linalg.norm(d), np.hypot(SIG, 0.3))
+    # the same range again adds only its white noise against the anchor error (0.1 m^2)
+    assert 0.0 < np.trace(Z0[:3, :3]) - held.objective_now < 0.2
     # over the horizon, staying (row 0) is beaten by moving to change the line of sight
     assert held.candidate_values[0] > held.objective_value + 1.0
     assert not np.allclose(held.target_enu_m, ugv)

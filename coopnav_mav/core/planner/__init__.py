@@ -21,7 +21,7 @@ from coopnav_mav.core.planner.objective import (
     covariance_trace_after_range,
     make_objective,
 )
-from coopnav_mav.core.planner.plan import plan_step
+from coopnav_mav.core.planner.plan import plan_step, plan_steps
 
 __all__ = [
     "DEFAULT_SIGMA_URE_M",
@@ -35,5 +35,6 @@ __all__ = [
     "covariance_trace_after_range",
     "make_objective",
     "plan_step",
+    "plan_steps",
     "resolve_keepout",
 ]

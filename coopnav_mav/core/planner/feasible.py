@@ -126,3 +126,91 @@ def committed(vals: np.ndarray, best: int, kept: int, commit: float, stay: float
         return best
     gain = max(stay - float(vals[best]), 0.0) if np.isfinite(stay) else 0.0
     return kept if vals[kept] - vals[best] <= commit * gain else best
+
+
+PAIR_CANDIDATES = 40
+"""Two UGVs: each one's best places alone (and staying, and its kept target) are paired,
+``PAIR_CANDIDATES`` each: the pairs are scored together (their lines of sight share the
+UAV's error, so the best pair is not the two best places alone)."""
+MIN_SEPARATION_M = 5.0
+"""Two UGVs' plans never bring them closer than this at any sample of the horizon."""
+
+
+def plan_pair(
+    cfg: PlannerConfig,
+    objs: list[Objective],
+    Z0_joint: np.ndarray,
+    pos_uav_enu_m: np.ndarray,
+    ugvs: list[np.ndarray],
+    *,
+    uav_track: track.Track | None = None,
+    zones: list[keepout.Zone | None] | None = None,
+    headings: list[float | None] | None = None,
+    prev_targets: list[np.ndarray | None] | None = None,
+    P_ss_enu_m2: np.ndarray | None = None,
+    anchor_covs: list[np.ndarray | None] | None = None,
+):
+    """Two UGVs planned jointly (:data:`PAIR_CANDIDATES`): per UGV ``(cands, values alone,
+    best index or None, plans, reach)`` with ``best`` the pair's choice; the pair's value."""
+    n = len(ugvs)
+    zones = zones or [None] * n
+    headings = headings or [None] * n
+    prev_targets = prev_targets or [None] * n
+    anchor_covs = [np.zeros((3, 3)) if a is None else a for a in (anchor_covs or [None] * n)]
+    alone = [
+        plan(cfg, objs[i], pos_uav_enu_m, ugvs[i], uav_track=uav_track, zone=zones[i],
+             heading_rad=headings[i], prev_target_enu_m=prev_targets[i],
+             P_ss_enu_m2=P_ss_enu_m2, anchor_cov_enu_m2=anchor_covs[i])
+        for i in range(n)
+    ]  # fmt: skip
+    picks = [_picks(cfg, a, prev_targets[i]) for i, a in enumerate(alone)]
+    (c0, v0, b0, p0, r0), (c1, v1, b1, p1, r1) = alone
+    i0, i1 = np.meshgrid(picks[0], picks[1], indexing="ij")
+    i0, i1 = i0.ravel(), i1.ravel()
+    pairs = np.stack((p0[i0], p1[i1]), axis=2)  # (K0 K1, J, 2, 3)
+    times, dt = horizon_times(cfg)
+    uav = np.asarray(pos_uav_enu_m, dtype=float)
+    uav_at = uav_track.at(times) if uav_track is not None else np.repeat(uav[None], len(times), 0)
+    P_ss = objs[0].P_pos_enu_m2 if P_ss_enu_m2 is None else P_ss_enu_m2
+    vals = information.horizon_trace(
+        Z0_joint, uav_at, pairs, dt, P_ss, cfg.uav_error_tau_s, np.stack(anchor_covs),
+        cfg.anchor_error_tau_s, objs[0].sigma_range_m, cfg.ranges_per_s, cfg.max_range_m,
+    )  # fmt: skip
+    sep = np.min(np.linalg.norm(pairs[:, :, 0, :2] - pairs[:, :, 1, :2], axis=2), axis=1)
+    vals = np.where(sep >= MIN_SEPARATION_M, vals, np.inf)
+    best = _best(vals)
+    if best is not None:
+        kept = _kept_pair(cfg, alone, prev_targets, i0, i1)
+        stay = np.flatnonzero((i0 == 0) & (i1 == 0))
+        if kept is not None and stay.size:
+            best = committed(vals, best, kept, cfg.feasible_commit, float(vals[stay[0]]))
+    out = []
+    for k, (c, v, _b, p, r) in enumerate(alone):
+        idx = None if best is None else int((i0, i1)[k][best])
+        out.append((c, v, idx, p, r))
+    return out, (float(vals[best]) if best is not None else float("nan"))
+
+
+def _picks(cfg: PlannerConfig, alone, prev_target) -> np.ndarray:
+    """Indices of one UGV's places to pair: its best alone, staying (0), its kept target."""
+    cands, vals = alone[0], alone[1]
+    order = np.argsort(np.where(np.isfinite(vals), vals, np.inf))[:PAIR_CANDIDATES]
+    extra = [0]
+    if prev_target is not None:
+        d = np.hypot(*(cands[:, :2] - np.asarray(prev_target, dtype=float)[:2]).T)
+        if d.min() <= 0.75 * cfg.feasible_step_m:
+            extra.append(int(np.argmin(d)))
+    return np.unique(np.concatenate((order, extra)))
+
+
+def _kept_pair(cfg, alone, prev_targets, i0, i1) -> int | None:
+    kept = []
+    for (cands, *_), t in zip(alone, prev_targets, strict=True):
+        if t is None:
+            return None
+        d = np.hypot(*(cands[:, :2] - np.asarray(t, dtype=float)[:2]).T)
+        if d.min() > 0.75 * cfg.feasible_step_m:
+            return None
+        kept.append(int(np.argmin(d)))
+    hit = np.flatnonzero((i0 == kept[0]) & (i1 == kept[1]))
+    return int(hit[0]) if hit.size else None

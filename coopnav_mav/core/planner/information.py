@@ -81,19 +81,33 @@ def joint_prior(
     """``Z_0``: the joint (UAV position, anchor error) covariance, conditioned on the
     recent ranges' lines of sight ``u_prev_enu`` ``(K, 3)`` (or one ``(3,)``) at ranges
     ``rho_prev_m`` ``(K,)`` when there were any (docstring, 1-2)."""
-    Z = np.zeros((6, 6))
+    return joint_prior_many(P_pos_enu_m2, [(anchor_cov_enu_m2, u_prev_enu, rho_prev_m)],
+                            sigma_range_m)  # fmt: skip
+
+
+def joint_prior_many(P_pos_enu_m2: np.ndarray, anchors, sigma_range_m: float = 0.05) -> np.ndarray:
+    """:func:`joint_prior` for several anchors: ``anchors`` a list of ``(anchor_cov or None,
+    u_prev (K, 3) or None, rho_prev (K,) or None)``, one per UGV; the state
+    ``[dr, b_1 .. b_U]`` (``3 + 3 U``), each anchor's past lines of sight on its own ``b``."""
+    U = len(anchors)
+    Z = np.zeros((3 + 3 * U, 3 + 3 * U))
     Z[:3, :3] = P_pos_enu_m2
-    if anchor_cov_enu_m2 is not None:
-        Z[3:, 3:] = anchor_cov_enu_m2
-    if u_prev_enu is None or rho_prev_m is None:
-        return Z
-    U = np.asarray(u_prev_enu, dtype=float).reshape(-1, 3)
-    rho = np.asarray(rho_prev_m, dtype=float).reshape(-1)
-    for u, r in zip(U, rho, strict=True):  # K <= a few tens, 6x6: not the hot path
-        R = sigma_range_m**2 + curvature_var(relative_cov(Z), u[None, :], np.array([r]))[0]
-        h = _rows(u[None, :])[0]
-        Zh = Z @ h
-        Z = Z - np.outer(Zh, Zh) / (float(h @ Zh) + R)
+    for i, (A, _, _) in enumerate(anchors):
+        if A is not None:
+            Z[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A
+    for i, (_, u_prev, rho_prev) in enumerate(anchors):
+        if u_prev is None or rho_prev is None:
+            continue
+        b = slice(3 + 3 * i, 6 + 3 * i)
+        Us = np.asarray(u_prev, dtype=float).reshape(-1, 3)
+        rho = np.asarray(rho_prev, dtype=float).reshape(-1)
+        for u, r in zip(Us, rho, strict=True):  # K <= a few tens, small: not the hot path
+            Q = Z[:3, :3] - Z[:3, b] - Z[b, :3] + Z[b, b]
+            R = sigma_range_m**2 + curvature_var(Q, u[None, :], np.array([r]))[0]
+            h = np.zeros(len(Z))
+            h[:3], h[b] = u, -u
+            Zh = Z @ h
+            Z = Z - np.outer(Zh, Zh) / (float(h @ Zh) + R)
     return Z
 
 
@@ -161,10 +175,11 @@ def horizon_trace(
     dt = np.asarray(dt_s, dtype=float)
     uav = np.asarray(uav_enu_m, dtype=float)
     A = np.asarray(anchor_cov_enu_m2, dtype=float)
+    A = np.broadcast_to(A, (U, 3, 3)) if A.ndim == 2 else A
     S = np.zeros((n, n))
     S[:3, :3] = P_ss_enu_m2
     for i in range(U):
-        S[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A
+        S[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A[i]
     Z = np.broadcast_to(Z0, (M, n, n)).copy()
     acc = np.zeros(M)
     for j in range(J):  # the horizon's samples (about ten), each vectorised over the plans

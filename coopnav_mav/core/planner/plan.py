@@ -9,9 +9,11 @@ the keep-out zone and the geofence.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from coopnav_mav.core.planner import feasible, greedy, regional
+from coopnav_mav.core.planner import feasible, greedy, information, regional
 from coopnav_mav.core.planner.config import PlannerConfig, PlanResult
 from coopnav_mav.core.planner.keepout import Zone
 from coopnav_mav.core.planner.motion import constrained_step
@@ -25,6 +27,19 @@ def _pos3(name: str, v) -> np.ndarray:
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f"planner: {name} must be 3 finite ENU metres (got {v!r})")
     return a
+
+
+def _prev_los(uav: np.ndarray, prev_anchor_enu_m) -> tuple | None:
+    """The recent ranges' lines of sight ``(u (K, 3), rho (K,))`` from where the UGV stood."""
+    if prev_anchor_enu_m is None:
+        return None
+    A = np.asarray(prev_anchor_enu_m, dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(A)):
+        raise ValueError("planner: prev_anchor_enu_m must be finite ENU metres")
+    d = uav - A
+    rho = np.linalg.norm(d, axis=1)
+    ok = rho > 0
+    return (d[ok] / rho[ok, None], rho[ok]) if ok.any() else None
 
 
 def _argmin_finite(vals: np.ndarray) -> int | None:
@@ -68,15 +83,7 @@ def plan_step(
     Raises ValueError on malformed input (wrong shapes, non-finite positions)."""
     uav = _pos3("pos_uav_enu_m", pos_uav_enu_m)
     ugv = _pos3("pos_ugv_enu_m", pos_ugv_enu_m)
-    prev_los = None
-    if prev_anchor_enu_m is not None:
-        A = np.asarray(prev_anchor_enu_m, dtype=float).reshape(-1, 3)
-        if not np.all(np.isfinite(A)):
-            raise ValueError("planner: prev_anchor_enu_m must be finite ENU metres")
-        d = uav - A
-        rho = np.linalg.norm(d, axis=1)
-        ok = rho > 0
-        prev_los = (d[ok] / rho[ok, None], rho[ok]) if ok.any() else None
+    prev_los = _prev_los(uav, prev_anchor_enu_m)
     obj = make_objective(cfg, G_uav, P_pos_enu_m2, sigma_uwb_m, anchor_cov_enu_m2, prev_los)
     p = ugv[:2]
     note = obj.note
@@ -133,3 +140,83 @@ def plan_step(
         reason=_join(note, why),
         plan_enu_m=plan_enu,
     )
+
+
+def plan_steps(
+    cfg: PlannerConfig,
+    G_uav: np.ndarray,
+    pos_uav_enu_m,
+    pos_ugvs_enu_m,
+    P_pos_enu_m2: np.ndarray | None = None,
+    sigma_uwb_m: float | None = None,
+    anchor_covs=None,
+    prev_anchors=None,
+    prev_targets=None,
+    *,
+    uav_track: Track | None = None,
+    zones=None,
+    headings=None,
+) -> list[PlanResult]:
+    """:func:`plan_step` for several UGVs at once (per-UGV arguments as lists, one entry a
+    UGV).  ``feasible`` with two UGVs plans them jointly (:func:`.feasible.plan_pair`: the
+    pair whose ranges together inform the UAV best, kept apart); otherwise each UGV plans
+    on its own."""
+    n = len(pos_ugvs_enu_m)
+    anchor_covs = anchor_covs or [None] * n
+    prev_anchors = prev_anchors or [None] * n
+    prev_targets = prev_targets or [None] * n
+    zones = zones or [None] * n
+    headings = headings or [None] * n
+    if cfg.strategy != "feasible" or n != 2:
+        return [
+            plan_step(cfg, G_uav, pos_uav_enu_m, pos_ugvs_enu_m[i], P_pos_enu_m2, sigma_uwb_m,
+                      anchor_covs[i], prev_anchors[i], prev_targets[i], uav_track=uav_track,
+                      zone=zones[i], heading_rad=headings[i])
+            for i in range(n)
+        ]  # fmt: skip
+    uav = _pos3("pos_uav_enu_m", pos_uav_enu_m)
+    ugvs = [_pos3("pos_ugv_enu_m", u) for u in pos_ugvs_enu_m]
+    los = [_prev_los(uav, a) for a in prev_anchors]
+    objs = [make_objective(cfg, G_uav, P_pos_enu_m2, sigma_uwb_m, anchor_covs[i], los[i])
+            for i in range(n)]  # fmt: skip
+    targets = [None if t is None else _pos3("prev_target_enu_m", t) for t in prev_targets]
+    o = objs[0]
+    if o.kind == "filter":
+        Z0 = information.joint_prior_many(
+            o.P_pos_enu_m2,
+            [(anchor_covs[i], *(los[i] if los[i] is not None else (None, None))) for i in range(n)],
+            o.sigma_range_m,
+        )
+    else:  # the pair's score needs the joint state: the filter objective's
+        fo = make_objective(replace(cfg, objective="filter"), G_uav, P_pos_enu_m2, sigma_uwb_m)
+        Z0, o = information.joint_prior_many(fo.P_pos_enu_m2, [(None, None, None)] * n,
+                                             fo.sigma_range_m), fo  # fmt: skip
+        objs = [replace(x, Z0=fo.Z0, sigma_range_m=fo.sigma_range_m, kind="filter")
+                for x in objs]  # fmt: skip
+    P_ss = gnss_cov(o.G, cfg.sigma_ure_m)
+    per, _ = feasible.plan_pair(cfg, objs, Z0, uav, ugvs, uav_track=uav_track, zones=zones,
+                                headings=headings, prev_targets=targets, P_ss_enu_m2=P_ss,
+                                anchor_covs=anchor_covs)  # fmt: skip
+    out = []
+    for i, (cands, vals, best, plans, R) in enumerate(per):
+        ugv = ugvs[i]
+        if best is None:
+            target, nxt_en, note = (
+                ugv.copy(),
+                ugv[:2].copy(),
+                "no reachable legal position: holding",
+            )
+            plan_enu = None
+        else:
+            target, nxt_en, note = cands[best].copy(), point_along(R.chain_en_m[best], cfg.d_m), ""
+            plan_enu = plans[best]
+        nxt = np.array([nxt_en[0], nxt_en[1], ugv[2]])
+        now_next = objs[i].evaluate(uav, np.vstack((ugv, nxt)))
+        out.append(PlanResult(
+            next_pos_ugv_enu_m=nxt, target_enu_m=target,
+            objective_value=float(vals[best]) if best is not None else float(now_next[0]),
+            objective_next=float(now_next[1]), objective_now=float(now_next[0]),
+            candidates_enu_m=cands, candidate_values=vals, strategy=cfg.strategy,
+            objective=cfg.objective, reason=_join(objs[i].note, note), plan_enu_m=plan_enu,
+        ))  # fmt: skip
+    return out
