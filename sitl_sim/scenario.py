@@ -24,6 +24,7 @@ TOML layout (every key optional; unknown keys are an error)::
     [ugv_gnss] (same; "open-sky" by default)     [clock] ClockSpec   [uwb] UwbSpec
     [ugv]      start_enu_m = [80, 0]  max_step_m = 1.0  nav_tau_s = 5  fs_gcs_enable = true ...
     [ugv2]     a second UGV (the same keys; none by default)
+    [map]      file = "site.geojson"  footprints_enu_m = [[[x, y], ...], ...]  heights_m = [..]
     [expect]   gnss_only_rms_3d_m = [lo, hi]  pdop_rms = [lo, hi]  runs = 8 ... (ExpectSpec)
     slips = [[120.0, "G05"]]   # (t_rel_s, sat_id) cycle slips injected on the UAV receiver
 """
@@ -52,6 +53,7 @@ from coopnav_mav.core.sensor_specs import (
     ImuSpec,
     UwbSpec,
 )
+from coopnav_mav.core.sitemap import SiteMap
 from coopnav_mav.core.types import Mission
 from coopnav_mav.tomlconfig import ConfigError, coerce, from_dict, read_toml
 from sitl_sim.errors import stream
@@ -62,7 +64,7 @@ from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory, mission_of
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PRESETS = ("urban-canyon", "building", "open-sky")
 """The scenarios that state their GNSS-only expectation (``[expect]``)."""
-NAMED = (*PRESETS, "paper-building", "paper-canyon", "building-two-ugvs")
+NAMED = (*PRESETS, "paper-building", "paper-canyon", "building-two-ugvs", "map-street")
 """Every scenario known by name (the paper's regime needs the repository's tests/data)."""
 MAX_GNSS_HZ = 10.0
 
@@ -233,6 +235,23 @@ class UgvSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class MapSpec:
+    """The site's map: building footprints with heights, beyond the site preset's own.
+
+    ``file``: a GeoJSON file of footprints (WGS-84 longitude/latitude; ``height`` or
+    ``building:levels`` properties, :mod:`coopnav_mav.mapfile`), relative to the scenario
+    file; a map is a place, so the scenario's origin is its centroid unless ``lat_deg`` and
+    ``lon_deg`` are given.  ``footprints_enu_m`` with ``heights_m``: footprints in the
+    scenario's ENU frame (they move with a drawn origin).  The buildings are the UWB's
+    obstacles, the UGV's too with ``ugv.geofence_buildings``, and with ``site.mask = "map"``
+    the UAV's sky is what they leave of it from the trajectory's centre."""
+
+    file: str | None = None
+    footprints_enu_m: tuple[tuple[tuple[float, float], ...], ...] = ()
+    heights_m: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class ExpectSpec:
     """What the scenario's GNSS-only navigation should give (issue #11), the ``[expect]``
     table; the formula and the choice of runs are :mod:`sitl_sim.expect`'s, the derivation
@@ -279,6 +298,7 @@ class Scenario:
     uwb: UwbSpec = field(default_factory=UwbSpec)
     ugv: UgvSpec = field(default_factory=UgvSpec)
     ugv2: UgvSpec | None = None
+    map: MapSpec = field(default_factory=MapSpec)
     expect: ExpectSpec = field(default_factory=ExpectSpec)
     slips: tuple[tuple[float, str], ...] = ()
     ugv_slips: tuple[tuple[float, str], ...] = ()
@@ -299,11 +319,26 @@ class Scenario:
 
     @property
     def mask(self) -> masks.Mask:
+        if self.site.mask == "map":
+            u = self.uav
+            rx = (u.center_en_m[0], u.center_en_m[1], u.height_agl_m)
+            return self.site_map.sky_mask(self.frame, rx, np.radians(self.site.el_min_deg))
         return self.site.mask_at(self.uav.height_agl_m)
 
     @property
+    def site_map(self) -> SiteMap:
+        """The map's buildings (:class:`MapSpec`; empty without one)."""
+        return _site_map(self.map, self.frame)
+
+    @property
     def buildings(self) -> tuple[Building, ...]:
-        return self.site.buildings(self.uav.height_agl_m)
+        own = self.site.buildings(self.uav.height_agl_m) if self.site.mask != "map" else ()
+        m = self.site_map
+        extra = tuple(
+            Building(tuple((float(x), float(y)) for x, y in fp), float(h))
+            for fp, h in zip(m.footprints_enu(self.frame), m.heights_m(), strict=True)
+        )
+        return own + extra
 
     @property
     def dual_frequency(self) -> bool:
@@ -352,6 +387,7 @@ _NESTED: dict[str, type] = {
     "uwb": UwbSpec,
     "ugv": UgvSpec,
     "ugv2": UgvSpec,
+    "map": MapSpec,
     "expect": ExpectSpec,
 }
 
@@ -411,7 +447,14 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         spec = data.get(key)
         if isinstance(spec, dict) and _is_one_polygon(spec.get("geofence_enu_m")):
             data[key] = {**spec, "geofence_enu_m": [spec["geofence_enu_m"]]}
-    nested = {k: _nested_spec(k, data.pop(k)) for k in list(data) if k in _NESTED}
+    optional = ("ugv2",)  # None: no second UGV (as to_dict writes it)
+    nested = {
+        k: None if (k in optional and data[k] is None) else _nested_spec(k, data[k])
+        for k in list(data)
+        if k in _NESTED
+    }
+    for k in nested:
+        data.pop(k)
     for key in ("slips", "ugv_slips"):
         if key in data:
             data[key] = _coerce_slips(data[key], key)
@@ -472,8 +515,16 @@ def _validate(sc: Scenario) -> None:
         bad(f"constellation: {exc}")
     if sc.frequencies not in FREQUENCIES:
         bad(f"frequencies: unknown {sc.frequencies!r} (choose from {', '.join(FREQUENCIES)})")
-    if sc.site.mask not in masks.PRESETS:
-        bad(f"site.mask: unknown mask {sc.site.mask!r} (choose from {', '.join(masks.PRESETS)})")
+    if sc.site.mask not in (*masks.PRESETS, "map"):
+        bad(f"site.mask: unknown mask {sc.site.mask!r} (choose from "
+            f"{', '.join(masks.PRESETS)} or map)")  # fmt: skip
+    mp = sc.map
+    if len(mp.footprints_enu_m) != len(mp.heights_m):
+        bad("map: footprints_enu_m and heights_m must have one entry each per building")
+    if any(len(fp) < 3 for fp in mp.footprints_enu_m) or any(not h > 0 for h in mp.heights_m):
+        bad("map: a footprint needs 3 or more vertices and a height > 0")
+    if sc.site.mask == "map" and mp.file is None and not mp.footprints_enu_m:
+        bad('site.mask = "map" needs a [map] (file or footprints_enu_m)')
     if sc.uav.trajectory not in ("hover", "loiter", "racetrack"):
         bad(f"uav.trajectory: unknown {sc.uav.trajectory!r} (hover, loiter or racetrack)")
     if not sc.duration_s > 0:
@@ -563,11 +614,14 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
         f, u2, side2 = ugv2_draw
         lo, hi = ugv2.start_dist_m
         ugv2 = _ugv_start(ugv2, sc, site, lo + f * (hi - lo), u2, side2)
+    lat, lon = float(np.degrees(ot.lat_rad)), float(np.degrees(ot.lon_rad))
+    if sc.map.file is not None:  # a map is a place
+        lon, lat = load_map_file(sc.map.file).centroid_lonlat_deg()
     return replace(
         sc,
         seed=int(seed),
-        lat_deg=float(np.degrees(ot.lat_rad)) if sc.lat_deg is None else sc.lat_deg,
-        lon_deg=float(np.degrees(ot.lon_rad)) if sc.lon_deg is None else sc.lon_deg,
+        lat_deg=lat if sc.lat_deg is None else sc.lat_deg,
+        lon_deg=lon if sc.lon_deg is None else sc.lon_deg,
         h_m=ot.h_m if sc.h_m is None else sc.h_m,
         t_start_gps_s=t_start,
         rel_humidity=humidity if sc.rel_humidity is None else sc.rel_humidity,
@@ -579,11 +633,12 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
 
 def _ugv_start(ugv: UgvSpec, sc: Scenario, site: SiteSpec, dist: float, u: float, side: float):
     """The UGV with its start drawn (when open): ``dist`` from the UAV, on the street for
-    the canyon (``side`` the end, ``u`` across), on the open side for the building."""
+    the canyon or a map (``side`` the end, ``u`` across), on the open side for the
+    building."""
     if ugv.start_enu_m is not None:
         return ugv
     ce = np.asarray(sc.uav.center_en_m, float)
-    if site.mask == "urban-canyon":
+    if site.mask in ("urban-canyon", "map"):  # a map's street: street_heading_deg
         hd = np.radians(site.street_heading_deg)
         axis = np.array([np.sin(hd), np.cos(hd)])
         right = np.array([np.cos(hd), -np.sin(hd)])
@@ -645,6 +700,37 @@ def load_orbit_file(nav_file: str):
         raise ScenarioError(f"nav_file {nav_file}: {exc}") from exc
 
 
+@functools.lru_cache(maxsize=8)
+def load_map_file(path: str) -> SiteMap:
+    """A map file's buildings (:func:`coopnav_mav.mapfile.load_map`; cached)."""
+    from coopnav_mav.mapfile import MapError, load_map
+
+    try:
+        return load_map(path)
+    except MapError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+@functools.lru_cache(maxsize=32)
+def _map_in(spec: MapSpec, lat_deg: float, lon_deg: float, h_m: float) -> SiteMap:
+    frame = LocalFrame(np.radians(lat_deg), np.radians(lon_deg), h_m)
+    own = SiteMap.from_enu(frame, spec.footprints_enu_m, spec.heights_m)
+    if spec.file is None:
+        return own
+    m = load_map_file(spec.file)
+    if np.any(~np.isfinite(m.heights_m())):
+        raise ScenarioError(f"map {spec.file}: a building without a height (the simulator "
+                            "needs each one's: a height or building:levels property)")  # fmt: skip
+    return SiteMap(m.buildings + own.buildings)
+
+
+def _site_map(spec: MapSpec, frame: LocalFrame) -> SiteMap:
+    if spec.file is None and not spec.footprints_enu_m:
+        return SiteMap()
+    return _map_in(spec, float(np.degrees(frame.lat0_rad)), float(np.degrees(frame.lon0_rad)),
+                   float(frame.h0_m))  # fmt: skip
+
+
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.replace("__", ".").split(".")
     d = data
@@ -689,6 +775,13 @@ def load_scenario(name_or_path: str = "urban-canyon", seed: int = 0, **overrides
         if not isinstance(files, dict) or con not in files:
             raise ScenarioError(f"nav_files: no navigation file for constellation {con!r}")
         data.setdefault("nav_file", files[con])
+    mp = data.get("map")
+    if (
+        isinstance(mp, dict)
+        and isinstance(mp.get("file"), str)
+        and not Path(mp["file"]).is_absolute()
+    ):
+        data["map"] = {**mp, "file": str((path.parent / mp["file"]).resolve())}
     if data.get("nav_file") and not Path(data["nav_file"]).is_absolute():
         cand = (path.parent / data["nav_file"]).resolve()
         if cand.exists():

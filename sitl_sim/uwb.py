@@ -7,12 +7,10 @@ Model (``UwbSpec``, the paper's Time Domain P410 measurements)::
     (28 mm) or los_sigma;   o = +-outlier_m with probability outlier_prob (sign 50/50)
 
 and no measurement beyond ``max_range_m``.  NLOS means the straight segment between the
-antennas passes through a building (a box: convex footprint, ground to ``height_m``): for
-the ``building`` site, a UGV behind the building; for the canyon, a UGV outside the street
-whose line to the UAV crosses a block below its roof.  The test is Cyrus-Beck clipping of
-the segment's horizontal projection against each footprint, then a check of the segment's
-height where it is inside (heights vary linearly, so the two ends of the inside interval
-suffice).  Antennas are at the vehicles' reference points (no lever arms).
+antennas passes through a building (a footprint, any simple polygon, from the ground to
+``height_m``): for the ``building`` site, a UGV behind the building; for the canyon, a UGV
+outside the street whose line to the UAV crosses a block below its roof; for a map, any of
+its buildings (:func:`segment_blocked`).  Antennas are at the vehicles' reference points (no lever arms).
 """
 
 from __future__ import annotations
@@ -27,35 +25,33 @@ from sitl_sim.errors import UWB_SUB, stream
 from sitl_sim.scenario import Building
 
 
-def _edges(footprint: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (M, 2) and outward edge normals (M, 2) of a CCW convex polygon."""
-    v = np.asarray(footprint, dtype=float)
-    e = np.roll(v, -1, axis=0) - v
-    n = np.column_stack((e[:, 1], -e[:, 0]))  # right-hand normal of a CCW edge points out
-    return v, n
-
-
 def segment_blocked(a_enu_m, b_enu_m, buildings: Sequence[Building]) -> np.ndarray:
-    """True where the segment ``a -> b`` (N, 3) passes through any building (below its top)."""
+    """True where the segment ``a -> b`` (N, 3) passes through any building (below its top).
+
+    Any simple footprint (a map's, convex or not): the segment's horizontal projection is
+    inside a footprint between consecutive crossings of its edges (and from an end that is
+    inside), and its height varies linearly there, so it passes below the roof exactly when
+    its height at one of those crossings, or at an end inside, is below it."""
+    from coopnav_mav.core.planner.geofence import inside_polygon
+
     a = np.atleast_2d(np.asarray(a_enu_m, dtype=float))
     b = np.broadcast_to(np.asarray(b_enu_m, dtype=float), a.shape)
     d = b - a
     out = np.zeros(len(a), dtype=bool)
     for bld in buildings:
-        v, n = _edges(bld.footprint_en_m)
-        num = np.einsum("mk,nmk->nm", n, a[:, None, :2] - v[None, :, :])  # n.(A - v) (N, M)
-        den = d[:, :2] @ n.T  # n.(B - A)
+        v = np.asarray(bld.footprint_en_m, dtype=float)
+        e = np.roll(v, -1, axis=0) - v  # (M, 2)
+        den = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]  # (N, M)
+        av = v[None, :, :] - a[:, None, :2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = -num / den
-        enter = den < 0
-        leave = den > 0
-        s_in = np.max(np.where(enter, s, 0.0), axis=1, initial=0.0)
-        s_out = np.min(np.where(leave, s, 1.0), axis=1, initial=1.0)
-        parallel_out = np.any((den == 0) & (num > 0), axis=1)
-        crosses = (s_in < s_out) & ~parallel_out
-        z_in = a[:, 2] + s_in * d[:, 2]
-        z_out = a[:, 2] + s_out * d[:, 2]
-        out |= crosses & (np.minimum(z_in, z_out) < bld.height_m)
+            s = (av[..., 0] * e[None, :, 1] - av[..., 1] * e[None, :, 0]) / den
+            r = (av[..., 0] * d[:, None, 1] - av[..., 1] * d[:, None, 0]) / den
+        hit = (den != 0) & (s >= 0) & (s <= 1) & (r >= 0) & (r <= 1)
+        z = a[:, None, 2] + s * d[:, None, 2]
+        low = np.any(hit & (z < bld.height_m), axis=1)
+        low |= inside_polygon(a[:, :2], v) & (a[:, 2] < bld.height_m)
+        low |= inside_polygon(b[:, :2], v) & (b[:, 2] < bld.height_m)
+        out |= low
     return out
 
 

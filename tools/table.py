@@ -64,7 +64,14 @@ from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_lengt
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
-SCENARIOS = ("building", "urban-canyon", "paper-building", "paper-canyon", "building-two-ugvs")
+SCENARIOS = (
+    "building",
+    "urban-canyon",
+    "paper-building",
+    "paper-canyon",
+    "building-two-ugvs",
+    "map-street",
+)
 PAPER_TABLES = {
     "gps": {"absent": (1.89, 1.47, 4.46), "greedy": (0.92, 0.55, 2.96),
             "regional": (0.48, 0.47, 1.92)},
@@ -158,10 +165,16 @@ def companion_config(sc, row: str):
 
     nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
                     ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent")  # fmt: skip
-    ugvs = {"ugvs": ("ugv", "ugv2"), "anchor_ids": (2, 3)} if sc.ugv2 is not None else {}
+    kw: dict = {"ugvs": ("ugv", "ugv2"), "anchor_ids": (2, 3)} if sc.ugv2 is not None else {}
+    if sc.ugv.geofence_buildings:  # the UGV cannot enter them: the planner's map
+        from coopnav_mav.core.sitemap import SiteMap
+
+        b = sc.buildings
+        kw["site_map"] = SiteMap.from_enu(sc.frame, [x.footprint_en_m for x in b],
+                                          [x.height_m for x in b])  # fmt: skip
     if row in ROLES:
-        return CompanionConfig(nav=nav, ugv_role=ROLES[row], **ugvs)
-    return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row), **ugvs)
+        return CompanionConfig(nav=nav, ugv_role=ROLES[row], **kw)
+    return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row), **kw)
 
 
 def fly(job: Job) -> dict:

@@ -80,6 +80,8 @@ class CompanionFeed:
         ``Mission`` is no measurement of an instant: it goes to the companion as it comes."""
         if type(item) is Mission:
             self.step(item)
+            if self.record is not None:
+                self.record.add(item)
             return
         if not self.listens_ugv and (link != "uav" or type(item) is UwbRange):
             return

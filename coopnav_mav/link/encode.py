@@ -92,6 +92,9 @@ class Encoder:
             ct.PlannerStatus: self._planner,
             EpochAck: self._ack,
             SimStatus: self._sim_status,
+            # a mission goes by the mission protocol when asked (link.mission), not as a
+            # stream: an event stream's Mission encodes to nothing
+            ct.Mission: lambda _m: [],
         }
 
     def encode(self, item: Any) -> list[Part]:

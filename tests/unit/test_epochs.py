@@ -16,6 +16,7 @@ from coopnav_mav.core.types import (
     AttitudeReport,
     GnssEpoch,
     ImuSample,
+    Mission,
     SimStatus,
     StandaloneFix,
     Truth,
@@ -41,7 +42,9 @@ def _world(n_epochs: int = 4):
     w = World(load_scenario("open-sky", seed=3, duration_s=float(n_epochs)), 3)
     ticks = []
     while w.tick < w.n_ticks:
-        ticks.append(w.step())
+        # the UAV's mission is no event of an instant: the feed gives it to the companion
+        # as it comes, the assembler never sees it
+        ticks.append([e for e in w.step() if type(e) is not Mission])
     return ticks
 
 

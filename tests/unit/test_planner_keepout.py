@@ -143,7 +143,7 @@ def test_random_walks_never_break_the_rules(seed, strategy, objective, fenced):
         geofence_enu_m=FENCE if fenced else None,
         grid_size_m=float(rng.choice([20.0, 50.0])),
         grid_step_m=2.0,
-        reach_epochs=10,
+        horizon_s=10.0,
         feasible_step_m=2.0,
     )
     uav = np.array([*rng.uniform(-30, 30, 2), 30.0])

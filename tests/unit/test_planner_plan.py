@@ -31,7 +31,10 @@ def _G(n: int = 6, seed: int = 0) -> np.ndarray:
         ({"keepout_radius_m": -1.0}, "keepout_radius_m"),
         ({"n_headings": 0}, "n_headings"),
         ({"n_headings": 2.5}, "n_headings"),
-        ({"reach_epochs": 0}, "reach_epochs"),
+        ({"horizon_s": 0.0}, "horizon_s"),
+        ({"horizon_s": 10.0, "horizon_step_s": 20.0}, "horizon_step_s"),
+        ({"max_turn_rate_dps": -1.0}, "max_turn_rate_dps"),
+        ({"obstacles_enu_m": [[[0, 0], [1, 1]]]}, "obstacles_enu_m"),
         ({"d_m": "1"}, "d_m"),
         ({"n_headings": "10"}, "n_headings"),
         ({"uwb_sigma_ratio": 0.0}, "uwb_sigma_ratio"),
@@ -66,8 +69,9 @@ def test_malformed_input_raises():
     G[2, 1] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         plan_step(cfg, G, UAV, [80.0, 0.0, 0.0])
-    with pytest.raises(ValueError, match="non-finite"):
-        plan_step(PlannerConfig(strategy="feasible"), _G(), UAV, [80.0, 0.0, 0.0], G_future=[G])
+    with pytest.raises(ValueError, match="prev_target_enu_m"):
+        plan_step(PlannerConfig(strategy="feasible"), _G(), UAV, [80.0, 0.0, 0.0],
+                  prev_target_enu_m=[np.nan, 0.0, 0.0])  # fmt: skip
 
 
 @pytest.mark.parametrize("strategy", ["greedy", "regional", "feasible"])
@@ -85,7 +89,10 @@ def test_result_fields_are_consistent(strategy):
         assert r.candidates_enu_m.shape == (10, 3)
     if strategy == "regional":
         assert r.candidates_enu_m.shape == (26 * 26, 3)
-    np.testing.assert_allclose(r.candidate_values, obj.evaluate(UAV, r.candidates_enu_m))
+    if strategy == "feasible":  # its values are means over the horizon (test_planner_horizon)
+        assert r.plan_enu_m.shape == (12, 3) and np.isfinite(r.candidate_values).all()
+    else:
+        np.testing.assert_allclose(r.candidate_values, obj.evaluate(UAV, r.candidates_enu_m))
     assert r.objective_value == pytest.approx(r.candidate_values.min())
     assert r.objective_now == pytest.approx(obj.evaluate(UAV, ugv[None, :])[0])
     nxt = obj.evaluate(UAV, r.next_pos_ugv_enu_m[None, :])[0]

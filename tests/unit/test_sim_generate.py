@@ -19,8 +19,8 @@ def test_generate_writes_a_data_set(tmp_path, capsys):
     d = load_npz(out)
     assert d.scenario.constellation == "gnss" and d.scenario.imu.name == "tactical" and d.seed == 4
     # per GNSS epoch: Truth, AttitudeReport, GnssEpoch, StandaloneFix (UAV), Truth, GnssEpoch,
-    # StandaloneFix, VehicleState (UGV), UwbRange
-    assert d["imu.t_gps_s"].shape == (300,) and len(list(d.events())) == 300 + 3 * 9
+    # StandaloneFix, VehicleState (UGV), UwbRange; and the UAV's mission once
+    assert d["imu.t_gps_s"].shape == (300,) and len(list(d.events())) == 300 + 3 * 9 + 1
 
 
 @pytest.mark.parametrize(

@@ -8,6 +8,7 @@ import pytest
 
 from coopnav_mav.core import dop, frames, ins
 from coopnav_mav.core.types import (
+    Mission,
     AttitudeReport,
     GnssEpoch,
     ImuSample,
@@ -52,7 +53,9 @@ def test_event_order_and_rates():
     evs = []
     while w.tick < 50:
         evs = w.step()
-    assert [type(e) for e in evs] == [ImuSample] + ORDER[:-1]  # epoch 0 at 0.5 s: no UWB
+    # epoch 0 at 0.5 s: no UWB; the UAV's mission, once, after its fix
+    assert [type(e) for e in evs] == [ImuSample] + ORDER[:4] + [Mission] + ORDER[4:-1]
+    assert evs[5].waypoints_ecef_m.shape == (1, 3) and not evs[5].cyclic  # a hover's point
     while w.tick < 100:
         evs = w.step()
     assert [type(e) for e in evs] == [ImuSample] + ORDER
@@ -65,7 +68,7 @@ def test_world_equals_dataset_and_seeds_behave():
     sc = load_scenario("urban-canyon", seed=3)
     a = list(World(sc).events(12.0))
     b = list(generate(sc, 3, 12.0).events())
-    assert len(a) == len(b) == 1200 + 12 * PER_EPOCH
+    assert len(a) == len(b) == 1200 + 12 * PER_EPOCH + 1  # and the mission
     for x, y in zip(a, b, strict=True):
         _same(x, y)
     c = list(World(sc).events(12.0))

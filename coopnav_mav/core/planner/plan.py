@@ -116,8 +116,10 @@ def plan_step(
         why_not = "no finite objective" if cands.shape[0] else "no reachable legal position"
         note = _join(note, f"{why_not}: holding")
     elif cfg.strategy == "feasible":
+        # the path's first step is legal by construction; the motion rules still apply (a
+        # UGV caught inside the circle backs out, a fence's corner is not cut)
         target = cands[best].copy()
-        nxt_en = point_along(R.chain_en_m[best], cfg.d_m)
+        nxt_en, why = constrained_step(cfg, p, point_along(R.chain_en_m[best], cfg.d_m), uav[:2])
         plan_enu = plans[best]
     else:
         # greedy: the chosen candidate; regional: the target itself -- the step of at most
@@ -208,7 +210,10 @@ def plan_steps(
             )
             plan_enu = None
         else:
-            target, nxt_en, note = cands[best].copy(), point_along(R.chain_en_m[best], cfg.d_m), ""
+            target, note = cands[best].copy(), ""
+            nxt_en, why = constrained_step(cfg, ugv[:2], point_along(R.chain_en_m[best], cfg.d_m),
+                                           uav[:2])  # fmt: skip
+            note = _join(note, why)
             plan_enu = plans[best]
         nxt = np.array([nxt_en[0], nxt_en[1], ugv[2]])
         now_next = objs[i].evaluate(uav, np.vstack((ugv, nxt)))
