@@ -8,10 +8,10 @@ import pytest
 
 from coopnav_mav.core import dop, frames, ins
 from coopnav_mav.core.types import (
-    Mission,
     AttitudeReport,
     GnssEpoch,
     ImuSample,
+    Mission,
     StandaloneFix,
     Truth,
     UgvGoto,
