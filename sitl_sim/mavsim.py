@@ -75,7 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats", default=None, metavar="FILE", help="write link counters (JSON)")
     p.add_argument("--rinex", default=None, metavar="DIR",
                    help="write RINEX observations, navigation and truth files here")  # fmt: skip
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="replace one scenario value, e.g. ugv.initial_mode=GUIDED, "
+                   "ugv.initial_armed=true (a TOML value; anything else is a string)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no summary line at exit")
+    p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
+                   help="stop when process PID ends, however it ends (coopnav demo's)")  # fmt: skip
     return p
 
 
@@ -83,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(argv)
+        if args.parent_pid is not None:
+            exit_with_parent(args.parent_pid)
         sim = _setup(args)
     except SystemExit as exc:  # the parser has printed its one line (or --help)
         return int(exc.code or 0)
@@ -92,9 +99,51 @@ def main(argv: list[str] | None = None) -> int:
     return sim.run_and_close()
 
 
+PR_SET_PDEATHSIG = 1
+PARENT_POLL_S = 0.5
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """SIGTERM ourselves (a clean stop: the tlog closed) when ``parent_pid`` ends, even by
+    ``kill -9``: Linux's PR_SET_PDEATHSIG (through libc's ``prctl``; it fires when the
+    thread that started us ends), and on every system a thread that notices we were
+    re-parented (polled every :data:`PARENT_POLL_S`).  Already gone: at once."""
+    import ctypes
+    import os
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the watch below does it
+        pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    if os.getppid() != parent_pid:
+        raise UserError(f"--parent-pid {parent_pid}: that process is not our parent (gone?)")
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def _positive(name: str, value: float | None) -> None:
     if value is not None and not (math.isfinite(value) and value > 0):
         raise UserError(f"{name} must be a positive number, got {value}")
+
+
+def _setting(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` of ``--set``: the value read as TOML (``true``, ``1.5``, ``[1, 2]``,
+    ``"text"``), else the text itself."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. ugv.initial_mode=GUIDED")
+    try:
+        return key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key.strip(), value.strip()
 
 
 def _setup(args) -> Simulation:
@@ -121,6 +170,7 @@ def _setup(args) -> Simulation:
     overrides = {} if args.duration is None else {"duration_s": float(args.duration)}
     if args.constellation is not None:
         overrides["constellation"] = args.constellation
+    overrides |= dict(_setting(s) for s in args.set)
     try:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
         world = World(scenario, args.seed)
@@ -324,9 +374,9 @@ class Simulation:
             imu_dt = 1.0 / world.scenario.imu_hz
             for url, sysid in ((uav_url, 1), (ugv_url, 2)):
                 codec = Codec(vehicles={1: "uav", 2: "ugv"}, imu_dt_s=imu_dt)
-                try:
+                try:  # lockstep: several frames to a datagram (flushed before each wait)
                     lk = Link(url, sysid=sysid, compid=1, codec=codec, signing_key=signing_key,
-                              tlog=self.tlog)  # fmt: skip
+                              tlog=self.tlog, coalesce=clock == "lockstep")  # fmt: skip
                 except LinkError as exc:
                     raise UserError(str(exc)) from None
                 self.links.append(lk)
@@ -334,6 +384,7 @@ class Simulation:
             self.close()
             raise
         self.uav_link, self.ugv_link = self.links
+        world.ugv.boot()  # the Rover's boot state (HOLD, disarmed unless the scenario says)
         self.view = WorldView(world)
         self.uav = UavEndpoint(self.uav_link, self.view, self.gate)
         self.ugv = UgvEndpoint(self.ugv_link, self.view, self.gate)
@@ -400,6 +451,8 @@ class Simulation:
             "ugv": {"mode": w.ugv.mode, "armed": bool(w.ugv.armed),
                     "pos_enu_m": [float(v) for v in w.ugv.pos_enu_m]},
             "links": self.counters() if hasattr(self, "uav_link") else {},
+            "uav": {"timesync": self.uav.timesync, "origin": self.uav.origin}
+            if hasattr(self, "uav") else {},
         }  # fmt: skip
         try:
             Path(self.stats_path).write_text(json.dumps(data, indent=1, sort_keys=True))
@@ -417,6 +470,7 @@ class Simulation:
         ready = wait_any(self.links, max(0.0, min(timeout_s, WAIT_SLICE_S)))
         if ready:
             self._service(ready)
+            self._flush()  # our answers (COMMAND_ACKs ...) go while we wait
 
     def _heartbeats(self, t_gps_s: float) -> None:
         for ep in self.endpoints:
@@ -451,19 +505,22 @@ class Simulation:
             fin = SimStatus(w.t_gps_s, seq, self.clock, "finished", self.lockstep_timeout_s)
             self.uav_link.send(fin)
             self.ugv_link.send(fin)
+            self._flush()
 
     def _loop(self, stepper, t0: float, next_hb: float, wall0: float, speed: float) -> None:
         from coopnav_mav.core.types import GnssEpoch, SimStatus
 
         w = self.world
         lockstep = stepper is None
+        unanswered: int | None = None  # lockstep: the last epoch sent, not yet answered
         while not self.stop_requested:
             if lockstep:
                 if w.tick >= w.n_ticks:
                     break
-                events = w.step()
+                events = w.step_uav()
                 t = w.t_gps_s
-                self._service()
+                if w.tick % w.per == 0:  # at epochs: commands act at epochs only
+                    self._service()
             else:
                 item = stepper.next()  # computed ahead of its deadline ...
                 if item is None:
@@ -499,12 +556,22 @@ class Simulation:
             if epoch is not None:
                 self.epochs += 1
                 if lockstep:
+                    # the UAV's ticks and epoch went out without the previous answer (nothing
+                    # in them depends on it); the UGV's half takes its commands: it waits
+                    if unanswered is not None:
+                        self._await(unanswered)
+                    ugv = w.step_ugv()
+                    self.uav.publish(ugv)  # the range
+                    self.ugv.publish(ugv)
                     st = SimStatus(
                         t, epoch.epoch_seq, "lockstep", "waiting", self.lockstep_timeout_s
                     )
                     self.uav_link.send(st)
                     self.ugv_link.send(st)
-                    self._await(epoch.epoch_seq)
+                    self._flush()  # the epoch is whole: the companion may answer it
+                    unanswered = epoch.epoch_seq
+        if unanswered is not None and not self.stop_requested and w.tick >= w.n_ticks:
+            self._await(unanswered)
 
     def _startup(self) -> None:
         from sitl_sim.lockstep import LockstepTimeout
@@ -524,6 +591,7 @@ class Simulation:
                 )
             if now >= next_hb:
                 self._heartbeats(self.world.t_gps_s)
+                self._flush()
                 next_hb = now + 0.5
             self._wait_service(min(deadline, next_hb) - now)
 
@@ -531,9 +599,14 @@ class Simulation:
     def _peer(link) -> bool:
         return any(s != link.sysid for s in link.peers)
 
+    def _flush(self) -> None:
+        for lk in self.links:
+            lk.flush()
+
     def _await(self, k: int) -> None:
         from sitl_sim.lockstep import LockstepTimeout
 
+        self._flush()
         gate = self.gate
         self._service()
         if gate.answered(k):
@@ -553,6 +626,7 @@ class Simulation:
             if now >= next_hb:  # keep GCS links alive while we wait
                 for ep in self.endpoints:
                     ep.send_heartbeat()
+                self._flush()
                 next_hb = now + HEARTBEAT_PERIOD_S
             self._wait_service(min(deadline, next_hb) - now)
 

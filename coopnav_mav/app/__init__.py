@@ -8,6 +8,13 @@
   :mod:`coopnav_mav.core.feed`); :mod:`.cli` -- the two subcommands.
 """
 
-from coopnav_mav.app.config import companion_config
-
 __all__ = ["companion_config"]
+
+
+def __getattr__(name: str):
+    # imported when asked for: the command line (app.cli) must not pull in the core
+    if name in __all__:
+        from coopnav_mav.app import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
