@@ -41,22 +41,28 @@ class LockstepTimeout(RuntimeError):
 
 
 class EpochGate:
-    """Tracks the companion's answers: the newest NAV_SOLUTION and EPOCH_ACK epochs."""
+    """Tracks the companion's answers: the newest NAV_SOLUTION and, per UGV link, the
+    newest EPOCH_ACK epochs (``ugvs``: the UGV links' vehicle names)."""
 
-    __slots__ = ("nav_seq", "ack_seq", "ack_action")
+    __slots__ = ("nav_seq", "acks", "ack_action")
 
-    def __init__(self) -> None:
+    def __init__(self, ugvs: tuple[str, ...] = ("ugv",)) -> None:
         self.nav_seq = -1
-        self.ack_seq = -1
+        self.acks = dict.fromkeys(ugvs, -1)
         self.ack_action = ""
+
+    @property
+    def ack_seq(self) -> int:
+        """The newest epoch every UGV link has acknowledged."""
+        return min(self.acks.values())
 
     def offer_uav(self, item: object) -> None:
         if isinstance(item, NavSolution) and item.epoch_seq > self.nav_seq:
             self.nav_seq = item.epoch_seq
 
-    def offer_ugv(self, item: object) -> None:
-        if isinstance(item, EpochAck) and item.epoch_seq > self.ack_seq:
-            self.ack_seq = item.epoch_seq
+    def offer_ugv(self, item: object, vehicle: str = "ugv") -> None:
+        if isinstance(item, EpochAck) and item.epoch_seq > self.acks.get(vehicle, -1):
+            self.acks[vehicle] = item.epoch_seq
             self.ack_action = item.action
 
     def answered(self, k: int) -> bool:
@@ -66,6 +72,7 @@ class EpochGate:
         what = []
         if self.nav_seq < k:
             what.append("COOPNAV_NAV_SOLUTION on the UAV link")
-        if self.ack_seq < k:
-            what.append("COOPNAV_EPOCH_ACK on the UGV link")
+        for v, seq in self.acks.items():
+            if seq < k:
+                what.append(f"COOPNAV_EPOCH_ACK on the {v.upper()} link")
         return " and ".join(what)

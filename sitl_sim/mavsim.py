@@ -60,11 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
         "To write a data set without any network instead: coopnav-sim generate --help.",
     )
     p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
-    p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
+    p.add_argument("--ugv", required=True, action="append", metavar="URL",
+                   help="UGV link (mavutil string); twice for a scenario with two UGVs (the "
+                        "second is MAVLink system 3)")  # fmt: skip
     p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
     p.add_argument("--constellation", default=None,
                    help="replace the scenario's: gps, gnss or system letters (G,E)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--map", default=None, metavar="FILE.geojson",
+                   help="the site's buildings (UWB's NLOS, the UGV's obstacles with "
+                        "ugv.geofence_buildings, the sky with site.mask = map)")  # fmt: skip
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
     p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime")
     p.add_argument("--speed", type=float, default=1.0, metavar="X", help="realtime factor")
@@ -155,7 +160,10 @@ def _setup(args) -> Simulation:
         _positive("--" + name.replace("_", "-"), getattr(args, name))
     try:
         parse_url(args.uav)
-        parse_url(args.ugv)
+        for url in args.ugv:
+            parse_url(url)
+        if len(args.ugv) > 2:
+            raise UserError("--ugv: at most two UGV links")
     except LinkError as exc:
         raise UserError(str(exc)) from None
     key = None
@@ -170,6 +178,8 @@ def _setup(args) -> Simulation:
     overrides = {} if args.duration is None else {"duration_s": float(args.duration)}
     if args.constellation is not None:
         overrides["constellation"] = args.constellation
+    if args.map is not None:
+        overrides["map.file"] = str(Path(args.map).resolve())
     overrides |= dict(_setting(s) for s in args.set)
     try:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
@@ -190,7 +200,8 @@ def _setup(args) -> Simulation:
     return Simulation(
         world,
         args.uav,
-        args.ugv,
+        args.ugv[0],
+        ugv2_url=args.ugv[1] if len(args.ugv) > 1 else None,
         clock=args.clock,
         speed=args.speed,
         signing_key=key,
@@ -215,9 +226,9 @@ class WorldView:
         self._world = world
         self.pending: deque | None = None  # None: apply at once (lockstep, single thread)
         self.lock = threading.Lock()
-        self.mode_given: tuple[str, bool] | None = None
+        self.mode_given: dict[str, tuple[str, bool]] = {}  # per UGV, not applied yet
         self.t_sent_gps_s = float(world.t_gps_s)
-        self._ugv = _UgvView(self)
+        self._ugvs = {name: _UgvView(self, name) for name in world.ugvs}
 
     def __getattr__(self, name):
         return getattr(self._world, name)
@@ -228,7 +239,11 @@ class WorldView:
 
     @property
     def ugv(self):
-        return self._ugv if self.pending is not None else self._world.ugv
+        return self.ugvs["ugv"]
+
+    @property
+    def ugvs(self):
+        return self._ugvs if self.pending is not None else self._world.ugvs
 
     def command(self, cmd) -> None:
         if self.pending is None:
@@ -237,13 +252,13 @@ class WorldView:
         with self.lock:
             self.pending.append((self._world.command, (cmd,)))
 
-    def set_ugv_mode(self, mode: str, armed: bool) -> None:
+    def set_ugv_mode(self, mode: str, armed: bool, vehicle: str = "ugv") -> None:
         if self.pending is None:
-            self._world.set_ugv_mode(mode, armed)
+            self._world.set_ugv_mode(mode, armed, vehicle)
             return
         with self.lock:
-            self.pending.append((self._world.set_ugv_mode, (mode, armed)))
-            self.mode_given = (mode, bool(armed))
+            self.pending.append((self._world.set_ugv_mode, (mode, armed, vehicle)))
+            self.mode_given[vehicle] = (mode, bool(armed))
 
     def apply_pending(self) -> None:
         """(Stepper thread) apply the queued writes, in order."""
@@ -251,27 +266,28 @@ class WorldView:
             while self.pending:
                 fn, args = self.pending.popleft()
                 fn(*args)
-            self.mode_given = None
+            self.mode_given.clear()
 
 
 class _UgvView:
-    """The world's UGV with the mode/arming given but not applied yet."""
+    """One of the world's UGVs with the mode/arming given but not applied yet."""
 
-    def __init__(self, view: WorldView):
+    def __init__(self, view: WorldView, name: str):
         self._view = view
+        self._name = name
 
     def __getattr__(self, name):
-        return getattr(self._view._world.ugv, name)
+        return getattr(self._view._world.ugvs[self._name], name)
 
     @property
     def mode(self) -> str:
-        given = self._view.mode_given
-        return given[0] if given is not None else self._view._world.ugv.mode
+        given = self._view.mode_given.get(self._name)
+        return given[0] if given is not None else self._view._world.ugvs[self._name].mode
 
     @property
     def armed(self) -> bool:
-        given = self._view.mode_given
-        return given[1] if given is not None else self._view._world.ugv.armed
+        given = self._view.mode_given.get(self._name)
+        return given[1] if given is not None else self._view._world.ugvs[self._name].armed
 
 
 class AheadStepper(threading.Thread):
@@ -335,6 +351,7 @@ class Simulation:
         uav_url: str,
         ugv_url: str,
         *,
+        ugv2_url: str | None = None,
         clock: str = "realtime",
         speed: float = 1.0,
         signing_key: bytes | None = None,
@@ -360,7 +377,13 @@ class Simulation:
         self.quiet = quiet
         self.rinex = rinex  # a RinexRecorder (sitl_sim.rinex), closed with the simulation
         self.stop_requested = False
-        self.gate = EpochGate()
+        names = tuple(world.ugvs)
+        urls = (ugv_url,) + ((ugv2_url,) if ugv2_url is not None else ())
+        if len(urls) != len(names):
+            raise UserError(
+                f"the scenario has {len(names)} UGV(s): give --ugv {'once' if len(names) == 1 else 'twice'}"
+            )
+        self.gate = EpochGate(names)
         self.epochs = 0
         self.overruns = 0
         self.tlog = None
@@ -372,8 +395,8 @@ class Simulation:
                 except OSError as exc:
                     raise UserError(f"cannot write tlog {tlog_path}: {exc.strerror}") from None
             imu_dt = 1.0 / world.scenario.imu_hz
-            for url, sysid in ((uav_url, 1), (ugv_url, 2)):
-                codec = Codec(vehicles={1: "uav", 2: "ugv"}, imu_dt_s=imu_dt)
+            for url, sysid in ((uav_url, 1), *((u, 2 + i) for i, u in enumerate(urls))):
+                codec = Codec(imu_dt_s=imu_dt)
                 try:  # lockstep: several frames to a datagram (flushed before each wait)
                     lk = Link(url, sysid=sysid, compid=1, codec=codec, signing_key=signing_key,
                               tlog=self.tlog, coalesce=clock == "lockstep")  # fmt: skip
@@ -383,12 +406,18 @@ class Simulation:
         except BaseException:
             self.close()
             raise
-        self.uav_link, self.ugv_link = self.links
-        world.ugv.boot()  # the Rover's boot state (HOLD, disarmed unless the scenario says)
+        self.uav_link = self.links[0]
+        self.ugv_links = self.links[1:]
+        self.ugv_link = self.ugv_links[0]
+        for u in world.ugvs.values():
+            u.boot()  # the Rover's boot state (HOLD, disarmed unless the scenario says)
         self.view = WorldView(world)
         self.uav = UavEndpoint(self.uav_link, self.view, self.gate)
-        self.ugv = UgvEndpoint(self.ugv_link, self.view, self.gate)
-        self.endpoints = (self.uav, self.ugv)
+        self.ugv_eps = [UgvEndpoint(lk, self.view, self.gate, name)
+                        for lk, name in zip(self.ugv_links, names, strict=True)]  # fmt: skip
+        self.ugv = self.ugv_eps[0]
+        self.endpoints = (self.uav, *self.ugv_eps)
+        self._endpoint_of = dict(zip(self.links, self.endpoints, strict=True))
 
     # ------------------------------------------------------------------ lifecycle
     def run_and_close(self) -> int:
@@ -428,7 +457,10 @@ class Simulation:
             print(f"coopnav-sim: {self.summary()}", file=sys.stderr)
 
     def counters(self) -> dict[str, dict[str, int]]:
-        return {"uav": dict(self.uav_link.counters), "ugv": dict(self.ugv_link.counters)}
+        out = {"uav": dict(self.uav_link.counters)}
+        for ep in self.ugv_eps:
+            out[ep.vehicle] = dict(ep.link.counters)
+        return out
 
     def summary(self) -> str:
         w = self.world
@@ -448,8 +480,9 @@ class Simulation:
             "epochs": self.epochs,
             "t_gps_s": w.t_gps_s,
             "overruns": self.overruns,
-            "ugv": {"mode": w.ugv.mode, "armed": bool(w.ugv.armed),
-                    "pos_enu_m": [float(v) for v in w.ugv.pos_enu_m]},
+            **{name: {"mode": u.mode, "armed": bool(u.armed),
+                      "pos_enu_m": [float(v) for v in u.pos_enu_m]}
+               for name, u in w.ugvs.items()},
             "links": self.counters() if hasattr(self, "uav_link") else {},
             "uav": {"timesync": self.uav.timesync, "origin": self.uav.origin}
             if hasattr(self, "uav") else {},
@@ -462,7 +495,7 @@ class Simulation:
     # ------------------------------------------------------------------ the loop
     def _service(self, links=None) -> None:
         for lk in links if links is not None else self.links:
-            (self.uav if lk is self.uav_link else self.ugv).service()
+            self._endpoint_of[lk].service()
 
     def _wait_service(self, timeout_s: float) -> None:
         from coopnav_mav.link.transports import wait_any
@@ -503,8 +536,8 @@ class Simulation:
         if not self.stop_requested:
             seq = max(self.ugv.epoch_seq, 0)
             fin = SimStatus(w.t_gps_s, seq, self.clock, "finished", self.lockstep_timeout_s)
-            self.uav_link.send(fin)
-            self.ugv_link.send(fin)
+            for lk in self.links:
+                lk.send(fin)
             self._flush()
 
     def _loop(self, stepper, t0: float, next_hb: float, wall0: float, speed: float) -> None:
@@ -551,7 +584,8 @@ class Simulation:
                 self.uav.publish(events[1:])
             else:
                 self.uav.publish(events)  # ... and sent at it
-            self.ugv.publish(events)
+            for ep in self.ugv_eps:
+                ep.publish(events)
             epoch = next((e for e in events if type(e) is GnssEpoch and e.vehicle == "uav"), None)
             if epoch is not None:
                 self.epochs += 1
@@ -561,13 +595,14 @@ class Simulation:
                     if unanswered is not None:
                         self._await(unanswered)
                     ugv = w.step_ugv()
-                    self.uav.publish(ugv)  # the range
-                    self.ugv.publish(ugv)
+                    self.uav.publish(ugv)  # the ranges
+                    for ep in self.ugv_eps:
+                        ep.publish(ugv)
                     st = SimStatus(
                         t, epoch.epoch_seq, "lockstep", "waiting", self.lockstep_timeout_s
                     )
-                    self.uav_link.send(st)
-                    self.ugv_link.send(st)
+                    for lk in self.links:
+                        lk.send(st)
                     self._flush()  # the epoch is whole: the companion may answer it
                     unanswered = epoch.epoch_seq
         if unanswered is not None and not self.stop_requested and w.tick >= w.n_ticks:
@@ -579,12 +614,21 @@ class Simulation:
         deadline = time.monotonic() + self.startup_timeout_s
         next_hb = 0.0
         while not self.stop_requested:
-            if self._peer(self.uav_link) and self._peer(self.ugv_link):
+            # every link's companion there, and the mission it asked for sent (so that in
+            # lockstep the companion has it before the first epoch, as in-process)
+            if all(self._peer(lk) for lk in self.links) and not self.uav.mission_sending:
                 return
             now = time.monotonic()
             if now >= deadline:
-                missing = [n for n, lk in (("UAV", self.uav_link), ("UGV", self.ugv_link))
-                           if not self._peer(lk)]  # fmt: skip
+                named = [("UAV", self.uav_link)] + [
+                    (e.vehicle.upper(), e.link) for e in self.ugv_eps
+                ]
+                missing = [n for n, lk in named if not self._peer(lk)]
+                if not missing:
+                    raise LockstepTimeout(
+                        f"lockstep: the companion's mission download did not finish within "
+                        f"{self.startup_timeout_s:g} s"
+                    )
                 raise LockstepTimeout(
                     f"lockstep: no companion on the {' and '.join(missing)} link(s) within "
                     f"{self.startup_timeout_s:g} s"

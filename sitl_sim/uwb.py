@@ -47,7 +47,7 @@ def segment_blocked(a_enu_m, b_enu_m, buildings: Sequence[Building]) -> np.ndarr
             s = (av[..., 0] * e[None, :, 1] - av[..., 1] * e[None, :, 0]) / den
             r = (av[..., 0] * d[:, None, 1] - av[..., 1] * d[:, None, 0]) / den
         hit = (den != 0) & (s >= 0) & (s <= 1) & (r >= 0) & (r <= 1)
-        z = a[:, None, 2] + s * d[:, None, 2]
+        z = a[:, None, 2] + np.where(hit, s, 0.0) * d[:, None, 2]
         low = np.any(hit & (z < bld.height_m), axis=1)
         low |= inside_polygon(a[:, :2], v) & (a[:, 2] < bld.height_m)
         low |= inside_polygon(b[:, :2], v) & (b[:, 2] < bld.height_m)

@@ -141,6 +141,12 @@ def inprocess_run(scenario, seed: int, cfg):
     t0 = world.t_gps_s
     hello(t0)
     next_hb = t0 + 1.0
+    # the UAV's mission, as the live app downloads it before the first epoch (the lockstep
+    # simulator waits for the download): through the mission protocol's rounding
+    from coopnav_mav.link.mission import mission_from_items, mission_items
+
+    items = mission_items(uav_link.codec.m, scenario.mission(t0), 255, 190)
+    feed.push("uav", mission_from_items(items, t0))
     while world.tick < world.n_ticks:
         events = world.step()
         t = world.t_gps_s

@@ -174,6 +174,7 @@ def run_companion(
     from coopnav_mav.core.feed import CompanionFeed
     from coopnav_mav.core.runrecord import RunCounters
     from coopnav_mav.core.types import PlannerStatus, SimStatus, UgvGoto
+    from coopnav_mav.link.mission import MissionDownload
 
     if config is None:
         cfg = companion_config(strategy=strategy)
@@ -202,6 +203,10 @@ def run_companion(
                 on_epoch(feed)
 
     planner_id = codec.layouts.COOPNAV_PLANNER_STATUS.msgid
+    # the UAV's mission, as the live app downloaded it: its answers are in the log (passive:
+    # a replay asks for nothing), the whole of it to the feed where it came whole
+    mission = MissionDownload(codec.m, 1, 1, cfg.nav.vehicle, active=False)
+    t_last = 0.0
     for fr in frames:
         link = _source(fr, vehicles)
         if link is None:
@@ -216,8 +221,13 @@ def run_companion(
                     recorded = item.strategy
             elif isinstance(item, inputs):
                 feed.push(link, item)
+                t_last = max(t_last, getattr(item, "t_gps_s", t_last))
             elif hasattr(item, "get_type") and item.get_type() == "COMMAND_ACK":
                 acks += 1
+            elif link == "uav" and hasattr(item, "get_type") and not mission.done:
+                got = mission.on_message(item, t_last)[1]
+                if got is not None:
+                    feed.push("uav", got)
         release(feed.releases())
     release(feed.releases(flush=True))  # realtime: the last epoch may still be open
     rejected = _rejections(codec) + feed.rejected()

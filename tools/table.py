@@ -254,6 +254,7 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "uwb_rejected": int(c["uwb_rejected"]),
         "uwb_total": int(c["uwb"]),
         "rejected": dict(comp.rejected),
+        "keepout_steps": dict(comp.planning.keepout),
         "record": record,
     }
 
@@ -318,6 +319,7 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "keepout_radius_m": radius if moved else None,
         "keepout_violation_s": inside * r["epoch_s"] if moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
+        "keepout_steps": {str(k): int(v) for k, v in sorted(r["keepout_steps"].items())},
     }  # fmt: skip
 
 

@@ -1,7 +1,8 @@
 """``coopnav run`` and ``coopnav demo``: the companion application's command lines.
 
-* ``coopnav run --uav URL --ugv URL [...]`` runs the companion against two vehicles (the
-  simulator, or real ones: the same code);
+* ``coopnav run --uav URL --ugv URL [--ugv URL2] [...]`` runs the companion against a UAV
+  and one or two UGVs (the simulator, or real ones: the same code; two UGVs are planned
+  together, the second is MAVLink system 3);
 * ``coopnav demo [...]`` starts ``coopnav-sim`` as a child process (``python -m
   sitl_sim``: the flight path never imports the simulator) on free UDP ports of
   127.0.0.1 and runs the companion against it, with the dashboard; both stop cleanly.
@@ -60,6 +61,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="seconds of flight to run, from the first GNSS epoch")  # fmt: skip
     p.add_argument("--tlog", metavar="FILE", help="record every frame in and out")
+    p.add_argument("--map", metavar="FILE.geojson",
+                   help="building footprints the UGV must keep out of (GeoJSON: OpenStreetMap "
+                        "buildings, longitude/latitude)")  # fmt: skip
 
 
 def register(sub) -> None:
@@ -67,7 +71,9 @@ def register(sub) -> None:
                          description="Run the companion computer: UWB-augmented GNSS/INS for "
                          "the UAV, guided waypoints for the UGV.", strict=True)  # fmt: skip
     run.add_argument("--uav", required=True, metavar="URL", help="UAV link (udpin:HOST:PORT...)")
-    run.add_argument("--ugv", required=True, metavar="URL", help="UGV link (udpin:HOST:PORT...)")
+    run.add_argument("--ugv", required=True, action="append", metavar="URL",
+                     help="UGV link (udpin:HOST:PORT...); twice for two UGVs (the second is "
+                          "MAVLink system 3)")  # fmt: skip
     run.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink")
     run.add_argument("--arm", action="store_true",
                      help="switch the UGV to GUIDED and arm it (default: wait for the operator "
@@ -100,6 +106,8 @@ def register(sub) -> None:
     demo.add_argument("--clock", choices=SIM_CLOCKS, default=DEMO_CLOCK)
     demo.add_argument("--speed", type=positive_float, default=DEMO_SPEED, metavar="X",
                       help=f"realtime factor (default {DEMO_SPEED:g})")  # fmt: skip
+    demo.add_argument("--ugvs", type=int, choices=(1, 2), default=1,
+                      help="UGVs the scenario has (2: e.g. --scenario building-two-ugvs)")  # fmt: skip
     _common(demo)
     demo.set_defaults(func=demo_command)
 
@@ -129,14 +137,25 @@ def config_path(given: str | None) -> str | None:
     return SYSTEM_CONFIG if os.path.isfile(SYSTEM_CONFIG) else None
 
 
-def _companion_config(path: str | None, args):
+def _companion_config(path: str | None, args, n_ugvs: int = 1):
+    """The companion's configuration: the file's, the flags', one or two UGVs (the second,
+    ``ugv2``, ranging with anchor id 3), the map's buildings."""
+    from dataclasses import replace
+
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.tomlconfig import ConfigError
 
     try:
-        return companion_config(path, args.strategy, ugv_role=args.ugv_role)
+        cfg = companion_config(path, args.strategy, ugv_role=args.ugv_role)
     except ConfigError as exc:
         raise UserError(str(exc)) from None
+    if n_ugvs == 2:
+        cfg = replace(cfg, ugvs=("ugv", "ugv2"), anchor_ids=(2, 3))
+    if args.map is not None:
+        from coopnav_mav.mapfile import load_map
+
+        cfg = replace(cfg, site_map=load_map(args.map))  # MapError: a UserError
+    return cfg
 
 
 def _console(headless: bool):
@@ -201,8 +220,9 @@ def _listening(prog: str, opts, config: str | None) -> None:
         kind = url.split(":", 1)[0]
         return ("listening on " if kind in ("udpin", "udp", "tcpin") else "") + url
 
-    print(f"{prog}: UAV link {where(opts.uav_url)}, UGV link {where(opts.ugv_url)}; "
-          f"config {config or 'defaults'}", file=sys.stderr, flush=True)  # fmt: skip
+    ugvs = ", ".join(f"{n.upper()} link {where(u)}" for n, u in opts.ugv_urls.items())
+    print(f"{prog}: UAV link {where(opts.uav_url)}, {ugvs}; config {config or 'defaults'}",
+          file=sys.stderr, flush=True)  # fmt: skip
 
 
 def _report(app, prog: str) -> None:
@@ -215,8 +235,8 @@ def _report(app, prog: str) -> None:
 
     # waypoints are confirmed by the target the UGV reports (Rover acks no
     # SET_POSITION_TARGET), COMMAND_ACKs answer only mode and arming commands
-    sup = getattr(app, "sup", None)
-    confirmed = sup.counters["target_confirmed"] if sup is not None else 0
+    sups = getattr(app, "sups", {})
+    confirmed = sum(s.counters["target_confirmed"] for s in sups.values())
 
     print(
         f"{prog}: {app.end_reason or app.status}; {app.epochs} epochs, strategy {s.get('strategy')}, "
@@ -228,19 +248,22 @@ def _report(app, prog: str) -> None:
 
 
 # ------------------------------------------------------------------------- commands
-def _options(args, uav: str, ugv: str, **kw):
+def _options(args, uav: str, ugvs: list[str], **kw):
     from coopnav_mav.app.runner import AppOptions
     from coopnav_mav.link.transports import LinkError, parse_url
 
-    for url in (uav, ugv):
+    if not 1 <= len(ugvs) <= 2:
+        raise UserError("--ugv: one or two UGV links")
+    for url in (uav, *ugvs):
         try:
             parse_url(url)
         except LinkError as exc:
             raise UserError(str(exc)) from None
     check_writable(args.summary_json)
     check_writable(args.tlog)
-    return AppOptions(uav_url=uav, ugv_url=ugv, tlog=args.tlog, summary_json=args.summary_json,
-                      duration_s=args.duration, **kw)  # fmt: skip
+    return AppOptions(uav_url=uav, ugv_url=ugvs[0], ugv2_url=ugvs[1] if len(ugvs) > 1 else None,
+                      tlog=args.tlog, summary_json=args.summary_json, duration_s=args.duration,
+                      **kw)  # fmt: skip
 
 
 def _outputs(names: list[str]) -> tuple[str, ...]:
@@ -255,7 +278,7 @@ def _outputs(names: list[str]) -> tuple[str, ...]:
 def run_command(args) -> int:
     key = _key(args.signing_key)
     path = config_path(args.config)
-    cfg = _companion_config(path, args)
+    cfg = _companion_config(path, args, len(args.ugv))
     console = _console(args.headless)
     opts = _options(
         args, args.uav, args.ugv, ugv_backend=args.ugv_backend, signing_key=key,
@@ -268,28 +291,31 @@ def run_command(args) -> int:
 
 
 def demo_command(args) -> int:
-    cfg = _companion_config(None, args)
+    cfg = _companion_config(None, args, args.ugvs)
     duration = args.duration if args.duration is not None else DEMO_DURATION_S
     console = _console(args.headless)
     from coopnav_mav.link.transports import free_udp_port
 
-    pu, pg = free_udp_port(), free_udp_port()
+    pu, pgs = free_udp_port(), [free_udp_port() for _ in range(args.ugvs)]
     args.duration = None  # the simulator ends the run (FINISHED)
     # the demo is the UGV's operator: its Rover boots in HOLD, disarmed, and the demo
     # switches it to GUIDED and arms it (coopnav run --arm)
     print("coopnav demo: arming the simulated UGV and switching it to GUIDED (as run --arm)",
           file=sys.stderr)  # fmt: skip
-    opts = _options(args, f"udpin:127.0.0.1:{pu}", f"udpin:127.0.0.1:{pg}",
+    opts = _options(args, f"udpin:127.0.0.1:{pu}", [f"udpin:127.0.0.1:{p}" for p in pgs],
                     progress=console is None, arm=True)  # fmt: skip
     app = _open_app(opts, cfg, console)  # binds both ports before the simulator sends
     argv = [
         sys.executable, "-m", "sitl_sim", "--uav", f"udpout:127.0.0.1:{pu}",
-        "--ugv", f"udpout:127.0.0.1:{pg}", "--scenario", args.scenario, "--seed", str(args.seed),
+        *(a for p in pgs for a in ("--ugv", f"udpout:127.0.0.1:{p}")),
+        "--scenario", args.scenario, "--seed", str(args.seed),
         "--duration", f"{duration:g}", "--clock", args.clock, "--speed", f"{args.speed:g}",
         "--quiet", "--parent-pid", str(os.getpid()),  # it stops when we do, even by kill -9
     ]  # fmt: skip
     if args.constellation is not None:
         argv += ["--constellation", args.constellation]
+    if args.map is not None:
+        argv += ["--map", args.map]
     with tempfile.TemporaryFile(mode="w+") as err:
         try:
             child = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

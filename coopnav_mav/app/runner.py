@@ -66,8 +66,9 @@ from coopnav_mav.core.types import (
     UgvHold,
     VehicleState,
 )
-from coopnav_mav.link.codec import Codec, rejections
+from coopnav_mav.link.codec import VEHICLE_OF_SYSID, Codec, rejections
 from coopnav_mav.link.messages import COMPANION_COMPID, COMPANION_SYSID, EpochAck
+from coopnav_mav.link.mission import MissionDownload
 from coopnav_mav.link.navmsgs import usable
 from coopnav_mav.link.tlog import TlogWriter
 from coopnav_mav.link.transports import Link, wait_any
@@ -94,6 +95,7 @@ class AppOptions:
 
     uav_url: str
     ugv_url: str
+    ugv2_url: str | None = None  # a second UGV (MAVLink system 3), planned with the first
     ugv_backend: str = "pymavlink"
     tlog: str | None = None
     signing_key: bytes | None = None
@@ -104,6 +106,11 @@ class AppOptions:
     duration_s: float | None = None
     progress: bool = False  # headless: a line of progress every PROGRESS_PERIOD_S
     wait_s: float | None = None  # no UAV heard within this: end, exit status 1
+
+    @property
+    def ugv_urls(self) -> dict[str, str]:
+        """The UGV links by vehicle name (``ugv``, ``ugv2``)."""
+        return {"ugv": self.ugv_url, **({"ugv2": self.ugv2_url} if self.ugv2_url else {})}
 
 
 class LinkStats:
@@ -179,31 +186,41 @@ class CompanionApp:
         self.tlog: TlogWriter | None = None
         self.links: list[Link] = []
         self.sup: UgvSupervisor | None = None
+        self.sups: dict[str, UgvSupervisor] = {}  # per UGV link, by vehicle name
         self.dashboard = None
+        names = list(options.ugv_urls)
+        if tuple(names) != tuple(companion_config.ugvs):
+            raise ValueError(f"{len(names)} UGV link(s) for the companion's UGVs "
+                             f"{', '.join(companion_config.ugvs)}")  # fmt: skip
         try:
             if options.tlog is not None:
                 self.tlog = TlogWriter(options.tlog)
-            for url in (options.uav_url, options.ugv_url):
+            for url in (options.uav_url, *options.ugv_urls.values()):
                 self.links.append(
                     Link(url, sysid=COMPANION_SYSID, compid=COMPANION_COMPID,
-                         codec=Codec(vehicles={1: "uav", 2: "ugv"}),
+                         codec=Codec(vehicles=dict(VEHICLE_OF_SYSID)),
                          signing_key=options.signing_key, tlog=self.tlog, lock_peer=True,
                          kernel_timestamps=record_latency, coalesce=True)
                 )  # fmt: skip
-            self.uav_link, self.ugv_link = self.links
-            self.sup = UgvSupervisor(self.ugv_link, backend=options.ugv_backend,
-                                     keep_guided=companion_config.ugv_role == "planned",
-                                     arm=options.arm,
-                                     ugv_state=lambda: self.companion.ugv)  # fmt: skip
+            self.uav_link = self.links[0]
+            self.ugv_links = dict(zip(names, self.links[1:], strict=True))
+            self.ugv_link = self.ugv_links["ugv"]
+            for name, sysid in zip(names, (2, 3), strict=False):
+                self.sups[name] = UgvSupervisor(
+                    self.ugv_links[name], backend=options.ugv_backend, target_sysid=sysid,
+                    keep_guided=companion_config.ugv_role == "planned", arm=options.arm,
+                    ugv_state=lambda n=name: self.companion.ugvs[n].state,
+                )  # fmt: skip
+            self.sup = self.sups["ugv"]
+            self.mission = MissionDownload(self.uav_link.codec.m, 1, 1, self.vehicle)
             self.navout = NavOutputs(self.uav_link, options.outputs, options.output_hz,
                                      origin_lla_deg=companion_config.origin_lla)  # fmt: skip
         except BaseException:
             self._close_io()
             raise
-        self.stats = {
-            "uav": LinkStats("UAV", self.uav_link),
-            "ugv": LinkStats("UGV", self.ugv_link),
-        }
+        self.stats = {"uav": LinkStats("UAV", self.uav_link)}
+        for name, lk in self.ugv_links.items():
+            self.stats[name] = LinkStats(name.upper().replace("UGV2", "UGV 2"), lk)
         self.views = ViewBuilder(companion_config.strategy)
         if console is not None:
             from coopnav_mav.ui.live import LiveDashboard
@@ -215,11 +232,12 @@ class CompanionApp:
         self._first_epoch_t: float | None = None
         self._last_epoch_t: float | None = None
         self._last_fix_pos: np.ndarray | None = None
-        self._pending_ack: tuple[EpochEnd, float, bool, int] | None = None
-        self._waiting_rx_ns = {"uav": 0, "ugv": 0}  # arrival of each link's last WAITING
+        self._pending_acks: dict[str, tuple[EpochEnd, float, bool, int]] = {}  # per UGV link
+        self._waiting_rx_ns = dict.fromkeys(self.stats, 0)  # arrival of each link's last WAITING
         self._notices_seen = 0
         self.uav_lost = False
-        self.ugv_lost = False
+        self.ugv_lost = False  # any UGV's link
+        self._ugv_lost = dict.fromkeys(self.ugv_links, False)
         self._lost_since = 0.0
         self._next_coast = 0.0
         self.epochs = 0
@@ -263,12 +281,15 @@ class CompanionApp:
             self._next_hb = now + HEARTBEAT_PERIOD_S
         wait_any(self.links, WAIT_S)
         now = self.clock()
-        for name, link in (("uav", self.uav_link), ("ugv", self.ugv_link)):
+        for name, link in (("uav", self.uav_link), *self.ugv_links.items()):
             # one link at a time: the UAV's epoch is fused while the UGV's is on its way
             self._read(name, link, now)
             for rel in self.feed.releases(flush=self.uav_lost):
                 self._release(rel, now)
-        self.sup.tick(now)
+        for sup in self.sups.values():
+            sup.tick(now)
+        for msg in self.mission.tick(now):
+            self.uav_link.send(msg)
         self.navout.tick()
         self._flush_ack(now)
         self._notices()
@@ -317,8 +338,8 @@ class CompanionApp:
             self._close_io()
 
     def _close_io(self) -> None:
-        if self.sup is not None:
-            self.sup.close()
+        for sup in self.sups.values():
+            sup.close()
         for lk in self.links:
             lk.close()
         if self.tlog is not None:
@@ -327,7 +348,8 @@ class CompanionApp:
     # ------------------------------------------------------------------ input
     def _heartbeats(self) -> None:
         m = self._hb_m
-        self.sup.send_heartbeat()
+        for sup in self.sups.values():
+            sup.send_heartbeat()
         self.uav_link.send(
             m.MAVLink_heartbeat_message(
                 m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE, 3
@@ -341,8 +363,11 @@ class CompanionApp:
         self.stats[name].note(frames, now)
         decode = link.codec.decode
         push = self.feed.push
-        ugv = name == "ugv"
-        sup = self.sup
+        ugv = name != "uav"
+        sup = self.sups.get(name)
+        if not ugv and not self.mission.started:
+            for msg in self.mission.request(now):  # the UAV is there: ask for its mission
+                link.send(msg)
         target_id = link.codec.layouts.POSITION_TARGET_GLOBAL_INT.msgid
         for i, fr in enumerate(frames):
             if ugv:
@@ -360,10 +385,21 @@ class CompanionApp:
                     sup.on_message(it, now)
                 elif hasattr(it, "get_type"):
                     self.navout.on_message(it)
+                    self._mission_message(it, now)
             if ugv and fr.msgid == target_id:
                 tgt = link.codec.session.target(fr.sysid)
                 if tgt is not None:
                     sup.on_target_report(tgt)
+
+    def _mission_message(self, msg, now: float) -> None:
+        """The UAV's answers to the mission download; its mission, once whole, to the
+        companion (through the feed, as the replay gives it)."""
+        was = self.mission.done
+        replies, mission = self.mission.on_message(msg, self._last_epoch_t or 0.0, now)
+        for r in replies:
+            self.uav_link.send(r)
+        if mission is not None and not was:
+            self.feed.push("uav", mission)
 
     def _release(self, rel: Release, now: float) -> None:
         if self.navout.active:  # its instants, on the last epoch's solution
@@ -389,14 +425,17 @@ class CompanionApp:
             self._first_epoch_t = end.t_gps_s
         self._last_epoch_t = end.t_gps_s
         sol = next((o for o in outs if isinstance(o, NavSolution)), None)
-        status = next((o for o in outs if isinstance(o, PlannerStatus)), None)
-        cmd = next((o for o in outs if isinstance(o, UgvGoto | UgvHold)), None)
+        # the wire's planner status is the first UGV's (COOPNAV_PLANNER_STATUS names none)
+        status = next((o for o in outs if isinstance(o, PlannerStatus) and o.vehicle == "ugv"),
+                      None)  # fmt: skip
+        cmds = {o.vehicle: o for o in outs if isinstance(o, UgvGoto | UgvHold)}
         if self.outputs is not None:
             self.outputs.extend(outs)
         lockstep = self.asm.lockstep
-        sent = False  # the UGV's command first: it is the output that moves something
-        if cmd is not None:
-            sent = self.sup.command(cmd, lockstep=lockstep)
+        sent = dict.fromkeys(self.sups, False)  # the commands first: they move something
+        for name, cmd in cmds.items():
+            if name in self.sups:
+                sent[name] = self.sups[name].command(cmd, lockstep=lockstep)
         wire = sol if sol is not None else (self._placeholder(end) if lockstep else None)
         if wire is not None:
             self.uav_link.send(wire)
@@ -405,10 +444,11 @@ class CompanionApp:
         if sol is not None and self.navout.active:
             self.navout.on_solution(sol, self.companion.nav.snapshot() if usable(sol) else None)
         if lockstep:
-            self._pending_ack = (end, now, sent, self.sup.deferred_sent)
+            for name, sup in self.sups.items():
+                self._pending_acks[name] = (end, now, sent[name], sup.deferred_sent)
             self._flush_ack(now)
         self._flush()  # the epoch's answer: one datagram a link
-        if sent and self.latencies_s is not None:  # from the epoch's last datagram's arrival
+        if sent["ugv"] and self.latencies_s is not None:  # from the epoch's last datagram
             if lockstep:  # the one that carried WAITING, the later of the two links'
                 last = max(self._waiting_rx_ns.values())
             else:
@@ -429,24 +469,25 @@ class CompanionApp:
         flight (:meth:`UgvSupervisor.lockstep_ack_ready`; at the latest after
         :data:`ACK_WAIT_S`); GOTO when the epoch's waypoint went out, at once or held back
         until the UGV was ready."""
-        if self._pending_ack is None:
-            return
-        end, since, sent, deferred = self._pending_ack
-        if not self.sup.lockstep_ack_ready(now) and now - since <= ACK_WAIT_S:
-            return
-        sent = sent or self.sup.deferred_sent > deferred
-        self.ugv_link.send(EpochAck(end.t_gps_s, end.epoch_seq, "goto" if sent else "hold"))
-        self._pending_ack = None
+        for name in list(self._pending_acks):
+            end, since, sent, deferred = self._pending_acks[name]
+            sup = self.sups[name]
+            if not sup.lockstep_ack_ready(now) and now - since <= ACK_WAIT_S:
+                continue
+            sent = sent or sup.deferred_sent > deferred
+            act = "goto" if sent else "hold"
+            self.ugv_links[name].send(EpochAck(end.t_gps_s, end.epoch_seq, act))
+            del self._pending_acks[name]
 
     def _notices(self) -> None:
         """The supervisor's one-line notices (a command given up): the status line, and
         stderr when headless."""
-        notices = self.sup.notices
-        new = self.sup.counters["gave_up"] - self._notices_seen
+        notices = [t for sup in self.sups.values() for t in sup.notices]
+        new = sum(sup.counters["gave_up"] for sup in self.sups.values()) - self._notices_seen
         if new <= 0:
             return
         self._notices_seen += new
-        for text in list(notices)[-new:]:
+        for text in notices[-new:]:
             self.status = f"UGV: {text}"[:160]
             if self.dashboard is None:
                 print(f"coopnav: UGV: {text}", file=sys.stderr, flush=True)
@@ -475,7 +516,8 @@ class CompanionApp:
             self.navout.stop()
             self.status = "UAV link lost: coasting on the last solution"
             if self.companion.ugv is not None and not self.asm.lockstep:
-                self.sup.command(UgvHold(self._last_epoch_t or 0.0), lockstep=False)
+                for name, sup in self.sups.items():
+                    sup.command(UgvHold(self._last_epoch_t or 0.0, vehicle=name), lockstep=False)
         elif self.uav_lost and not uav_silent:
             self.uav_lost = False
             self.counters["uav_link_restored"] += 1
@@ -483,15 +525,20 @@ class CompanionApp:
         if self.uav_lost and now >= self._next_coast:
             self._coast(now)
             self._next_coast = now + COAST_PERIOD_S
-        ugv_silent = now - self.stats["ugv"].last_s > UGV_LOST_S
-        if ugv_silent and not self.ugv_lost and math.isfinite(self.stats["ugv"].last_s):
-            self.ugv_lost = True
-            self.counters["ugv_link_lost"] += 1
-            self.status = "UGV link lost: it holds on its failsafe"
-        elif self.ugv_lost and not ugv_silent:
-            self.ugv_lost = False
-            self.counters["ugv_link_restored"] += 1
-            self.status = "UGV link back" + (": restoring GUIDED" if self.opts.arm else "")
+        for name in self.ugv_links:
+            st = self.stats[name]
+            silent = now - st.last_s > UGV_LOST_S
+            if silent and not self._ugv_lost[name] and math.isfinite(st.last_s):
+                self._ugv_lost[name] = True
+                self.counters["ugv_link_lost"] += 1
+                self.status = f"{st.name} link lost: it holds on its failsafe"
+            elif self._ugv_lost[name] and not silent:
+                self._ugv_lost[name] = False
+                self.counters["ugv_link_restored"] += 1
+                self.status = f"{st.name} link back" + (
+                    ": restoring GUIDED" if self.opts.arm else ""
+                )
+        self.ugv_lost = any(self._ugv_lost.values())
 
     def _coast(self, now: float) -> None:
         """The last solution carried on by its velocity, DEGRADED, its sigma growing."""
@@ -526,10 +573,12 @@ class CompanionApp:
     def _view(self, now: float, stale: bool = False, solution: NavSolution | None = None):
         links = tuple(s.view(now) for s in self.stats.values())
         sup = self.sup
+        modes = {name: (s.mode or "", bool(s.armed)) for name, s in self.sups.items()}
         return self.views.build(
             self.companion, epoch=self.companion.epoch, links=links, ugv_mode=sup.mode or "",
             ugv_armed=bool(sup.armed), status=self.status, elapsed_s=now - self._t0,
             stale=stale or self.uav_lost, solution=solution, truth=self.feed.truth.get(self.vehicle),
+            ugv_modes=modes,
         )  # fmt: skip
 
     def _progress_line(self) -> str:
@@ -546,7 +595,7 @@ class CompanionApp:
         return (
             f"coopnav: t+{sol.t_gps_s - (self._first_epoch_t or sol.t_gps_s):5.0f} s: {err}"
             f"sigma {sig:6.2f} m, PDOP {sol.pdop_gnss:5.2f} GNSS / {sol.pdop_aug:5.2f} with UWB, "
-            f"{self.sup.waypoints_sent} waypoints; {self.status}"
+            f"{sum(s.waypoints_sent for s in self.sups.values())} waypoints; {self.status}"
         )
 
     def make_summary(self) -> dict:
@@ -561,9 +610,9 @@ class CompanionApp:
         counters = RunCounters(
             messages_in=n_in,
             messages_out=n_out,
-            acks=self.sup.acks if self.sup is not None else 0,
+            acks=sum(s.acks for s in self.sups.values()),
             rejected=dict(rejected),
-            waypoints_sent=self.sup.waypoints_sent if self.sup is not None else 0,
+            waypoints_sent=sum(s.waypoints_sent for s in self.sups.values()),
             strategy=self.cfg.strategy,
         )
         return run_summary(self.record.build(), counters)

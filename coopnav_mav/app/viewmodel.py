@@ -63,8 +63,8 @@ class ViewBuilder:
         self.frame: LocalFrame | None = None
         self.pdop_gnss: deque[float] = deque(maxlen=HISTORY_LEN)
         self.pdop_aug: deque[float] = deque(maxlen=HISTORY_LEN)
-        self.path: deque[tuple[float, float, float]] = deque(maxlen=PATH_KEEP)
-        self._last_ugv_t = -math.inf
+        self.paths: dict[str, deque] = {}  # each UGV's recent positions, by name
+        self._last_ugv_t: dict[str, float] = {}
         self.scored: deque[tuple[float, float, float]] = deque(maxlen=CONSISTENCY_WINDOW)
         self._last_scored_t = -math.inf
 
@@ -72,7 +72,7 @@ class ViewBuilder:
         if companion.frame is not None:
             if self.frame is not companion.frame:
                 self.frame = companion.frame
-                self.path.clear()  # drawn in the companion's frame from now on
+                self.paths.clear()  # drawn in the companion's frame from now on
             return self.frame
         if self.frame is None and sol is not None and np.all(np.isfinite(sol.pos_ecef_m)):
             self.frame = LocalFrame.at_ecef(sol.pos_ecef_m)
@@ -91,8 +91,11 @@ class ViewBuilder:
         stale: bool = False,
         solution: NavSolution | None = None,
         truth: Truth | None = None,
+        ugv_modes: dict[str, tuple[str, bool]] | None = None,
     ) -> DashboardView:
-        """``truth``: the simulator's UAV truth (the error shown), when there is one."""
+        """``truth``: the simulator's UAV truth (the error shown), when there is one;
+        ``ugv_modes``: each UGV's (mode, armed) by name (the first's also as ``ugv_mode``,
+        ``ugv_armed``)."""
         sol = solution if solution is not None else companion.last_solution
         frame = self._frame(companion, sol)
         snap = companion.last_snapshot
@@ -123,23 +126,15 @@ class ViewBuilder:
                 sigma_enu_m=_vec(sig), err_enu_m=err,
             )  # fmt: skip
         radius = float(ps.keepout_radius_m) if ps is not None else math.nan
-        ugv = UgvView(mode=ugv_mode, armed=ugv_armed)
-        st = companion.ugv
-        if st is not None and frame is not None and np.all(np.isfinite(st.pos_ecef_m)):
-            p = _vec(frame.ecef2enu(st.pos_ecef_m))
-            if st.t_gps_s > self._last_ugv_t:
-                self.path.append(p)
-                self._last_ugv_t = st.t_gps_s
-            target = None
-            if ps is not None and ps.target_pos_ecef_m is not None:
-                target = _vec(frame.ecef2enu(ps.target_pos_ecef_m))
-            clear = math.nan
-            if pos_uav is not None and math.isfinite(radius):
-                clear = math.hypot(p[0] - pos_uav[0], p[1] - pos_uav[1]) - radius
-            ugv = UgvView(
-                pos_enu_m=p, target_enu_m=target, mode=ugv_mode, armed=ugv_armed,
-                keepout_clearance_m=clear, path_enu_m=decimate_path(list(self.path)),
-            )  # fmt: skip
+        modes = dict(ugv_modes or {})
+        modes.setdefault("ugv", (ugv_mode, ugv_armed))
+        views = {}
+        for name in getattr(companion, "ugvs", {"ugv": None}):
+            mode, armed = modes.get(name, ("", False))
+            st = companion.ugvs[name].state if hasattr(companion, "ugvs") else companion.ugv
+            pstat = getattr(companion, "last_statuses", {}).get(name, ps if name == "ugv" else None)
+            views[name] = self._ugv(name, st, pstat, frame, pos_uav, radius, mode, armed)
+        ugv = views.get("ugv", UgvView(mode=ugv_mode, armed=ugv_armed))
         cnt = snap.counters
         health = snap.health
         return DashboardView(
@@ -164,6 +159,7 @@ class ViewBuilder:
                 rejected=int(cnt.get("uwb_rejected", 0) + cnt.get("uwb_refused", 0)),
             ),  # fmt: skip
             ugv=ugv,
+            ugv2=views.get("ugv2"),
             links=links,
             health=HealthView(
                 initialised=bool(health.get("initialised", False)),
@@ -174,6 +170,26 @@ class ViewBuilder:
                 **self._consistency(),
             ),
         )
+
+    def _ugv(self, name, st, ps, frame, pos_uav, radius, mode, armed) -> UgvView:
+        """One UGV's view: where it is, its target, its clearance, its recent path."""
+        if st is None or frame is None or not np.all(np.isfinite(st.pos_ecef_m)):
+            return UgvView(mode=mode, armed=armed)
+        p = _vec(frame.ecef2enu(st.pos_ecef_m))
+        path = self.paths.setdefault(name, deque(maxlen=PATH_KEEP))
+        if st.t_gps_s > self._last_ugv_t.get(name, -math.inf):
+            path.append(p)
+            self._last_ugv_t[name] = st.t_gps_s
+        target = None
+        if ps is not None and ps.target_pos_ecef_m is not None:
+            target = _vec(frame.ecef2enu(ps.target_pos_ecef_m))
+        clear = math.nan
+        if pos_uav is not None and math.isfinite(radius):
+            clear = math.hypot(p[0] - pos_uav[0], p[1] - pos_uav[1]) - radius
+        return UgvView(
+            pos_enu_m=p, target_enu_m=target, mode=mode, armed=armed,
+            keepout_clearance_m=clear, path_enu_m=decimate_path(list(path)),
+        )  # fmt: skip
 
     def _consistency(self) -> dict:
         """The last minute's NEES figures against the truth (none without truth)."""

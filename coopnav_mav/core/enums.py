@@ -31,8 +31,9 @@ UGV_ROLES = ("absent", "parked", "planned")
 ``absent`` (no UGV: its link is not listened to, no range), ``parked`` (a ranging anchor
 the companion never commands), ``planned`` (the planner steers it)."""
 
-VEHICLES = ("uav", "ugv")
-"""Which vehicle a GNSS receiver or a truth record belongs to (COOPNAV_RECEIVER)."""
+VEHICLES = ("uav", "ugv", "ugv2")
+"""Which vehicle a GNSS receiver or a truth record belongs to (COOPNAV_RECEIVER): the UAV,
+the UGV, a second UGV."""
 
 SYSTEMS = ("G", "R", "E", "C")
 """GNSS system letters, RINEX-style: GPS, GLONASS, Galileo, BeiDou (COOPNAV_GNSS_SYSTEM)."""

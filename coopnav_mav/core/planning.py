@@ -18,7 +18,8 @@ Per epoch (:meth:`Planning.plan`):
    the paper's strategies know only the circle of the radius in force round the UAV.
 4. **The safety rule** (:func:`.planner.safety.safe_step`), each UGV's last word: a step into
    its reaction zone, or deeper into its swept one, is never sent; it holds, or backs away
-   when inside (``rejected["unsafe_plan"]`` counts the steps replaced).
+   when inside (:attr:`Planning.keepout` counts the steps replaced: ``holding``,
+   ``backing away``; not rejections, the rule at work).
 
 The plan is for the navigator's most probable hypothesis (the objectives take one Gaussian:
 a two-root mixture's spread, about 100 m in the building's three-satellite start, would
@@ -55,7 +56,8 @@ class Planning:
         self.cfg = cfg  # the CompanionConfig
         self.mission: Mission | None = None
         self._mission_enu: tuple | None = None  # (mission, frame, waypoints ENU)
-        self.rejected: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()  # epochs it could not plan, by reason
+        self.keepout: Counter[str] = Counter()  # steps the safety rule replaced, by what
         self.last: dict[str, tuple] = {}
 
     def on_mission(self, m: Mission) -> None:
@@ -195,7 +197,7 @@ class Planning:
                                    keepout_active=bool(why) or "keep-out" in res.reason,
                                    vehicle=b.vehicle)  # fmt: skip
             if why:
-                self.rejected["unsafe_plan"] += 1
+                self.keepout[why.removeprefix("keep-out: ")] += 1
             if why == "keep-out: holding" or np.allclose(nxt[:2], e[:2], atol=1e-9):
                 out += [status, UgvHold(t, seq, b.vehicle)]
             else:

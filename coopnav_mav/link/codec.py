@@ -26,6 +26,8 @@ from coopnav_mav.link.session import ReceiveSession
 
 __all__ = ["Codec", "gps_from_unix_us", "rejections", "unix_us_from_gps"]
 
+VEHICLE_OF_SYSID = {1: "uav", 2: "ugv", 3: "ugv2"}
+"""The vehicles by MAVLink system id, as coopnav-sim numbers them (a second UGV: system 3)."""
 TRAFFIC = ("tx_", "rx_")
 NOT_REJECTIONS = frozenset({"v1", "peer_changed"})
 
@@ -63,7 +65,7 @@ class Codec:
         module: ModuleType | None = None,
     ):
         self.m = module if module is not None else _dialect.load()
-        self.vehicles = dict(vehicles) if vehicles is not None else {1: "uav", 2: "ugv"}
+        self.vehicles = dict(vehicles) if vehicles is not None else dict(VEHICLE_OF_SYSID)
         self.counters: Counter = Counter() if counters is None else counters
         self.crc_extra: dict[int, int] = {k: c.crc_extra for k, c in self.m.mavlink_map.items()}
         self.layouts = Layouts(self.m)

@@ -95,6 +95,11 @@ class MissionDownload:
     def done(self) -> bool:
         return self.mission is not None
 
+    @property
+    def started(self) -> bool:
+        """Asked for (or seen) already."""
+        return self._pending is not None or self.count is not None
+
     def request(self, now: float) -> list:
         self.count, self.items = None, {}
         msg = self.m.MAVLink_mission_request_list_message(*self.target, MISSION_TYPE)

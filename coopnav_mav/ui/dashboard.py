@@ -45,7 +45,7 @@ MAP_WIDTH = MAP_COLS + 2  # the map panel: canvas and border
 LINKS_WIDTH = 40
 BIG = 1e6  # numbers at least this large switch to 3 significant digits
 
-GLYPH_UAV, GLYPH_UGV, GLYPH_TARGET = "A", "G", "X"
+GLYPH_UAV, GLYPH_UGV, GLYPH_UGV2, GLYPH_TARGET = "A", "G", "H", "X"
 _SPARKS = "▁▂▃▄▅▆▇█"
 # braille dot bits by (row 0..3, column 0..1) inside a cell (Unicode 2800 block)
 _BRAILLE = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint8)
@@ -337,8 +337,8 @@ def _uwb_panel(v: DashboardView) -> Panel:
     return _panel("UWB", line, counts)
 
 
-def _ugv_panel(v: DashboardView) -> Panel:
-    g = v.ugv
+def _ugv_panel(v: DashboardView, g=None, title: str = "UGV") -> Panel:
+    g = v.ugv if g is None else g
     e, n, u = _vec_cells(g.pos_enu_m, "+.1f")
     pos = _line(("pos", f"E {e}  N {n}  U {u} m"))
     if g.target_enu_m is None:
@@ -358,7 +358,17 @@ def _ugv_panel(v: DashboardView) -> Panel:
         ("keep-out", fmt(v.keepout_radius_m, ".0f", "m")),
         ("clearance", clearance, S_BAD if c < 0 else S_OK),
     )
-    return _panel("UGV", pos, target, state, keep)
+    return _panel(title, pos, target, state, keep)
+
+
+def _ugv_panels(v: DashboardView) -> RenderableType:
+    """The UGV's panel, and the second UGV's (:data:`GLYPH_UGV2` on the map) when there is
+    one."""
+    if v.ugv2 is None:
+        return _ugv_panel(v)
+    return Group(
+        _ugv_panel(v, v.ugv, f"UGV ({GLYPH_UGV})"), _ugv_panel(v, v.ugv2, f"UGV 2 ({GLYPH_UGV2})")
+    )
 
 
 _STATE_MARK = {SAT_USED: ("✓ used", S_OK), SAT_GATED: ("✗ gated", S_BAD)}
@@ -447,14 +457,24 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
     about square on a terminal) as one ``Text`` of ``rows`` lines of ``cols`` cells, and
     its scale note.
 
-    It fits the UAV (:data:`GLYPH_UAV`), the UGV (:data:`GLYPH_UGV`) and its path (braille
-    dots), the target (:data:`GLYPH_TARGET`) and the keep-out circle about the UAV."""
-    uav, ugv, tgt = _en(v.uav.pos_enu_m), _en(v.ugv.pos_enu_m), _en(v.ugv.target_enu_m)
-    path = np.array([p[:2] for p in v.ugv.path_enu_m if len(p) >= 2], dtype=float).reshape(-1, 2)
+    It fits the UAV (:data:`GLYPH_UAV`), the UGV (:data:`GLYPH_UGV`; a second one
+    :data:`GLYPH_UGV2`) and their paths (braille dots), their targets (:data:`GLYPH_TARGET`)
+    and the keep-out circle about the UAV."""
+    uav = _en(v.uav.pos_enu_m)
+    ugvs = [g for g in (v.ugv, v.ugv2) if g is not None]
+    tgts = [_en(g.target_enu_m) for g in ugvs]
+    path = np.array([p[:2] for g in ugvs for p in g.path_enu_m if len(p) >= 2], dtype=float)
+    path = path.reshape(-1, 2)
     path = path[np.isfinite(path).all(axis=1)]
     r = v.keepout_radius_m
     circle = uav is not None and math.isfinite(r) and r > 0
-    pts = [p for p in (uav, ugv, tgt) if p is not None] + list(path)
+    marks = [(t, GLYPH_TARGET, S_TARGET) for t in tgts]
+    marks += [
+        (_en(g.pos_enu_m), glyph, S_UGV)
+        for g, glyph in zip(ugvs, (GLYPH_UGV, GLYPH_UGV2), strict=False)
+    ]
+    marks.append((uav, GLYPH_UAV, S_UAV))
+    pts = [p for p, _, _ in marks if p is not None] + list(path)
     if circle:
         pts += [uav - r, uav + r]
     blank = Text("\n".join([" " * cols] * rows), no_wrap=True)
@@ -495,11 +515,7 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
     code = np.where(dotted > 0, 0x2800 + dotted.astype(np.uint32), 0x20).astype(np.uint32)
     style = np.where(path_bits > 0, 1, np.where(ring_bits > 0, 2, 0))
     styles = ["", S_PATH, S_KEEPOUT]
-    for p, glyph, s in (
-        (tgt, GLYPH_TARGET, S_TARGET),
-        (ugv, GLYPH_UGV, S_UGV),
-        (uav, GLYPH_UAV, S_UAV),
-    ):
+    for p, glyph, s in marks:
         if p is not None:
             y, x = dots(p)
             code[y[0] // 4, x[0] // 2] = ord(glyph)
@@ -548,7 +564,7 @@ def render(view: DashboardView) -> RenderableType:
     beside the links; narrower: the map beside the satellites, the rest below; narrower
     than the map and the satellites side by side, everything stacked."""
     status, map_ = _status_panel(view), _map_panel(view)
-    uav, pdop, uwb, ugv = _uav_panel(view), _pdop_panel(view), _uwb_panel(view), _ugv_panel(view)
+    uav, pdop, uwb, ugv = _uav_panel(view), _pdop_panel(view), _uwb_panel(view), _ugv_panels(view)
     sats, links = _sats_panel(view), _links_panel(view)
     wide = Group(
         status,

@@ -155,7 +155,8 @@ class DashboardView:
     * ``strategy``: the planner's strategy ("none", "greedy", "regional", "feasible");
     * ``keepout_radius_m`` (m): the keep-out circle about the UAV (horizontal);
     * ``uav`` (:class:`UavView`), ``dop`` (:class:`DopView`), ``sats`` (a tuple of
-      :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`), ``links``
+      :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`; ``ugv2`` a
+      second one's, or None), ``links``
       (a tuple of :class:`LinkView`), ``health`` (:class:`HealthView`).
     """
 
@@ -169,6 +170,7 @@ class DashboardView:
     sats: tuple[SatView, ...] = ()
     uwb: UwbView = field(default_factory=UwbView)
     ugv: UgvView = field(default_factory=UgvView)
+    ugv2: UgvView | None = None  # a second UGV, when there is one
     links: tuple[LinkView, ...] = ()
     health: HealthView = field(default_factory=HealthView)
 

@@ -120,7 +120,10 @@ class SimEndpoint:
             if idx >= 0:
                 self.params[name] = float(item.param_value)
                 self._send_param(idx)
-        elif t == "MISSION_REQUEST_LIST" and self.for_us(item):
+        elif t in ("MISSION_REQUEST_LIST", "MISSION_ACK") and self.for_us(item):
+            self.on_mission_message(t)
+            if t == "MISSION_ACK":
+                return
             n = len(self.mission_items(item)) if item.mission_type == 0 else 0
             self.link.send(
                 self.m.MAVLink_mission_count_message(
@@ -175,6 +178,9 @@ class SimEndpoint:
 
     def handle(self, item) -> None:
         """Anything else received (decoded dataclasses or pymavlink messages)."""
+
+    def on_mission_message(self, kind: str) -> None:
+        """A mission download's start (MISSION_REQUEST_LIST) or end (MISSION_ACK)."""
 
     def mission_items(self, request) -> list:
         """The MISSION_ITEM_INT messages of this vehicle's mission, addressed to the sender

@@ -45,6 +45,7 @@ class UavEndpoint(SimEndpoint):
         self.gate = gate
         self.last_nav: NavSolution | None = None
         self._mission: list | None = None
+        self.mission_sending = False  # asked for the mission, not acknowledged yet
         self.origin: tuple[int, int, int] | None = None  # lat, lon degE7, alt mm
         self.timesync = {"requests": 0, "answered": 0, "max_rtt_ms": 0.0}
         self._asked: deque[int] = deque(maxlen=16)  # our requests' ts1, newest last
@@ -91,6 +92,9 @@ class UavEndpoint(SimEndpoint):
         for it in self._mission:
             it.target_system, it.target_component = src
         return self._mission
+
+    def on_mission_message(self, kind: str) -> None:
+        self.mission_sending = kind == "MISSION_REQUEST_LIST"  # until the client's MISSION_ACK
 
     def handle(self, item) -> None:
         if isinstance(item, NavSolution):

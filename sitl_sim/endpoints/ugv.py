@@ -102,17 +102,19 @@ class UgvEndpoint(SimEndpoint):
         "FS_GCS_ENABLE": 1.0, "FS_GCS_TIMEOUT": 5.0, "FS_TIMEOUT": 1.5, "ARMING_CHECK": 1.0,
     }  # fmt: skip
 
-    def __init__(self, link, world, gate: EpochGate | None = None):
+    def __init__(self, link, world, gate: EpochGate | None = None, vehicle: str = "ugv"):
         super().__init__(link, world)
+        self.vehicle = vehicle  # which of the world's UGVs ("ugv", "ugv2")
         self.params = dict(self.params)
-        spec = world.scenario.ugv
+        self.params["SYSID_THISMAV"] = float(link.sysid)
+        spec = world.scenario.ugv if vehicle == "ugv" else world.scenario.ugv2
         self.params["WP_SPEED"] = float(spec.max_step_m * world.scenario.gnss_hz)
         self.params["FS_GCS_ENABLE"] = 1.0 if spec.fs_gcs_enable else 0.0
         self.params["FS_GCS_TIMEOUT"] = float(spec.fs_gcs_timeout_s)
         self.params["FS_TIMEOUT"] = float(spec.fs_timeout_s)
         self.failsafe = GcsFailsafe(self.params)
         self.gate = gate
-        ugv = world.ugv
+        ugv = world.ugvs[vehicle]
         self.home_ecef_m = world.frame.enu2ecef(np.asarray(ugv.pos_enu_m, dtype=float))
         lat, lon, h = frames.ecef2lla(self.home_ecef_m)
         self.home_lla = (float(lat), float(lon), float(h))
@@ -124,7 +126,10 @@ class UgvEndpoint(SimEndpoint):
     # ------------------------------------------------------------------ state
     @property
     def ugv(self):
-        return self.world.ugv
+        return self.world.ugvs[self.vehicle]
+
+    def _world_mode(self, mode: str, armed: bool) -> None:
+        self.world.set_ugv_mode(mode, armed, self.vehicle)
 
     def base_mode(self) -> int:
         m = self.m
@@ -151,7 +156,7 @@ class UgvEndpoint(SimEndpoint):
         """Poll the GCS failsafe (every tick and before every HEARTBEAT we send)."""
         what = self.failsafe.check(time.monotonic(), self.ugv.mode)
         if what == "failsafe":
-            self.world.set_ugv_mode("HOLD", self.ugv.armed)  # FS_ACTION 2; clears the target
+            self._world_mode("HOLD", self.ugv.armed)  # FS_ACTION 2; clears the target
             self.statustext("GCS Failsafe", SEVERITY_WARNING)
         elif what == "cleared":
             self.statustext("GCS Failsafe Cleared", SEVERITY_INFO)
@@ -166,9 +171,9 @@ class UgvEndpoint(SimEndpoint):
         send = self.link.send
         for e in events:
             tp = type(e)
-            if tp is VehicleState or (
-                tp in (Truth, GnssEpoch, StandaloneFix)
-                and getattr(e, "vehicle", getattr(e, "receiver", None)) == "ugv"
+            if (
+                tp in (VehicleState, Truth, GnssEpoch, StandaloneFix)
+                and getattr(e, "vehicle", getattr(e, "receiver", None)) == self.vehicle
             ):
                 if tp is GnssEpoch:
                     self.epoch_seq = max(self.epoch_seq, e.epoch_seq)
@@ -220,12 +225,13 @@ class UgvEndpoint(SimEndpoint):
             self.stats["cmd_invalid"] += 1
             return m.MAV_RESULT_DENIED
         arm = msg.param1 > 0.5
-        reason = self.world.scenario.ugv.prearm_failure
+        sc = self.world.scenario
+        reason = (sc.ugv if self.vehicle == "ugv" else sc.ugv2).prearm_failure
         forced = math.isfinite(msg.param2) and round(msg.param2) == FORCE_ARM_MAGIC
         if arm and not self.ugv.armed and reason and self.params["ARMING_CHECK"] and not forced:
             self.statustext(f"PreArm: {reason}", SEVERITY_CRITICAL)
             return m.MAV_RESULT_FAILED
-        self.world.set_ugv_mode(self.ugv.mode, arm)
+        self._world_mode(self.ugv.mode, arm)
         return m.MAV_RESULT_ACCEPTED
 
     def _set_mode(self, base_mode: int, custom: int) -> int:
@@ -233,7 +239,7 @@ class UgvEndpoint(SimEndpoint):
         if not base_mode & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or custom not in UGV_MODE_NAMES:
             self.statustext(f"Mode change to {custom} failed: unsupported")
             return m.MAV_RESULT_FAILED
-        self.world.set_ugv_mode(UGV_MODE_NAMES[custom], self.ugv.armed)
+        self._world_mode(UGV_MODE_NAMES[custom], self.ugv.armed)
         return m.MAV_RESULT_ACCEPTED
 
     def _reposition(self, msg) -> int:
@@ -252,7 +258,7 @@ class UgvEndpoint(SimEndpoint):
             self.statustext("Reposition denied: not armed")
             return m.MAV_RESULT_DENIED
         if self.ugv.mode != "GUIDED":
-            self.world.set_ugv_mode("GUIDED", True)
+            self._world_mode("GUIDED", True)
         self._goto(tgt)
         return m.MAV_RESULT_ACCEPTED
 
@@ -318,15 +324,15 @@ class UgvEndpoint(SimEndpoint):
         return True
 
     def _goto(self, tgt_ecef: np.ndarray) -> None:
-        self.world.command(UgvGoto(self.world.t_gps_s, tgt_ecef, self.epoch_seq))
+        self.world.command(UgvGoto(self.world.t_gps_s, tgt_ecef, self.epoch_seq, self.vehicle))
 
     def handle(self, item) -> None:
         if isinstance(item, EpochAck):
             if item.target_system in (0, self.sysid):
                 if item.action == "hold":
-                    self.world.command(UgvHold(self.world.t_gps_s, item.epoch_seq))
+                    self.world.command(UgvHold(self.world.t_gps_s, item.epoch_seq, self.vehicle))
                 if self.gate is not None:
-                    self.gate.offer_ugv(item)
+                    self.gate.offer_ugv(item, self.vehicle)
             return
         get_type = getattr(item, "get_type", None)
         if get_type is None or not self.for_us(item):

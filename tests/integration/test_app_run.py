@@ -82,8 +82,10 @@ def test_lockstep_over_udp_equals_the_run_in_process(reference):
     assert _same(udp, reference) == 0.0  # not just close: the same numbers
     assert app.asm.counters["closed_lockstep"] == DURATION_S
     s = app.summary
-    assert s["rejected"] == {} and s["waypoints_sent"] >= DURATION_S - 5
-    assert s["ugv_path_m"] > 10.0 and s["uwb_used"] >= DURATION_S - 5
+    # the UGV holds while the keep-out cannot be sure of the UAV (its first seconds here)
+    assert s["rejected"] == {} and s["waypoints_sent"] >= 5
+    assert s["ugv_path_m"] > 5.0 and s["uwb_used"] >= DURATION_S - 5
+    assert app.companion.mission is not None  # downloaded before the first epoch
     c = app.sup.counters
     assert c["target_unconfirmed"] == 0 and c["target_resent"] == 0
     assert c["target_confirmed"] >= c["waypoints_sent"] - 1  # the last one: no epoch after it
@@ -306,7 +308,9 @@ def test_lost_uav_link_coasts_stale_and_recovers(tmp_path):
 def test_mavsdk_backend_drives_the_ugv_through_the_handshake(tmp_path):
     sim_tlog = tmp_path / "sim.tlog"
     with app_thread(ugv_backend="mavsdk") as (app, pu, pg):
-        with sim_child(*sim_args(pu, pg, "--scenario", SCENARIO, "--seed", str(SEED),
+        # seed 0: its UGV starts 112 m out, where the keep-out lets it drive at once (seed
+        # 4's, 79 m out, holds until the UAV's estimate is sure enough)
+        with sim_child(*sim_args(pu, pg, "--scenario", SCENARIO, "--seed", "0",
                                  "--duration", "20", "--clock", "lockstep",
                                  "--tlog", str(sim_tlog))) as proc:  # fmt: skip
             assert wait_until(lambda: app.asm.finished, 60)

@@ -69,4 +69,6 @@ def safe_step(
     r, s = reaction.clearance(S), sweep.clearance(S)
     clear = r >= -TOL_M
     best = int(np.argmax(np.where(clear, s, -np.inf))) if clear.any() else int(np.argmax(r))
+    if best == 0:  # staying is the safest: no way out is surer than where it stands
+        return p.copy(), "keep-out: holding"
     return S[best], "keep-out: backing away"

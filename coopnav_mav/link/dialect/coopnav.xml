@@ -19,6 +19,9 @@
       <entry value="1" name="COOPNAV_RECEIVER_UGV">
         <description>The UGV (MAVLink system 2 in coopnav-sim).</description>
       </entry>
+      <entry value="2" name="COOPNAV_RECEIVER_UGV2">
+        <description>A second UGV (MAVLink system 3 in coopnav-sim).</description>
+      </entry>
     </enum>
     <enum name="COOPNAV_GNSS_SYSTEM">
       <description>GNSS constellation of a satellite (RINEX system letters G, R, E, C).</description>
