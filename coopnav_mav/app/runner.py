@@ -476,7 +476,8 @@ class CompanionApp:
                 continue
             sent = sent or sup.deferred_sent > deferred
             act = "goto" if sent else "hold"
-            self.ugv_links[name].send(EpochAck(end.t_gps_s, end.epoch_seq, act))
+            ack = EpochAck(end.t_gps_s, end.epoch_seq, act, sup.target_sysid)
+            self.ugv_links[name].send(ack)
             del self._pending_acks[name]
 
     def _notices(self) -> None:

@@ -280,12 +280,12 @@ class Encoder:
     def _goto(self, e: ct.UgvGoto) -> list[Part]:
         if not np.all(np.isfinite(e.target_pos_ecef_m)):
             raise ValueError(f"UgvGoto target is not finite: {e.target_pos_ecef_m}")
-        vals = (self.boot_ms(e.t_gps_s), self.sysids.get("ugv", 2), 1, cv.MAV_FRAME_GLOBAL_INT)
+        vals = (self.boot_ms(e.t_gps_s), self.sysids.get(e.vehicle, 2), 1, cv.MAV_FRAME_GLOBAL_INT)
         vals += (cv.TYPE_MASK_POSITION_ONLY, *cv.lla_e7(e.target_pos_ecef_m))
         return [self.lay.SET_POSITION_TARGET_GLOBAL_INT.write(vals)]
 
     def _hold(self, e: ct.UgvHold) -> list[Part]:
-        return self._ack(EpochAck(e.t_gps_s, e.epoch_seq, "hold", self.sysids.get("ugv", 2)))
+        return self._ack(EpochAck(e.t_gps_s, e.epoch_seq, "hold", self.sysids.get(e.vehicle, 2)))
 
     def _ack(self, e: EpochAck) -> list[Part]:
         vals = (e.t_gps_s, int(e.epoch_seq) & cv.U32_MAX, e.target_system, e.target_component)

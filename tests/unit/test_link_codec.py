@@ -489,6 +489,16 @@ def test_goto_is_a_position_only_set_position_target_global_int():
     assert np.linalg.norm(back - tgt) < 0.02
 
 
+
+@pytest.mark.parametrize(("vehicle", "sysid"), [("ugv", 2), ("ugv2", 3)])
+def test_commands_are_addressed_to_their_ugv(vehicle, sysid):
+    c = Codec()
+    (part,) = c.encode(UgvGoto(T0, ORIGIN.enu2ecef([1.0, 2.0, 0.5]), 5, vehicle))
+    (fr,) = FrameParser(c.crc_extra).feed(FrameBuilder(250, 191).build(*part))
+    assert c.message(fr).target_system == sysid
+    (hold,), _ = roundtrip(UgvHold(T0, 43, vehicle))
+    assert hold == EpochAck(T0, 43, "hold", sysid, 1)
+
 # ------------------------------------------------------------------ pymavlink cross-checks
 def test_our_frames_parse_in_pymavlink_and_back():
     c = Codec()

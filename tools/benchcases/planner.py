@@ -4,11 +4,16 @@
   (2601 cells) evaluated in one batched Sherman-Morrison call.
 * ``planner_regional_step_naive``: the same step with one ``np.linalg.inv`` per cell (the
   baseline the batched form replaces), run beside it.
-* ``planner_feasible_step``: ``feasible`` with its default reach (60 steps of 1 m, 2 m
-  lattice, ~2900 candidates) and its default objective ``filter``, given what the
-  companion gives it: the filter's position covariance, the anchor's accuracy and the
-  previous range's anchor (and three future geometries, one minute apart, which
-  ``filter`` checks and does not use).
+* ``planner_feasible_step``: ``feasible``'s plan alone (``plan_step``: its 60 s horizon, a
+  reach of 60 m on a 3 m grid, ~1000 places with their paths and the horizon's
+  information), given what the companion gives it: the filter's position covariance, the
+  anchor's accuracy and the previous range's anchor.
+* ``planner_step``, ``planner_step_two_ugvs``: the companion's whole planning half of one
+  epoch (:meth:`coopnav_mav.core.planning.Planning.plan`: the UAV's predicted track, the
+  keep-out zones of every live hypothesis, the plan -- two UGVs jointly --, the safety
+  rule), replayed on the epochs 20-80 s of a seeded building run (``building``,
+  ``building-two-ugvs``, seed 0); each timed call plans every one of those epochs and
+  returns the per-epoch median and 99th percentile (ms): the goal is the p99.
 """
 
 from __future__ import annotations
@@ -64,13 +69,68 @@ ANCHOR_COV = np.diag([0.66, 0.66, 1.3])
 
 def _feasible_setup():
     cfg, G = PlannerConfig(strategy="feasible"), _building_G()
-    future = [_building_G(T0_GPS_S + 60.0 * k) for k in (1, 2, 3)]
-    return lambda: plan_step(cfg, G, UAV, UGV, P_POS, 0.05, future, ANCHOR_COV, UGV)
+    return lambda: plan_step(cfg, G, UAV, UGV, P_POS, 0.05, ANCHOR_COV, UGV)
+
+
+FROM_S, TO_S = 20.0, 80.0
+
+
+def _epochs(scenario: str) -> tuple:
+    """The companion's planning inputs at each epoch from ``FROM_S`` to ``TO_S`` of a seeded
+    run of ``scenario`` (its books copied as they stood: a plan changes them)."""
+    import copy
+
+    from coopnav_mav.core.feed import CompanionFeed, drive
+    from coopnav_mav.core.types import UgvGoto, UgvHold
+    from coopnav_tools.table import companion_config
+    from sitl_sim.scenario import load_scenario
+    from sitl_sim.world import World
+
+    sc = load_scenario(scenario, seed=0, duration_s=TO_S)
+    feed = CompanionFeed(companion_config(sc, "feasible"), record=False)
+    world = World(sc, 0)
+    planning = feed.companion.planning
+    plan, seen = planning.plan, []
+
+    def keep(end, s, frame, books, G):
+        # the inputs as they stood before this epoch's plan, then the plan itself
+        if end.t_gps_s - sc.t_start_gps_s >= FROM_S:
+            seen.append((end, s, frame, copy.deepcopy(books), G))
+        return plan(end, s, frame, books, G)
+
+    planning.plan = keep  # this companion's instance only
+    for ep in drive(feed, (world.step() for _ in range(world.n_ticks))):
+        for o in ep.outputs:
+            if isinstance(o, UgvGoto | UgvHold):
+                world.command(o)
+    del planning.plan
+    return planning, tuple(seen)
+
+
+def _step_setup(scenario: str):
+    import copy
+    import time
+
+    planning, eps = _epochs(scenario)
+
+    def run() -> dict:
+        ms = []
+        for end, s, frame, books, G in eps:
+            b = copy.deepcopy(books)
+            t0 = time.perf_counter()
+            planning.plan(end, s, frame, b, G)
+            ms.append((time.perf_counter() - t0) * 1e3)
+        return {"median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
+                "epochs": len(ms)}  # fmt: skip
+
+    return run
 
 
 CASES = {
     "planner_regional_step": _regional_setup,
     "planner_regional_step_naive": _regional_naive_setup,
     "planner_feasible_step": _feasible_setup,
+    "planner_step": lambda: _step_setup("building"),
+    "planner_step_two_ugvs": lambda: _step_setup("building-two-ugvs"),
 }
-REPEATS = {"planner_regional_step_naive": 5}
+REPEATS = {"planner_regional_step_naive": 5, "planner_step": 3, "planner_step_two_ugvs": 3}
