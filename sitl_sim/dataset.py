@@ -24,7 +24,8 @@ IMU samples, ``n`` observations of a receiver, ``U`` UWB ranges)::
     attitude.uav.euler_rad (E, 3)   the autopilot's roll/pitch/yaw (NED) reports
     ugv_state.{pos_ecef_m, vel_ecef_mps, mode, armed, target_pos_ecef_m (NaN: none)} (E, .)
     uwb.{t_gps_s, seq, range_m, range_sigma_m, anchor_pos_ecef_m, anchor_hacc_m,
-         anchor_vacc_m, anchor_id, los, range_true_m, bias_m, noise_m, outlier_m} (U, .)
+         anchor_vacc_m, anchor_id, rx_power_dbm, fp_power_dbm, los, range_true_m, bias_m,
+         noise_m, outlier_m} (U, .)
 
 with ``R`` in ``uav``, ``ugv``.  ``gnss.R.used`` marks the satellites the standalone fix
 used.  Per observation ``pseudorange_m - range_m == clock_m[epoch] - (sat_clock_m -
@@ -217,7 +218,10 @@ def state_event(st: dict, e: int, t_gps_s: float) -> VehicleState:
 
 
 def uwb_event(u: dict, i: int) -> UwbRange:
-    los = int(u["los"][i])
+    """Range ``i`` as the radio reports it (its signal powers; the LOS flag is the
+    simulator's own record and is not reported; a data set written before the powers were
+    simulated has none: NaN)."""
+    nan = np.full(len(u["t_gps_s"]), np.nan)
     return UwbRange(
         t_gps_s=float(u["t_gps_s"][i]),
         range_m=float(u["range_m"][i]),
@@ -226,7 +230,8 @@ def uwb_event(u: dict, i: int) -> UwbRange:
         anchor_hacc_m=float(u["anchor_hacc_m"][i]),
         anchor_vacc_m=float(u["anchor_vacc_m"][i]),
         anchor_id=int(u["anchor_id"][i]),
-        los=None if los < 0 else bool(los),
+        rx_power_dbm=float(u.get("rx_power_dbm", nan)[i]),
+        fp_power_dbm=float(u.get("fp_power_dbm", nan)[i]),
     )
 
 

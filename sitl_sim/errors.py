@@ -58,7 +58,7 @@ GNSS_SUB = {
     "ambiguity_f2": 12,
     "slip_f2": 13,
 }
-UWB_SUB = {"noise": 0, "outlier_u": 1, "outlier_sign": 2}
+UWB_SUB = {"noise": 0, "outlier_u": 1, "outlier_sign": 2, "power": 3}
 RECEIVER_INDEX = {"uav": 0, "ugv": 1}
 
 

@@ -314,7 +314,9 @@ def ugv_records(
         "anchor_hacc_m": hacc[idx],
         "anchor_vacc_m": vacc[idx],
         "anchor_id": np.full(len(idx), 2, dtype=np.int64),
-        "los": ub.los[keep].astype(np.int8),
+        "rx_power_dbm": ub.rx_power_dbm[keep],
+        "fp_power_dbm": ub.fp_power_dbm[keep],
+        "los": ub.los[keep].astype(np.int8),  # the simulator's truth record, never reported
         "range_true_m": ub.range_true_m[keep],
         "bias_m": ub.bias_m[keep],
         "noise_m": ub.noise_m[keep],

@@ -6,7 +6,8 @@ so every test module imports this one by name; fixtures built on it live in
 
 * :data:`DATA_DIR`: the real public data in ``tests/data`` (its README says where each file
   came from and under which licence).  Tests read data only from there.
-* :func:`nav_config`: the filter's configuration for a scenario's sensors.
+* :func:`nav_config`: the filter's configuration for a scenario's sensors (matched, nominal
+  or mismatched models).
 * :func:`flight`: a navigator inside the companion's one feed, and the epochs of a stream
   through it (the live app's epoch rule: the tests decide no epoch's end themselves).
 * :func:`free_udp_port`: a UDP port on 127.0.0.1 that nothing is bound to right now.
@@ -29,13 +30,15 @@ DATA_DIR = REPO / "tests" / "data"
 STOP_GRACE_S = 10.0
 
 
-def nav_config(sc, **overrides):
-    """``NavConfig`` with the scenario's IMU, clock, GNSS and UWB specs (the filter told
-    the truth about its sensors); ``overrides`` replace or add fields."""
-    from coopnav_mav.core.navigator import NavConfig
+def nav_config(sc, model: str = "matched", seed: int = 0, **overrides):
+    """The filter's ``NavConfig`` for scenario ``sc`` (:func:`coopnav_tools.filter_model.
+    nav_config`): by default ``matched``, the scenario's own specs (the filter told the
+    truth about its sensors, where a test is about the filter's mechanics);
+    ``"mismatched"`` with the run's ``seed`` for what a real filter knows; ``overrides``
+    replace or add fields."""
+    from coopnav_tools.filter_model import nav_config as filter_nav_config
 
-    fields = dict(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
-    return NavConfig(**(fields | overrides))
+    return filter_nav_config(sc, model, seed, **overrides)
 
 
 def flight(cfg, role: str | None = None):

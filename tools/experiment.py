@@ -320,7 +320,8 @@ def _cmd_uwb_gain(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     seeds = range(args.seed, args.seed + args.runs)
-    res = uwb_gain.run_uwb_gain(seeds, args.duration, workers=args.workers, oracle=args.oracle)
+    res = uwb_gain.run_uwb_gain(seeds, args.duration, workers=args.workers, oracle=args.oracle,
+                                model=args.filter_model)  # fmt: skip
     uwb_gain.print_summary(res)
     if args.json:
         _write_json(args.json, res)
@@ -371,7 +372,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     _check_writable(args.json)
     check_dir_writable(args.plots)
     cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
-                            args.duration, args.strategies)  # fmt: skip
+                            args.duration, args.strategies, args.filter_model)  # fmt: skip
     res, results = table.run_table(
         cfg,
         workers=args.workers,

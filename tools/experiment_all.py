@@ -75,7 +75,9 @@ def run_all(args: argparse.Namespace) -> dict:
     if "tables" in args.only:  # the tables' own checks, before hours of other steps
         from .table import TableConfig
 
-        TableConfig("gps", "building", args.runs, args.seed, args.duration)
+        TableConfig(
+            "gps", "building", args.runs, args.seed, args.duration, filter_model=args.filter_model
+        )
     res_dir, img_dir = os.path.join(args.out, "results"), os.path.join(args.out, "img")
     make_dir(res_dir)
     make_dir(img_dir)
@@ -106,6 +108,7 @@ def run_all(args: argparse.Namespace) -> dict:
         "runs": args.runs,
         "duration_s": args.duration,
         "seed": args.seed,
+        "filter_model": args.filter_model,
         "workers": None if args.dask else args.workers,
         "dask": args.dask,
     }
@@ -125,7 +128,9 @@ def _uwb_gain(args, res_dir: str) -> None:
     from .uwb_gain import run_uwb_gain
 
     seeds = range(args.seed, args.seed + args.runs)
-    res = run_uwb_gain(seeds, args.duration, workers=args.workers if not args.dask else 2)
+    res = run_uwb_gain(
+        seeds, args.duration, workers=args.workers if not args.dask else 2, model=args.filter_model
+    )
     write_json(os.path.join(res_dir, "uwb_gain.json"), res)
 
 
@@ -141,7 +146,9 @@ def _uwb_indoor(args, res_dir: str, img_dir: str) -> None:
 def _table(args, constellation: str, scenario: str, res_dir: str, img_dir: str, prog: bool):
     from . import table, table_plots
 
-    cfg = table.TableConfig(constellation, scenario, args.runs, args.seed, args.duration)
+    cfg = table.TableConfig(
+        constellation, scenario, args.runs, args.seed, args.duration, filter_model=args.filter_model
+    )
     res, results = table.run_table(cfg, workers=args.workers, dask=args.dask, progress=prog,
                                    record_seed=args.seed)  # fmt: skip
     name = f"table_{constellation}_{scenario}"

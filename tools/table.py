@@ -33,7 +33,9 @@ Per row (JSON)::
                                           path length and its closest true approach)
 
 Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
-strategy flown on that seed has a solution (:func:`common_epochs`).
+strategy flown on that seed has a solution (:func:`common_epochs`).  The filter's noise
+models are ``--filter-model`` (:mod:`coopnav_tools.filter_model`; ``mismatched`` by default,
+``filter_model`` in the JSON).
 Local processes by default (``concurrent.futures``); ``--dask ADDRESS`` sends the runs to an
 existing Dask cluster (``pip install coopnav[cluster]``; its workers need coopnav installed).
 """
@@ -51,6 +53,9 @@ import numpy as np
 from coopnav_mav.cliutil import UserError, positive_float, positive_int
 from coopnav_mav.core import consistency
 from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_length_m
+
+from .filter_model import DEFAULT_FILTER_MODEL, FILTER_MODELS
+from .filter_model import nav_config as filter_nav_config
 
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
@@ -78,6 +83,7 @@ class Job:
     strategy: str
     record: bool = False
     world: bool = False
+    filter_model: str = DEFAULT_FILTER_MODEL
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +94,7 @@ class TableConfig:
     seed: int = 0
     duration_s: float = 300.0
     strategies: tuple[str, ...] = STRATEGIES
+    filter_model: str = DEFAULT_FILTER_MODEL
 
     def __post_init__(self) -> None:
         if self.constellation not in CONSTELLATIONS:
@@ -98,6 +105,8 @@ class TableConfig:
             raise TableError(f"runs must be an integer >= 1 (got {self.runs!r})")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 10.0):
             raise TableError(f"duration must be at least 10 s (got {self.duration_s!r})")
+        if self.filter_model not in FILTER_MODELS:
+            raise TableError(f"filter model must be one of {', '.join(FILTER_MODELS)}")
         bad = [s for s in self.strategies if s not in STRATEGIES]
         if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
             raise TableError(
@@ -114,7 +123,15 @@ class TableConfig:
         vectorised one: the workers then finish together); the run of ``record_seed``
         keeps its record."""
         jobs = [
-            Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed)
+            Job(
+                self.scenario,
+                self.constellation,
+                s,
+                self.duration_s,
+                name,
+                s == record_seed,
+                filter_model=self.filter_model,
+            )
             for s in self.seeds
             for name in self.strategies
         ]
@@ -128,15 +145,14 @@ ROLES = {"absent": "absent", "parked": "parked"}
 """The rows that plan nothing, and the UGV's role in each (the others are ``planned``)."""
 
 
-def companion_config(sc, row: str):
-    """The companion of a run: the scenario's sensors, the UGV's role of the row (``absent``:
-    no UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy."""
+def companion_config(sc, row: str, model: str = DEFAULT_FILTER_MODEL, seed: int = 0):
+    """The companion of a run: the filter's sensor models ``model`` for the scenario on run
+    ``seed`` (:mod:`coopnav_tools.filter_model`), the UGV's role of the row (``absent``: no
+    UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy."""
     from coopnav_mav.core.companion import CompanionConfig
-    from coopnav_mav.core.nav.config import NavConfig
     from coopnav_mav.core.planner.config import PlannerConfig
 
-    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent")  # fmt: skip
+    nav = filter_nav_config(sc, model, seed, use_uwb=row != "absent")
     if row in ROLES:
         return CompanionConfig(nav=nav, ugv_role=ROLES[row])
     return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row))
@@ -155,7 +171,8 @@ def fly(job: Job) -> dict:
     sc = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s,
                        constellation=job.constellation)  # fmt: skip
     frame = sc.frame
-    feed = CompanionFeed(companion_config(sc, job.strategy), record=job.record, frame=frame,
+    feed = CompanionFeed(companion_config(sc, job.strategy, job.filter_model, job.seed),
+                         record=job.record, frame=frame,
                          mask=sc.mask)  # fmt: skip
     world = World(sc, job.seed) if job.strategy in MOVING or job.world else None
     if world is not None:
@@ -297,6 +314,7 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
         "scenario": cfg.scenario,
         "runs": cfg.runs,
         "duration_s": cfg.duration_s,
+        "filter_model": cfg.filter_model,
         "strategies": {},
     }
     for name, rr in by.items():
@@ -405,8 +423,12 @@ def parse_strategies(text: str) -> tuple[str, ...]:
 
 
 def add_run_args(p: argparse.ArgumentParser) -> None:
-    """``--runs --seed --duration`` and ``--workers | --dask`` (shared with ``all``)."""
+    """``--runs --seed --duration --filter-model`` and ``--workers | --dask`` (shared with
+    ``all``)."""
+    from .filter_model import add_arg
+
     p.add_argument("--runs", type=positive_int, default=10, metavar="N", help="runs (default 10)")
+    add_arg(p)
     p.add_argument(
         "--seed",
         type=int,
@@ -454,7 +476,8 @@ def print_table(res: dict) -> None:
     from rich.table import Table
 
     t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
-                    f"{res['duration_s']:g} s (mean of the runs' RMS)")  # fmt: skip
+                    f"{res['duration_s']:g} s (mean of the runs' RMS), filter model "
+                    f"{res['filter_model']}")  # fmt: skip
     for c in ("row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
               "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug"):  # fmt: skip
         t.add_column(c, justify="right")

@@ -7,11 +7,16 @@ scenario puts it (75-120 m out), each seed flown twice through the companion's o
 
 * ``rms_3d_m``: 3D RMS over the epochs *both* runs have a solution (the fair comparison:
   without UWB a three-satellite sky never starts) and ``ratio`` = parked / absent;
+  ``ratio_own_epochs`` the same over each run's own epochs (those only the range makes
+  solvable counted), and per run both RMS on the common epochs;
 * ``mean_run_rms_3d_m``: the paper's "average RMS of 10 data sets";
 * ``availability``: epochs with a solution, and the first epoch that has one;
 * two-sided consistency over each run's own epochs (:mod:`coopnav_mav.core.consistency`):
   the ANEES over the runs and its 95 % band, the tails, ``nees_ratio`` per run;
 * ``uwb_used``/``uwb_rejected``.
+
+The filter's noise models are ``--filter-model`` (:mod:`coopnav_tools.filter_model`;
+``mismatched`` by default, its factors in each run's ``filter_factors``).
 
 ``--oracle anchor`` (a diagnosis, not a result): every range rewritten against the UGV's
 true position (:mod:`coopnav_tools.oracle`); the runs without UWB are the same.  What it
@@ -32,6 +37,7 @@ import numpy as np
 from coopnav_mav.cliutil import positive_float, positive_int
 from coopnav_mav.core import consistency
 
+from . import filter_model
 from .oracle import ORACLES
 
 SCENARIOS = ("building", "urban-canyon")
@@ -42,7 +48,6 @@ def fly(args: tuple) -> dict:
     """One seeded flight through a fresh companion feed; per-epoch errors and NEES."""
     from coopnav_mav.core.companion import CompanionConfig
     from coopnav_mav.core.feed import CompanionFeed, drive, instants
-    from coopnav_mav.core.nav.config import NavConfig
     from coopnav_mav.core.runrecord import solution_error
     from coopnav_mav.core.types import NavSolution
     from sitl_sim.scenario import load_scenario
@@ -50,10 +55,9 @@ def fly(args: tuple) -> dict:
 
     from .oracle import rewrite
 
-    name, seed, duration_s, role, overrides, oracle = args
+    name, seed, duration_s, role, overrides, oracle, model = args
     sc = load_scenario(name, seed=seed, duration_s=duration_s, **overrides)
-    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=role != "absent")  # fmt: skip
+    nav = filter_model.nav_config(sc, model, seed, use_uwb=role != "absent")
     feed = CompanionFeed(CompanionConfig(nav=nav, ugv_role=role), record=False)
     source = rewrite(oracle if role != "absent" else "off",
                      instants(generate(sc, seed, duration_s).events()))  # fmt: skip
@@ -82,9 +86,10 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if e.size else math.nan
 
 
-def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -> dict:
+def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off",
+              model: str = filter_model.DEFAULT_FILTER_MODEL) -> dict:  # fmt: skip
     out: dict = {"seeds": list(seeds), "duration_s": duration_s, "oracle": oracle,
-                 "scenarios": {}}  # fmt: skip
+                 "filter_model": model, "scenarios": {}}  # fmt: skip
     for name in sorted({r["scenario"] for r in runs}):
         by = {(r["seed"], r["role"]): r for r in runs if r["scenario"] == name}
         common_err: dict[str, list] = {role: [] for role in ROLES}
@@ -97,6 +102,8 @@ def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -
                 common_err[role].append(r["err_enu_m"][np.searchsorted(r["seq"], common)])
             per.append({"seed": seed, "rms_3d_absent_m": _rms(ra["err_enu_m"]),
                         "rms_3d_parked_m": _rms(rb["err_enu_m"]),
+                        "rms_3d_common_absent_m": _rms(common_err["absent"][-1]),
+                        "rms_3d_common_parked_m": _rms(common_err["parked"][-1]),
                         "first_epoch_absent": int(ra["seq"][0]) if ra["seq"].size else None,
                         "first_epoch_parked": int(rb["seq"][0]) if rb["seq"].size else None,
                         **{f"{k}_parked": v for k, v in consistency.run_figures(rb["err_enu_m"], rb["trace"], rb["nees"]).items()}})  # fmt: skip
@@ -117,16 +124,21 @@ def summarise(runs: list[dict], seeds, duration_s: float, oracle: str = "off") -
             }  # fmt: skip
         res["common_epochs"] = int(sum(len(e) for e in common_err["parked"]))
         res["ratio"] = res["parked"]["rms_3d_m"] / res["absent"]["rms_3d_m"]
+        own = [_rms(np.concatenate([by[(s, role)]["err_enu_m"] for s in seeds])) for role in ROLES]
+        res["ratio_own_epochs"] = own[1] / own[0]  # each run over its own epochs, pooled
+        if model == "mismatched":
+            for p in per:
+                p["filter_factors"] = filter_model.factors(p["seed"])
         res["per_run"] = per
         out["scenarios"][name] = res
     return out
 
 
 def run_uwb_gain(seeds=range(10), duration_s: float = 300.0, scenarios=SCENARIOS,
-                 workers: int = 2, overrides: dict | None = None,
-                 oracle: str = "off") -> dict:  # fmt: skip
+                 workers: int = 2, overrides: dict | None = None, oracle: str = "off",
+                 model: str = filter_model.DEFAULT_FILTER_MODEL) -> dict:  # fmt: skip
     jobs = [
-        (n, s, duration_s, role, overrides or {}, oracle)
+        (n, s, duration_s, role, overrides or {}, oracle, model)
         for n in scenarios
         for s in seeds
         for role in ROLES
@@ -136,7 +148,7 @@ def run_uwb_gain(seeds=range(10), duration_s: float = 300.0, scenarios=SCENARIOS
             runs = list(ex.map(fly, jobs))
     else:
         runs = [fly(j) for j in jobs]
-    return summarise(runs, list(seeds), duration_s, oracle)
+    return summarise(runs, list(seeds), duration_s, oracle, model)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -149,6 +161,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=positive_int, default=2, metavar="N",
                    help="processes (default 2)")  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
+    filter_model.add_arg(p)
     p.add_argument("--oracle", choices=ORACLES, default="off",
                    help="diagnosis only: anchor fuses every range against the UGV's true "
                         "position (default off)")  # fmt: skip
@@ -168,13 +181,14 @@ def _band(r: dict) -> str:
 
 
 def print_summary(res: dict) -> None:
+    print(f"filter model: {res['filter_model']}")
     if res.get("oracle", "off") != "off":
         print(f"oracle {res['oracle']}: a diagnosis from the simulator's truth, not a result")
     for name, r in res["scenarios"].items():
         n, u = r["absent"], r["parked"]
         print(f"{name}: 3D RMS {n['rms_3d_m']:.2f} m without a UGV, {u['rms_3d_m']:.2f} m with "
-              f"its range (ratio {r['ratio']:.2f}, {r['common_epochs']} common epochs); "
-              f"ANEES {_f(u['anees'])} in [{_band(u)}] (without {_f(n['anees'])}), tails "
+              f"its range (ratio {r['ratio']:.2f}, {r['common_epochs']} common epochs; "
+              f"{r['ratio_own_epochs']:.2f} over each run's own epochs); ANEES {_f(u['anees'])} in [{_band(u)}] (without {_f(n['anees'])}), tails "
               f"{_pc(u['tail_low'])}/{_pc(u['tail_high'])}; "
               f"availability {n['availability']:.1%} -> {u['availability']:.1%}; "
               f"ranges used {u['uwb_used']}, rejected {u['uwb_rejected']}")  # fmt: skip

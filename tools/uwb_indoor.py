@@ -114,7 +114,7 @@ def _ranges(data: IndoorData):
     for i in range(len(data.t_s)):
         yield i, UwbRange(
             float(data.t_s[i]), float(data.range_m[i]), math.sqrt(data.var_m2[i]),
-            _xyz(data.anchor_xy_m[i]), 0.0, 0.0, int(data.anchor_id[i]), los=True,
+            _xyz(data.anchor_xy_m[i]), 0.0, 0.0, int(data.anchor_id[i]),
         )  # fmt: skip
 
 

@@ -35,7 +35,7 @@ from coopnav_mav.core.nav.config import (
     PHASE_MULTIPATH_MODES,
     NavConfig,
 )
-from coopnav_mav.core.nav.hypotheses import Hypothesis, HypothesisBank
+from coopnav_mav.core.nav.hypotheses import Hypothesis, HypothesisBank, Report
 from coopnav_mav.core.nav.snapshot import NavSnapshot, empty_snapshot, snapshot_of
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
 from coopnav_mav.core.nav.uwb import UwbFusion
@@ -85,7 +85,7 @@ class Navigator:
         # the reported solution, computed once per change of the filter (_reported)
         self._version = 0
         self._rep_version = -1
-        self._rep: tuple | None = None
+        self._rep: Report | None = None
 
     # ----------------------------------------------------------------------------- events
     def on_event(self, ev) -> None:
@@ -228,7 +228,7 @@ class Navigator:
         return self._bank.weights()
 
     # ------------------------------------------------------------------------- outputs
-    def _reported(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _reported(self) -> Report:
         """:meth:`HypothesisBank.report` (the sphere quadrature: about a millisecond),
         computed once per change of the filter: every event that may change it bumps
         ``_version``.  Shared: callers copy what they hand out."""
@@ -242,20 +242,21 @@ class Navigator:
         start-up."""
         if not self.initialised:
             return np.full(3, np.nan)
-        return self._reported()[0].copy()
+        rep = self._reported()
+        return self._bank.running.fs.motion.pos() + rep.dx[POS]
 
     def pos_cov_ecef(self) -> np.ndarray:
         """The reported position's covariance (ECEF, m^2) propagated to the last covariance
         sub-step."""
         if not self.initialised:
             return np.full((3, 3), np.nan)
-        return self._reported()[1][POS, POS].copy()
+        return self._reported().P[POS, POS].copy()
 
     def pos_enu(self, frame: LocalFrame) -> np.ndarray:
         """The reported position in ``frame``'s ENU (m); NaN before start-up."""
         if not self.initialised:
             return np.full(3, np.nan)
-        return frame.ecef2enu(self._reported()[0])
+        return frame.ecef2enu(self.position())
 
     def geometry_enu(self) -> np.ndarray:
         """``G`` (N, 4) of the satellites used at the last epoch, ENU at the current

@@ -211,13 +211,28 @@ GNSS_PRESETS: dict[str, GnssNoiseSpec] = {"challenged": GnssNoiseSpec(), "open-s
 
 @dataclass(frozen=True, slots=True)
 class UwbSpec:
-    """UWB radio ranging error (Time Domain P410 as the paper measured it).
+    """UWB radio ranging error (Time Domain P410 as the paper measured it) and what the radio
+    reports of its signal (a DW1000/DW3000-style receiver).
 
     range = truth + bias + N(0, sigma^2); bias/sigma depend on LOS/NLOS; with probability
     ``outlier_prob`` an outlier of +-``outlier_m`` is added.  ``bias_state_sigma_m`` (the
     filter's side): a pair of radios' own constant offset -- antenna delays, a persistent
     NLOS path -- carried as a state per anchor with this prior sigma (0: none; the P410 pair
-    of the paper is calibrated, so its known LOS/NLOS biases are modelled instead)."""
+    of the paper is calibrated, so its known LOS/NLOS biases are modelled instead).
+
+    Signal report: the total received power and the first path's power (dBm), the two
+    estimates a DW1000 gives (its user manual, 4.7.1-4.7.2: ``RX = 10 log10(C 2^17 / N^2) -
+    A``, ``FP = 10 log10((F1^2 + F2^2 + F3^2) / N^2) - A`` from the channel impulse
+    response's accumulator, ``A`` 113.8 dB at a 16 MHz PRF).  The total follows free space
+    from ``tx_power_dbm`` (the FCC's -41.3 dBm/MHz over 500 MHz) at ``carrier_hz`` (the
+    P410's centre frequency, what RANGING_BEACON's ``carrier_freq`` says) with ``shadowing_db`` of log-normal fading, and loses ``nlos_loss_db`` more through a
+    building; the first path lies below it by ``RX - FP``, about ``fp_deficit_los_db`` in
+    line of sight (the direct path carries most of the energy) and ``fp_deficit_nlos_db``
+    when the direct path is blocked (Decawave's APS006: ``RX - FP`` below 6 dB is likely
+    LOS, above 10 dB likely NLOS), each with its sigma; each report carries
+    ``power_noise_db`` of white noise.  The filter judges NLOS from ``RX - FP`` with these
+    two distributions and the prior ``nlos_prior``
+    (:func:`coopnav_mav.core.models.uwb_range.nlos_probability`)."""
 
     nlos_bias_m: float = 0.061
     nlos_sigma_m: float = 0.028
@@ -228,3 +243,13 @@ class UwbSpec:
     outlier_prob: float = 0.0
     outlier_m: float = 5.0
     max_range_m: float = 500.0
+    tx_power_dbm: float = -14.3
+    carrier_hz: float = 4.3e9
+    shadowing_db: float = 2.0
+    nlos_loss_db: float = 10.0
+    fp_deficit_los_db: float = 2.5
+    fp_deficit_los_sigma_db: float = 1.2
+    fp_deficit_nlos_db: float = 10.0
+    fp_deficit_nlos_sigma_db: float = 3.0
+    power_noise_db: float = 0.5
+    nlos_prior: float = 0.3

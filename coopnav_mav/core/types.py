@@ -121,10 +121,12 @@ class UwbRange:
 
     ``anchor_pos_ecef_m`` is the UGV's position *as the UGV knew it* at ranging time (its own
     fix), with that fix's accuracy; ``range_sigma_m`` is the accuracy the radio states for
-    the range (RANGING_BEACON's ``range_accuracy``).  The simulator states the paper's
-    conservative 5 cm whatever the channel, so the value does not reveal LOS/NLOS; ``los``
-    is known only to the simulator (RANGING_BEACON's SIGNAL_POOR flag carries NLOS, so a
-    decoded range has ``los`` False or None)."""
+    the range (RANGING_BEACON's ``range_accuracy``: the simulator states the paper's
+    conservative 5 cm whatever the channel).  What the radio reports of the signal, as a
+    DW1000/DW3000 does: the total received power ``rx_power_dbm`` and the first path's
+    ``fp_power_dbm`` (dBm; NaN when the radio gives none).  A blocked direct path lowers
+    the first path against the total; whether the path was blocked is known only to the
+    simulator."""
 
     t_gps_s: float
     range_m: float
@@ -133,7 +135,8 @@ class UwbRange:
     anchor_hacc_m: float
     anchor_vacc_m: float
     anchor_id: int = 2
-    los: bool | None = None  # True LOS, False NLOS, None unknown
+    rx_power_dbm: float = math.nan
+    fp_power_dbm: float = math.nan
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -61,6 +61,9 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 TYPE_MASK_POSITION_ONLY = 0b0000_1101_1111_1000  # ignore vel, accel, yaw, yaw rate
 RANGING_BEACON_ALT_TYPE_WGS84 = 0
 RANGING_BEACON_STATUS_SIGNAL_POOR = 1
+SIGNAL_POOR_DB = 6.0
+"""RANGING_BEACON's SIGNAL_POOR is sent when the radio's total power exceeds its first
+path's by more than this (Decawave's APS006: above 6 dB the direct path is likely blocked)."""
 HIL_SENSOR_ACCEL_GYRO = 0x3F  # fields_updated: x/y/z accel and gyro
 UWB_CARRIER_MHZ = 4300  # Time Domain P410 centre frequency
 

@@ -59,6 +59,8 @@ class Decoder:
         L = layouts
         self._read_imu = L.HIL_SENSOR.read  # the 100 Hz stream: bound once
         self._imu_interval = session.imu_interval
+        # the last COOPNAV_UWB_SIGNAL per (system, beacon): its range's key and powers
+        self._uwb_sig: dict[tuple[int, int], tuple[tuple[int, int], float, float]] = {}
         self._handlers: dict[int, Callable[[Frame], list]] = {
             L.HIL_SENSOR.msgid: self._imu,
             L.ATTITUDE.msgid: self._attitude,
@@ -66,6 +68,7 @@ class Decoder:
             L.COOPNAV_GNSS_OBS.msgid: self._obs,
             L.GPS_RAW_INT.msgid: self._fix,
             L.RANGING_BEACON.msgid: self._uwb,
+            L.COOPNAV_UWB_SIGNAL.msgid: self._uwb_signal,
             L.GLOBAL_POSITION_INT.msgid: self._vehicle,
             L.POSITION_TARGET_GLOBAL_INT.msgid: self._target,
             L.COOPNAV_TRUTH.msgid: self._truth,
@@ -197,9 +200,22 @@ class Decoder:
             )
         ]
 
+    def _uwb_signal(self, fr: Frame) -> list:
+        """The radio's powers of the range that follows (kept until its RANGING_BEACON)."""
+        t_us, bid, seq, rx, fp = self.lay.COOPNAV_UWB_SIGNAL.read(fr.payload)
+        if (math.isfinite(rx) and not -200.0 < rx < 50.0) or (
+            math.isfinite(fp) and not -200.0 < fp < 50.0
+        ):
+            return self._bad("out_of_range")
+        self._uwb_sig[(fr.sysid, int(bid))] = ((int(t_us), int(seq)), float(rx), float(fp))
+        return []
+
     def _uwb(self, fr: Frame) -> list:
+        """A range; its powers are those of the COOPNAV_UWB_SIGNAL just before it with the
+        same time, beacon and sequence (NaN without one: an older sender's SIGNAL_POOR
+        flag is not read -- the filter judges from the powers)."""
         v = self.lay.RANGING_BEACON.read(fr.payload)
-        t_us, bid, rng, lat, lon, alt, alt_type, hacc, vacc, _f, racc, _seq, status = v
+        t_us, bid, rng, lat, lon, alt, alt_type, hacc, vacc, _f, racc, seq, _status = v
         if not math.isfinite(alt):
             return self._bad("nonfinite")
         if (
@@ -211,6 +227,10 @@ class Decoder:
             or t_us == 0
         ):
             return self._bad("out_of_range")
+        rx = fp = math.nan
+        sig = self._uwb_sig.pop((fr.sysid, int(bid)), None)
+        if sig is not None and sig[0] == (int(t_us), int(seq)):
+            _, rx, fp = sig
         return [
             ct.UwbRange(
                 t_gps_s=cv.gps_from_unix_us(t_us),
@@ -220,7 +240,8 @@ class Decoder:
                 anchor_hacc_m=cv.m_from_mm(hacc),
                 anchor_vacc_m=cv.m_from_mm(vacc),
                 anchor_id=int(bid),
-                los=False if status & cv.RANGING_BEACON_STATUS_SIGNAL_POOR else None,
+                rx_power_dbm=rx,
+                fp_power_dbm=fp,
             )
         ]
 

@@ -13,8 +13,10 @@ GnssEpoch            COOPNAV_GNSS_EPOCH header + ``count`` x COOPNAV_GNSS_OBS   
                      single-frequency epoch: the same bytes as without them)
 StandaloneFix        GPS_RAW_INT (lat/lon degE7, alt_ellipsoid mm, eph/epv =     ~1 cm
                      HDOP/VDOP x100, h_acc/v_acc mm, ground speed + course)
-UwbRange             RANGING_BEACON (range mm; beacon = anchor lat/lon/alt       1 mm, ~1 cm
-                     WGS-84; hacc/vacc/range_accuracy mm; NLOS -> SIGNAL_POOR)
+UwbRange             COOPNAV_UWB_SIGNAL (the radio's total and first-path        f32 dBm
+                     powers, when it gives them) + RANGING_BEACON (range mm;     1 mm, ~1 cm
+                     beacon = anchor lat/lon/alt WGS-84; hacc/vacc/
+                     range_accuracy mm; SIGNAL_POOR when RX - FP > 6 dB)
 VehicleState         GLOBAL_POSITION_INT (+ POSITION_TARGET_GLOBAL_INT target)   ~1 cm, 1 ms
 Truth                COOPNAV_TRUTH                                               f64 / f32
 UgvGoto              SET_POSITION_TARGET_GLOBAL_INT (position only)              ~1 cm
@@ -222,9 +224,18 @@ class Encoder:
             return self._skip()
         lat_e7, lon_e7, h = cv.lla_e7(e.anchor_pos_ecef_m)
         self._rb_seq = (self._rb_seq + 1) & cv.U8_MAX
+        t_us = cv.unix_us_from_gps(e.t_gps_s)
+        bid = int(e.anchor_id) & cv.U16_MAX
+        parts = []
+        poor = 0
+        if math.isfinite(e.rx_power_dbm) or math.isfinite(e.fp_power_dbm):
+            sig = (t_us, bid, self._rb_seq, float(e.rx_power_dbm), float(e.fp_power_dbm))
+            parts.append(self.lay.COOPNAV_UWB_SIGNAL.write(sig))
+            if e.rx_power_dbm - e.fp_power_dbm > cv.SIGNAL_POOR_DB:
+                poor = cv.RANGING_BEACON_STATUS_SIGNAL_POOR
         vals = (
-            cv.unix_us_from_gps(e.t_gps_s),
-            int(e.anchor_id) & cv.U16_MAX,
+            t_us,
+            bid,
             cv.u32(e.range_m * 1000),
             lat_e7,
             lon_e7,
@@ -235,9 +246,10 @@ class Encoder:
             cv.UWB_CARRIER_MHZ,
             cv.u32(e.range_sigma_m * 1000),
             self._rb_seq,
-            cv.RANGING_BEACON_STATUS_SIGNAL_POOR if e.los is False else 0,
+            poor,
         )
-        return [self.lay.RANGING_BEACON.write(vals)]
+        parts.append(self.lay.RANGING_BEACON.write(vals))
+        return parts
 
     def _vehicle(self, e: ct.VehicleState) -> list[Part]:
         if not np.all(np.isfinite(e.pos_ecef_m)):

@@ -35,6 +35,7 @@ FIELDS: Mapping[str, str] = {
     "cog[cdeg] satellites_visible alt_ellipsoid[mm] h_acc[mm] v_acc[mm] vel_acc[mm/s]",
     "RANGING_BEACON": "time_usec[us] beacon_id range[mm] lat[degE7] lon[degE7] alt alt_type "
     "hacc_est[mm] vacc_est[mm] carrier_freq range_accuracy[mm] sequence status",
+    "COOPNAV_UWB_SIGNAL": "time_usec[us] beacon_id sequence rx_power fp_power",
     "GLOBAL_POSITION_INT": "time_boot_ms[ms] lat[degE7] lon[degE7] alt[mm] relative_alt[mm] "
     "vx[cm/s] vy[cm/s] vz[cm/s] hdg[cdeg]",
     "POSITION_TARGET_GLOBAL_INT": "time_boot_ms[ms] coordinate_frame type_mask lat_int[degE7] "

@@ -1,55 +1,61 @@
-"""Consistency over seeded Monte Carlo runs: the position NEES, 3 degrees of freedom, against
-the chi-square distribution (navlie's test_filter_ekf_basic style, seeds passed in).
+"""Two-sided consistency over seeded Monte Carlo runs: the reported position covariance
+against the true error, too cautious failing as surely as too confident.
 
-Criterion (issue #10): at the end of every epoch, NEES below the 99 % quantile (11.34) in
-at least 90 % of the epochs of all runs; and the median NEES within a factor of two of its
-expected value 2.37 (the chi-square median: neither over- nor grossly under-confident in
-bulk; a median, so that one run off for its whole length does not decide it).  Ten seeds per scenario, the
-filter's default configuration (UWB on, the UGV parked where the scenario puts it).
+Per scenario, six seeds of 120 s with the filter's *mismatched* noise models (each of the
+multipath sigma and time constant, the orbit error and the UWB noise off by a seeded factor
+in [1/2, 2]: what a real filter knows) and the UGV parked, scored by
+:func:`coopnav_mav.core.consistency.summary` at the end of every epoch:
 
-Measured (README, "What the UWB range buys"): on the ten seeds below the urban canyon
-reaches 99.4 % and the building 98.2 %.  What lifted the building from 89.2 %: with four
-satellites or more the range's curvature is free in the running filter and its sphere is
-applied exactly when the solution is reported (``coopnav_mav.core.nav.sphere``), where a
-Gaussian curvature prior had put seed 2's start (three sigma off across the line of sight)
-at six sigma and kept that run out of band for its whole length.  Both scenarios are held
-to the issue's 90 %."""
+* the ANEES (the runs' mean NEES at each epoch, averaged over the epochs) inside the
+  two-sided 95 % chi-square band of six runs, ``[chi2_18(0.025), chi2_18(0.975)] / 6``;
+* each tail -- epochs with a NEES below chi2_3(0.005) (a sigma far too large for the error)
+  or above chi2_3(0.995) (far too small) -- at most 5 % of the epochs (0.5 % each for a
+  consistent filter; six runs whose errors are correlated over minutes hold few
+  independent samples);
+* every run's ``mean |e|^2 / mean tr(P)`` within a factor of ten of one, and their median
+  within ``[1/3, 3]``.
+"""
 
 import numpy as np
 import pytest
 
+from coopnav_mav.core import consistency
 from coopnav_mav.core.process import POS
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
 from testkit import flight, nav_config
 
-SEEDS = range(10)
-DURATION_S = 300.0
-NEES_P99_3DOF = 11.34
+pytestmark = pytest.mark.integration
+SEEDS = range(6)
+DURATION_S = 120.0
+MAX_TAIL = 0.05
 
 
-def nees_run(name: str, seed: int) -> np.ndarray:
+def run(name: str, seed: int) -> tuple:
+    """``(epoch_seq, nees, err_enu_m, tr P)`` of one run (consistency.summary's input)."""
     sc = load_scenario(name, seed=seed, duration_s=DURATION_S)
-    nav, epochs = flight(nav_config(sc))
-    out = []
-    for _, truth in epochs(generate(sc, seed, DURATION_S).events()):
+    nav, epochs = flight(nav_config(sc, "mismatched", seed))
+    rows = []
+    for ep, truth in epochs(generate(sc, seed, DURATION_S).events()):
         if nav.initialised:
             s = nav.snapshot()
             e = truth.pos_ecef_m - s.pos_ecef_m
-            out.append(e @ np.linalg.solve(s.P[POS, POS], e))
-    return np.array(out)
+            P = s.P[POS, POS]
+            rows.append((ep.end.epoch_seq, e @ np.linalg.solve(P, e), sc.frame.vec_ecef2enu(e),
+                         np.trace(P)))  # fmt: skip
+    seq, nees, err, tr = zip(*rows, strict=True)
+    return np.array(seq), np.array(nees), np.array(err), np.array(tr)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "min_in"), [("open-sky", 0.9), ("urban-canyon", 0.9), ("building", 0.9)]
-)
-def test_position_nees_below_the_99pc_quantile(name, min_in):
-    runs = [nees_run(name, s) for s in SEEDS]
-    assert all(r.size >= DURATION_S - 2 for r in runs)  # a solution from the first epochs on
-    nees = np.concatenate(runs)
-    inside = float(np.mean(nees < NEES_P99_3DOF))
-    median = float(np.median(nees))
-    assert inside >= min_in, f"{name}: NEES < 11.34 on {inside:.1%} of epochs"
-    assert 1.2 <= median <= 4.7, f"{name}: median NEES {median:.2f} (2.37 expected)"
+@pytest.mark.parametrize("name", ["open-sky", "urban-canyon", "building"])
+def test_the_reported_covariance_is_neither_too_small_nor_too_large(name):
+    runs = [run(name, s) for s in SEEDS]
+    assert all(r[0].size >= DURATION_S - 2 for r in runs)  # a solution from the first epochs
+    f = consistency.summary(runs)
+    lo, hi = f["anees_band"]
+    assert lo <= f["anees"] <= hi, f"{name}: ANEES {f['anees']:.2f} outside [{lo:.2f}, {hi:.2f}]"
+    assert f["tail_low"] <= MAX_TAIL and f["tail_high"] <= MAX_TAIL, f
+    ratios = [consistency.nees_ratio(e, t) for _, _, e, t in runs]
+    assert all(0.1 <= r <= 10.0 for r in ratios), np.round(ratios, 2)
+    assert 1 / 3 <= f["nees_ratio_median"] <= 3.0, f

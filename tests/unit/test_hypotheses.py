@@ -35,7 +35,7 @@ def hypothesis(pos_enu_m, prior: float = 0.0) -> Hypothesis:
 
 
 def a_range(t: float = 1.0) -> UwbRange:
-    return UwbRange(t, 50.0, 0.05, ANCHOR, 0.1, 0.1, los=True)
+    return UwbRange(t, 50.0, 0.05, ANCHOR, 0.1, 0.1)
 
 
 def test_a_uav_above_its_ugv_has_no_mirror():
@@ -88,3 +88,46 @@ def test_ranking_drops_what_the_data_rule_out_and_keeps_the_best_after_the_windo
     np.testing.assert_allclose(w, np.array([1.0, math.exp(-2.5)]) / (1 + math.exp(-2.5)))
     bank.rank(100.0 + hypotheses.HYPOTHESIS_WINDOW_S)
     assert bank.hyps == [b]
+
+
+def test_the_report_conditions_every_state_on_the_sphere_together():
+    """One Gaussian: a velocity error that is a linear function of the position error (``v =
+    K r``, perfectly correlated) stays that function of it in the report -- the sphere's
+    correction of the velocity is ``K`` times the position's, its covariance ``K P K^T`` --
+    and the snapshot reports the corrected velocity with that covariance."""
+    from coopnav_mav.core.nav.snapshot import snapshot_of
+    from coopnav_mav.core.process import VEL
+
+    cfg = NavConfig(motion="pv", uwb_anchor_mode="off", pv_accel_psd_m2ps3=1e-12,
+                    tropo_q_m2ps=0.0)  # fmt: skip
+    rng = np.random.default_rng(5)
+    R = FRAME.R_enu2ecef
+    P_pp = R @ np.diag([15.0, 4.0, 15.0]) ** 2 @ R.T
+    K = 0.02 * rng.normal(size=(3, 3))
+    P0 = np.eye(N_CORE) * 1e-8
+    P0[POS, POS] = P_pp
+    P0[VEL, POS] = K @ P_pp
+    P0[POS, VEL] = P_pp @ K.T
+    P0[VEL, VEL] = K @ P_pp @ K.T + np.eye(3) * 1e-12
+    motion = PvMotion(cfg, 0.0, FRAME.enu2ecef([8.0, -60.0, 30.0]), np.zeros(3))
+    fs = FilterState(cfg, ErrorState(P0), motion, dict.fromkeys(COUNTERS, 0))
+    gnss = GnssFusion(fs)
+    gnss.sats = ("G01", "G02", "G03", "G04", "G05")  # what the range track reads of it
+    h = Hypothesis(fs, gnss, UwbFusion(fs, gnss))
+    rho = float(np.linalg.norm(FRAME.enu2ecef([0.0, -70.0, 30.0]) - ANCHOR))
+    for t in (1.0, 2.0):
+        h.fuse(UwbRange(t, rho, 0.05, ANCHOR, 0.0, 0.0))
+    assert h.uwb.free_track(2)
+    P = fs.P_now()
+    K_now = np.linalg.solve(P[POS, POS], P[POS, VEL]).T  # v = K_now r, still
+    dx, Pr, failed = h.on_spheres()
+    assert failed == 0 and np.linalg.norm(dx[POS]) > 1.0  # the sphere moved the position
+    np.testing.assert_allclose(dx[VEL], K_now @ dx[POS], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(Pr[VEL, VEL], K_now @ Pr[POS, POS] @ K_now.T, rtol=0, atol=1e-7)
+    from coopnav_mav.core.nav.hypotheses import Report
+
+    rep = Report(dx, Pr, fs.motion.pos() + dx[POS], Pr[POS, POS])
+    snap = snapshot_of(h, rep, False, np.zeros((0, 4)), None, {}, {})
+    np.testing.assert_allclose(snap.vel_ecef_mps, fs.motion.vel() + dx[VEL], rtol=0, atol=0)
+    np.testing.assert_allclose(snap.pos_ecef_m, fs.motion.pos() + dx[POS], rtol=0, atol=0)
+    np.testing.assert_array_equal(snap.P, Pr)

@@ -290,15 +290,59 @@ def test_gnss_epoch_lost_observation_is_counted_incomplete():
     assert c.counters["incomplete_epoch"] == 1
 
 
-def test_uwb_roundtrip_and_los_flag():
+def test_uwb_roundtrip_with_the_radios_powers():
+    """The powers travel in COOPNAV_UWB_SIGNAL just before the range's RANGING_BEACON, whose
+    SIGNAL_POOR says whether the first path lies more than 6 dB below the total."""
     anchor = ORIGIN.enu2ecef([80.0, -3.0, 0.5])
-    e = UwbRange(T0, 81.2346, 0.05, anchor, 0.8, 1.5, anchor_id=2, los=False)
+    e = UwbRange(T0, 81.2346, 0.05, anchor, 0.8, 1.5, anchor_id=2, rx_power_dbm=-93.25,
+                 fp_power_dbm=-104.5)  # fmt: skip
+    c = Codec()
+    parts = c.encode(e)
+    L = c.layouts
+    assert [p[0] for p in parts] == [L.COOPNAV_UWB_SIGNAL.msgid, L.RANGING_BEACON.msgid]
+    assert L.RANGING_BEACON.read(parts[1][2])[-1] == 1  # SIGNAL_POOR: 11.25 dB
     (out,), c = roundtrip(e)
     assert out.t_gps_s == pytest.approx(T0, abs=1e-6)
     assert out.range_m == pytest.approx(81.2346, abs=5e-4)
     assert out.range_sigma_m == pytest.approx(0.05, abs=1e-8) and out.anchor_id == 2
     assert np.linalg.norm(out.anchor_pos_ecef_m - anchor) < 0.02  # 1e-7 deg grid
-    assert (out.anchor_hacc_m, out.anchor_vacc_m, out.los) == (0.8, 1.5, False)
+    assert (out.anchor_hacc_m, out.anchor_vacc_m) == (0.8, 1.5)
+    assert (out.rx_power_dbm, out.fp_power_dbm) == (-93.25, -104.5)  # float32-exact values
+    near = dataclasses.replace(e, fp_power_dbm=-95.0)
+    assert L.RANGING_BEACON.read(Codec().encode(near)[1][2])[-1] == 0
+
+
+def test_a_range_without_powers_is_the_old_wire_and_its_flag_is_not_read():
+    """A radio that reports no powers sends RANGING_BEACON alone, as before; a sender's
+    SIGNAL_POOR without them is not the filter's business (the powers are): NaN powers."""
+    anchor = ORIGIN.enu2ecef([80.0, -3.0, 0.5])
+    e = UwbRange(T0, 81.2346, 0.05, anchor, 0.8, 1.5)
+    c = Codec()
+    (part,) = c.encode(e)
+    L = c.layouts
+    vals = list(L.RANGING_BEACON.read(part[2]))
+    vals[-1] = 1  # an older sender's SIGNAL_POOR
+    flagged = L.RANGING_BEACON.write(tuple(vals))
+    dec, b, p = _pipe()
+    (fr,) = p.feed(b.build(*flagged))
+    (out,) = dec.decode(fr)
+    assert math.isnan(out.rx_power_dbm) and math.isnan(out.fp_power_dbm)
+    assert out.range_m == pytest.approx(81.2346, abs=5e-4)
+
+
+def test_powers_of_another_range_are_not_taken():
+    """A COOPNAV_UWB_SIGNAL pairs only with the RANGING_BEACON of its own time and sequence:
+    a lost beacon leaves its powers unused, the next range has none."""
+    anchor = ORIGIN.enu2ecef([80.0, -3.0, 0.5])
+    e1 = UwbRange(T0, 81.0, 0.05, anchor, 0.8, 1.5, rx_power_dbm=-90.0, fp_power_dbm=-92.0)
+    e2 = UwbRange(T0 + 1.0, 81.5, 0.05, anchor, 0.8, 1.5)
+    c = Codec()
+    sig1, _beacon1_lost = c.encode(e1)
+    (beacon2,) = c.encode(e2)
+    dec, b, p = _pipe()
+    got = [g for part in (sig1, beacon2) for fr in p.feed(b.build(*part)) for g in dec.decode(fr)]
+    assert len(got) == 1 and got[0].range_m == pytest.approx(81.5, abs=5e-4)
+    assert math.isnan(got[0].rx_power_dbm)
 
 
 def test_standalone_fix_roundtrip():

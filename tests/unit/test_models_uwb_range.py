@@ -61,16 +61,40 @@ def test_curvature_terms_match_monte_carlo():
 
 def test_radio_bias_and_noise():
     spec = UwbSpec()
-    assert uwb_range.bias(spec, True) == (spec.los_bias_m, 0.0)
-    assert uwb_range.bias(spec, False) == (spec.nlos_bias_m, 0.0)
-    b, v = uwb_range.bias(spec, None)
+    assert uwb_range.bias(spec, 0.0) == (spec.los_bias_m, 0.0)
+    assert uwb_range.bias(spec, 1.0) == (spec.nlos_bias_m, 0.0)
+    b, v = uwb_range.bias(spec, 0.5)  # the mixture's mean and spread
     assert b == pytest.approx(0.0305, abs=1e-12) and v == pytest.approx(0.0305**2)
-    assert uwb_range.noise(spec, 0.01, True) == pytest.approx(0.05**2)  # the filter's 5 cm
-    assert uwb_range.noise(spec, 0.2, True) == pytest.approx(0.04)  # or the radio's, if worse
+    assert uwb_range.noise(spec, 0.01) == pytest.approx(0.05**2)  # the filter's 5 cm
+    assert uwb_range.noise(spec, 0.2) == pytest.approx(0.04)  # or the radio's, if worse
     var_enu = uwb_range.anchor_var_enu(2.0, 3.0)
     np.testing.assert_allclose(var_enu, [2.0, 2.0, 9.0])
     u = R @ np.array([0.0, 0.0, 1.0])  # straight up: only the vertical accuracy counts
-    assert uwb_range.noise(spec, 0.0, True, u, R, var_enu) == pytest.approx(0.0025 + 9.0)
+    assert uwb_range.noise(spec, 0.0, u, R, var_enu) == pytest.approx(0.0025 + 9.0)
+
+
+def test_nlos_probability_is_bayes_on_the_first_paths_deficit():
+    """``D = RX - FP`` against the two Gaussians of the spec, in closed form; no powers: the
+    prior; the innovation's update the two biases' likelihoods."""
+    from scipy.stats import norm
+
+    spec = UwbSpec()
+    assert uwb_range.nlos_probability(spec, math.nan, -90.0) == spec.nlos_prior
+    n = math.sqrt(2.0) * spec.power_noise_db
+    for d in (0.0, 4.0, 6.0, 8.0, 15.0):
+        f_l = norm.pdf(d, spec.fp_deficit_los_db, math.hypot(spec.fp_deficit_los_sigma_db, n))
+        f_n = norm.pdf(d, spec.fp_deficit_nlos_db, math.hypot(spec.fp_deficit_nlos_sigma_db, n))
+        p = spec.nlos_prior
+        want = p * f_n / (p * f_n + (1 - p) * f_l)
+        got = uwb_range.nlos_probability(spec, -90.0, -90.0 - d)
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-300)
+    assert uwb_range.nlos_probability(spec, -90.0, -92.0) < 0.01
+    assert uwb_range.nlos_probability(spec, -90.0, -101.0) > 0.99
+    s2 = 0.05**2
+    y = spec.nlos_bias_m  # an innovation at the NLOS bias
+    f_l, f_n = norm.pdf(y, spec.los_bias_m, 0.05), norm.pdf(y, spec.nlos_bias_m, 0.05)
+    want = 0.5 * f_n / (0.5 * f_n + 0.5 * f_l)
+    assert uwb_range.nlos_posterior(spec, 0.5, y, s2) == pytest.approx(want, rel=1e-9)
     assert uwb_range.predict(UAV, ANCHOR)[0] == pytest.approx(np.linalg.norm(UAV - ANCHOR))
 
 

@@ -172,7 +172,7 @@ def test_the_reported_solution_is_computed_once_per_change(open_sky):
     """Reads between two events share one report (the sphere quadrature runs once), hand
     out copies, and the next event that changes the filter gives a new one."""
     sc, evs = open_sky
-    nav = Navigator(nav_config(sc))
+    nav = Navigator(nav_config(sc, uwb_tie_fraction=0.0))  # never tied: the sphere at reports
     k = next(i for i, ev in enumerate(evs) if isinstance(ev, GnssEpoch) and i > len(evs) // 2)
     for ev in evs[: k + 1]:
         nav.on_event(ev)

@@ -9,6 +9,7 @@ them as their scores traded places (16 of the first 22 epochs on the wrong root,
 import numpy as np
 import pytest
 
+from coopnav_mav.core.nav.hypotheses import MIXED
 from coopnav_mav.core.process import POS
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
@@ -29,7 +30,10 @@ def ambiguous_epochs():
             continue
         s = nav.snapshot()
         e = truth.pos_ecef_m - s.pos_ecef_m
-        hyps = [(h.fs.motion.pos(), h.fs.P_now()) for h in nav.hypotheses]
+        hyps = []  # each hypothesis on its spheres: its reported position and covariance
+        for h in nav.hypotheses:
+            dx, P, _ = h.on_spheres()
+            hyps.append((h.fs.motion.pos() + dx[POS], P, h.reported(dx)))
         rows.append(
             dict(
                 snap=s,
@@ -53,22 +57,24 @@ def test_reported_position_is_the_mixture_mean_and_covers_its_covariance(ambiguo
         s, w, hyps = r["snap"], r["w"], r["hyps"]
         assert w.shape == (len(hyps),)
         np.testing.assert_allclose(w.sum(), 1.0, rtol=0, atol=1e-12)
-        pos = np.array([p for p, _ in hyps])
-        mean = w @ pos
-        np.testing.assert_allclose(s.pos_ecef_m, mean, rtol=0, atol=1e-6)
-        np.testing.assert_allclose(r["position"], mean, rtol=0, atol=1e-6)
+        X = np.array([x for _, _, x in hyps])  # velocity, position, clock bias and drift
+        mean = w @ X
+        np.testing.assert_allclose(s.pos_ecef_m, mean[3:6], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(s.vel_ecef_mps, mean[:3], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(s.clock_bias_m, mean[6], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(r["position"], mean[3:6], rtol=0, atol=1e-6)
         mix = sum(
-            wi * (P[POS, POS] + np.outer(p - mean, p - mean))
-            for wi, (p, P) in zip(w, hyps, strict=True)
+            wi * (P[np.ix_(MIXED, MIXED)] + np.outer(x - mean, x - mean))
+            for wi, (_, P, x) in zip(w, hyps, strict=True)
         )
-        P_rep = s.P[POS, POS]
-        np.testing.assert_allclose(r["pos_cov"], P_rep, rtol=0, atol=1e-9)
-        # covers the mixture and the running filter's own covariance (m^2)
+        P_rep = s.P[np.ix_(MIXED, MIXED)]
+        np.testing.assert_allclose(r["pos_cov"], s.P[POS, POS], rtol=0, atol=1e-9)
+        # covers the mixture and the running filter's own covariance
         assert np.linalg.eigvalsh(P_rep - mix).min() >= -1e-6
-        assert np.linalg.eigvalsh(P_rep - hyps[0][1][POS, POS]).min() >= -1e-6
+        assert np.linalg.eigvalsh(P_rep - hyps[0][1][np.ix_(MIXED, MIXED)]).min() >= -1e-6
         # the rest of P is the running filter's
         P_run = hyps[0][1].copy()
-        P_run[POS, POS] = P_rep
+        P_run[np.ix_(MIXED, MIXED)] = P_rep
         np.testing.assert_allclose(s.P, P_run, rtol=0, atol=1e-9)
         if len(hyps) == 1:
             np.testing.assert_allclose(s.pos_ecef_m, hyps[0][0], rtol=0, atol=0)

@@ -287,6 +287,38 @@ def test_uwb_statistics_los_and_nlos():
     assert np.all(d["uwb.range_sigma_m"] == sc.uwb.filter_sigma_m)
 
 
+def test_the_radio_reports_powers_never_the_los_flag():
+    """What the radio reports of its signal: the total power follows free space (within its
+    shadowing) and loses ``nlos_loss_db`` through a block; the first path lies ``RX - FP``
+    below it -- small in line of sight, large when the direct path is blocked -- so the
+    filter's probability of NLOS (coopnav_mav.core.models.uwb_range.nlos_probability)
+    tells the two apart; the range event itself carries no LOS flag."""
+    from coopnav_mav.core.models import uwb_range
+    from sitl_sim.uwb import free_space_loss_db
+
+    out = {}
+    for name, start in (("los", [0.0, 80.0]), ("nlos", [45.0, 20.0])):
+        sc = load_scenario("urban-canyon", seed=7, site__street_heading_deg=0.0,
+                           ugv__start_enu_m=start)  # fmt: skip
+        ds = generate(sc, 7, 200.0)
+        d = ds.arrays
+        sp = sc.uwb
+        rx, fp = d["uwb.rx_power_dbm"], d["uwb.fp_power_dbm"]
+        free = sp.tx_power_dbm - free_space_loss_db(d["uwb.range_true_m"], sp.carrier_hz)
+        loss = 0.0 if name == "los" else sp.nlos_loss_db
+        spread = np.hypot(sp.shadowing_db, sp.power_noise_db)
+        assert np.mean(rx - free + loss) == pytest.approx(0.0, abs=3 * spread / np.sqrt(rx.size))
+        assert np.std(rx - free) == pytest.approx(spread, rel=0.2)
+        deficit = rx - fp
+        assert np.all(deficit > -5 * sp.power_noise_db)  # the first path never exceeds all
+        p = np.array([uwb_range.nlos_probability(sp, a, b) for a, b in zip(rx, fp, strict=True)])
+        out[name] = (float(np.median(deficit)), float(np.mean(p > 0.5)))
+        ev = next(e for e in ds.events() if type(e).__name__ == "UwbRange")
+        assert not hasattr(ev, "los") and np.isfinite(ev.rx_power_dbm)
+    assert out["los"][0] < 4.0 < 8.0 < out["nlos"][0]
+    assert out["los"][1] < 0.05 and out["nlos"][1] > 0.8
+
+
 def test_uwb_outliers_and_max_range():
     sc = load_scenario("open-sky", seed=8, uwb__outlier_prob=0.2, uwb__outlier_m=3.0)
     d = generate(sc, 8, 300.0)

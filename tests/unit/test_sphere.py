@@ -97,6 +97,29 @@ def test_a_wide_prior_uses_the_whole_sphere_and_still_agrees():
     agrees_with_sampling(d_hat, c_bar, S, u, min_ess=2000, atol_m=2.0)
 
 
+def test_a_prior_through_the_anchor_covers_both_sides_of_the_sphere():
+    """Three satellites leave a ridge, here along the line of sight and 120 m long at 110 m:
+    it cuts the sphere on both sides of the anchor.  However narrow the prior across the
+    line of sight, the quadrature takes the whole sphere (a local grid about ``d_hat``
+    would see one root only) and its moments agree with the sampled posterior's."""
+    el = math.radians(12.0)
+    d_hat = 110.0 * np.array([math.cos(el), 0.0, math.sin(el)])
+    u = d_hat / np.linalg.norm(d_hat)
+    P_dd = 120.0**2 * np.outer(u, u) + 4.0**2 * (np.eye(3) - np.outer(u, u))
+    S = joint(P_dd, 0.3, u)
+    c_bar = 0.0  # the range says 110 m: both d_hat and -d_hat are on the sphere
+    n, _ = sphere.directions(d_hat, S[:3, :3])
+    assert len(n) == sphere.FIBONACCI_N
+    mu, Sig = sphere.moments(d_hat, c_bar, S, u)
+    m_bf, C_bf, ess = brute_force(d_hat, c_bar, S, u)
+    assert ess > 1000
+    np.testing.assert_allclose(mu[:3], m_bf, rtol=0, atol=3.0)
+    np.testing.assert_allclose(np.sqrt(np.diag(Sig[:3, :3])), np.sqrt(np.diag(C_bf)), rtol=0,
+                               atol=3.0)  # fmt: skip
+    # both roots carry weight: the mean lies between them, the spread is the roots' distance
+    assert abs(float(u @ mu[:3])) < 0.9 * 110.0 and math.sqrt(float(u @ Sig[:3, :3] @ u)) > 50.0
+
+
 def test_a_flat_sphere_gives_the_linear_update():
     """With 5 cm of uncertainty at 110 m the sphere is its tangent plane over the prior:
     the answer is the Gaussian conditioned on the linearised identity ``dc - (u_hat - u) .

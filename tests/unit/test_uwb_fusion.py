@@ -1,5 +1,7 @@
 """UWB range fusion: a still geometry gains no information across the line of sight, however
-the estimate wanders; the curvature state is carried exactly between lines of sight."""
+the estimate wanders; the curvature state is carried exactly between lines of sight; a free
+track's first range is spent on its curvature, a narrow sphere ties it, a wide one frees it
+again; the report state keeps repeated ranges from averaging the anchor's error away."""
 
 import math
 
@@ -13,7 +15,8 @@ from coopnav_mav.core.nav.hypotheses import Hypothesis
 from coopnav_mav.core.nav.motion import PvMotion
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
 from coopnav_mav.core.nav.uwb import UwbFusion
-from coopnav_mav.core.process import N_CORE, POS
+from coopnav_mav.core.process import N_CORE, POS, VEL
+from coopnav_mav.core.sensor_specs import UwbSpec
 from coopnav_mav.core.types import UwbRange
 
 LAT, LON = math.radians(39.63), math.radians(-79.95)
@@ -36,7 +39,7 @@ def filter_state(cfg: NavConfig) -> FilterState:
 def ranges(n: int):
     rho = float(np.linalg.norm(TRUTH - ANCHOR))
     for k in range(n):
-        yield UwbRange(float(k + 1), rho, 0.05, ANCHOR, 0.0, 0.0, los=True)
+        yield UwbRange(float(k + 1), rho, 0.05, ANCHOR, 0.0, 0.0)
 
 
 def wander(fs: FilterState, k: int) -> None:
@@ -126,15 +129,7 @@ def test_changing_the_line_of_sight_carries_the_curvature_exactly():
     u_old = tr.u + np.array([0.0, 0.05, -0.03])
     u_old /= np.linalg.norm(u_old)
     c_before, P_before = float(es.x[i_c]), es.P.copy()
-    uwb._carry(
-        key,
-        u_old,
-        u_new,
-        d_hat,
-        np.zeros(3),
-        float(np.linalg.norm(d_hat)),
-        uwb.anchors.terms(u0, ANCHOR),
-    )
+    uwb._carry(key, u_old, u_new, d_hat, np.zeros(3), uwb.anchors.terms(u0, ANCHOR))
     # nominal: c' = c + (u - u') . d_hat
     assert es.x[i_c] == pytest.approx(c_before + (u_old - u_new) @ d_hat, abs=1e-9)
     # covariance: P' = T P T^T with T = I + e_c w^T, w = (u - u') on the position
@@ -153,25 +148,27 @@ class _Sats:
 
 
 def test_a_free_track_tells_the_running_filter_nothing_and_the_report_the_sphere():
-    """Four satellites or more: the curvature is free, so a still geometry's ranges add no
-    position information to the running filter at all (along the line of sight included);
-    the sphere applied at report time (coopnav_mav.core.nav.sphere) then pins the range."""
+    """With a GNSS fusion the curvature is free: a still geometry's ranges add no position
+    information to the running filter at all (along the line of sight included) -- the
+    same filter without ranges has the same position covariance -- and the sphere applied
+    at report time (coopnav_mav.core.nav.sphere) then pins the range."""
     from coopnav_mav.core.nav import sphere
 
     cfg = NavConfig(uwb_anchor_mode="off", pv_accel_psd_m2ps3=1e-12, tropo_q_m2ps=0.0)
-    fs = filter_state(cfg)
-    P0 = fs.es.P.copy()
+    fs, ref = filter_state(cfg), filter_state(cfg)
+    for f in (fs, ref):  # a still UAV: what the ranges say of its motion is not the point
+        f.es.P[VEL, VEL] = np.eye(3) * 1e-14
     uwb = UwbFusion(fs, _Sats(5))
     u0 = run(fs, range_path(fs, uwb))
+    for k, u in enumerate(ranges(60)):  # the same filter and wander, no range fused
+        ref.propagate_to(u.t_gps_s)
+        wander(ref, k)
     assert uwb.free_track(2) and fs.counters["uwb_used"] == 60
-    assert fs.counters["uwb_turns"] == 0
-    dI = np.linalg.inv(fs.es.P[POS, POS]) - np.linalg.inv(P0[POS, POS])
-    assert np.max(np.abs(dI)) * np.max(SIGMA_ENU_M) ** 2 < 1e-4
+    assert fs.counters["uwb_turns"] == 0 and fs.counters["uwb_tied"] == 0
+    dI = np.linalg.inv(fs.es.P[POS, POS]) - np.linalg.inv(ref.es.P[POS, POS])
+    assert np.max(np.abs(dI)) * np.max(SIGMA_ENU_M) ** 2 < 1e-6
     (Hz, W, d_hat, c_bar, u, up), = uwb.sphere_terms(60.0)  # fmt: skip
-    S = Hz @ fs.es.P @ Hz.T
-    S[:3, :3] += W
-    mu, Sig = sphere.moments(d_hat, c_bar, S, u, up)
-    dx, P = sphere.condition(fs.es.P, Hz, S, mu, Sig)
+    dx, P, _, _ = sphere.apply(fs.es.P, np.zeros(fs.es.n), Hz, W, d_hat, c_bar, u, up)
     pos = fs.motion.pos() + dx[POS]
     rho = float(np.linalg.norm(TRUTH - ANCHOR))
     s_run = math.sqrt(u0 @ fs.es.P[POS, POS] @ u0)
@@ -181,15 +178,108 @@ def test_a_free_track_tells_the_running_filter_nothing_and_the_report_the_sphere
     assert -3 * s_rep < float(np.linalg.norm(pos - ANCHOR)) - rho <= 0.05
 
 
-def test_fewer_than_four_satellites_start_a_moments_track():
+@pytest.mark.parametrize("n_sats", [3, 6])
+def test_a_free_tracks_first_range_is_spent_on_its_curvature(n_sats):
+    """However few the satellites, a track with a GNSS fusion starts free: its curvature is
+    what the first range says, ``c = y - h x``, its error ``-h . delta_x - eps`` (``P_cc = h P
+    h^T + R``, ``P_cx = -h P``), and nothing else of the filter changes."""
+    cfg = NavConfig(uwb_anchor_mode="off", uwb=UwbSpec(nlos_bias_m=0.0))  # no radio bias
+    fs = filter_state(cfg)
+    uwb = UwbFusion(fs, _Sats(n_sats))
+    u = next(ranges(1))
+    fs.propagate_to(u.t_gps_s)
+    P, r = fs.es.P.copy(), fs.motion.pos()
+    uwb.update(u)
+    assert uwb.free_track(2) and uwb.tracks[2].mode == "free"
+    es = fs.es
+    i_c = es.index((("anchor", 2), "curv"))
+    keep = np.arange(es.n) != i_c
+    np.testing.assert_array_equal(es.P[np.ix_(keep, keep)], P)
+    np.testing.assert_array_equal(fs.motion.pos(), r)
+    d = r - ANCHOR
+    h = np.zeros(P.shape[0])
+    h[POS] = d / np.linalg.norm(d)
+    assert es.x[i_c] == pytest.approx(u.range_m - np.linalg.norm(d), abs=1e-9)
+    np.testing.assert_allclose(es.P[i_c, keep], -h @ P, rtol=0, atol=1e-9)
+    assert es.P[i_c, i_c] == pytest.approx(h @ P @ h + 0.05**2, rel=1e-12)
+
+
+def test_without_satellites_a_track_is_moments():
+    """No GNSS fusion (the indoor UWB set): the curvature starts at its moments."""
     cfg = NavConfig(uwb_anchor_mode="off")
     fs = filter_state(cfg)
-    uwb = UwbFusion(fs, _Sats(3))
+    uwb = UwbFusion(fs)
     range_path(fs, uwb)(next(ranges(1)))
     assert not uwb.free_track(2) and uwb.tracks[2].mode == "moments"
     assert uwb.sphere_terms(1.0) == []
     i_c = fs.es.index((("anchor", 2), "curv"))
     assert fs.es.P[i_c, i_c] < 100.0  # the curvature's moments, not a flat prior
+
+
+def test_a_narrow_sphere_ties_the_track_and_a_wide_one_frees_it_again():
+    """Decimetres of cross-range uncertainty at 100 m: the sphere's posterior is Gaussian
+    after the second range, it is applied once and the track is tied -- its ranges then
+    inform the filter along the line of sight; the satellites lost (tens of metres across
+    it), the next range frees the track again and is spent on its curvature."""
+    cfg = NavConfig(uwb_anchor_mode="off", pv_accel_psd_m2ps3=1e-12, tropo_q_m2ps=0.0)
+    fs = filter_state(cfg)
+    R = FRAME.R_enu2ecef
+    fs.es.P[POS, POS] = R @ np.diag([0.3, 0.3, 0.3]) ** 2 @ R.T
+    uwb = UwbFusion(fs, _Sats(6))
+    path = range_path(fs, uwb)
+    it = ranges(12)
+    path(next(it))
+    assert uwb.free_track(2)
+    d = fs.motion.pos() - ANCHOR
+    u0 = d / np.linalg.norm(d)
+    v_before = float(u0 @ fs.es.P[POS, POS] @ u0)
+    path(next(it))
+    assert uwb.tracks[2].mode == "tied" and fs.counters["uwb_tied"] == 1
+    assert uwb.sphere_terms(2.0) == []  # applied once, in the filter: not again at report
+    for u in it:
+        path(u)
+    assert float(u0 @ fs.es.P[POS, POS] @ u0) < 0.1 * v_before
+    assert fs.counters["uwb_tied"] == 1 and fs.counters["uwb_untied"] == 0
+    fs.es.P[POS, POS] += R @ np.diag([30.0, 1.0, 30.0]) ** 2 @ R.T  # the satellites lost
+    P = fs.es.P.copy()
+    i_c = fs.es.index((("anchor", 2), "curv"))
+    keep = np.arange(fs.es.n) != i_c
+    uwb.update(UwbRange(13.0, float(np.linalg.norm(TRUTH - ANCHOR)), 0.05, ANCHOR, 0.0, 0.0))
+    assert uwb.free_track(2) and fs.counters["uwb_untied"] == 1
+    np.testing.assert_allclose(fs.es.P[np.ix_(keep, keep)], P[np.ix_(keep, keep)], rtol=0,
+                               atol=1e-12)  # fmt: skip
+
+
+def test_the_report_state_keeps_ranges_from_averaging_the_anchor_away():
+    """An anchor reporting 1 m of accuracy: the report's error beyond its states is a
+    Gauss-Markov state (sigma ``uwb_report_sigma_scale`` times the report's accuracy along
+    the line of sight, ``uwb_anchor_decorr_s``), so 60 ranges of a tied track pin the
+    along-range position no better than averaging 60 s of that process allows -- not to
+    the radio's 5 cm over root 60 -- while without it (scale 0) they would."""
+    out = {}
+    for scale in (1.0, 0.0):
+        cfg = NavConfig(uwb_anchor_mode="white", uwb_report_sigma_scale=scale,
+                        pv_accel_psd_m2ps3=1e-12, tropo_q_m2ps=0.0)  # fmt: skip
+        fs = filter_state(cfg)
+        d = TRUTH - ANCHOR
+        rho = float(np.linalg.norm(d))
+        u = d / rho
+        Q = np.eye(3) - np.outer(u, u)
+        fs.es.P[POS, POS] = 0.3**2 * Q + 30.0**2 * np.outer(u, u)  # 30 m along, 0.3 across
+        uwb = UwbFusion(fs, _Sats(6))
+        path = range_path(fs, uwb)
+        for k in range(60):
+            path(UwbRange(float(k + 1), rho, 0.05, ANCHOR, 1.0 * math.sqrt(2.0), 1.0))
+        assert uwb.tracks[2].mode == "tied"
+        out[scale] = float(u @ fs.es.P[POS, POS] @ u)
+        if scale:
+            i_r = fs.es.index((("anchor", 2), "report"))
+            assert fs.es.sigma[i_r - fs.es.n_core] == pytest.approx(1.0, rel=1e-6)
+    tau = NavConfig().uwb_anchor_decorr_s
+    a = math.exp(-1.0 / tau)
+    gm_floor = (1 + a) / (1 - a) / 60.0  # the variance of a 60-sample mean of a unit GM
+    assert out[1.0] > 0.5 * gm_floor
+    assert out[0.0] < 0.3 * out[1.0]
 
 
 def test_a_refused_range_changes_nothing():
@@ -200,9 +290,9 @@ def test_a_refused_range_changes_nothing():
     u = next(ranges(1))
     P, t = fs.es.P.copy(), fs.motion.t
     for bad in (
-        UwbRange(u.t_gps_s, math.nan, 0.05, ANCHOR, 0.0, 0.0, los=True),
-        UwbRange(u.t_gps_s, u.range_m, 0.05, np.full(3, np.nan), 0.0, 0.0, los=True),
-        UwbRange(u.t_gps_s, -1.0, 0.05, ANCHOR, 0.0, 0.0, los=True),
+        UwbRange(u.t_gps_s, math.nan, 0.05, ANCHOR, 0.0, 0.0),
+        UwbRange(u.t_gps_s, u.range_m, 0.05, np.full(3, np.nan), 0.0, 0.0),
+        UwbRange(u.t_gps_s, -1.0, 0.05, ANCHOR, 0.0, 0.0),
     ):
         path(bad)
     assert fs.counters["uwb_refused"] == 3 and fs.counters["uwb_used"] == 0

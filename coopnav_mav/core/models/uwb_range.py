@@ -21,9 +21,10 @@ satellites both see.  The range then reads ``|r_uav - a| + u^T K eps + beta + ..
 row has ``u^T K_j`` on satellite ``j``'s orbit state, so the filter knows that a UGV fix
 and the UAV's own solution share their orbit errors (in open sky the range then carries
 little absolute information, and the filter must not pretend otherwise).
-* ``beta`` the radio's bias when known: ``los_bias_m``/``nlos_bias_m`` of
-  :class:`~coopnav_mav.core.sensor_specs.UwbSpec` for a range flagged LOS/NLOS; for an
-  unflagged one the midpoint, its half-spread added to the variance.
+* ``beta`` the radio's bias: ``los_bias_m`` or ``nlos_bias_m`` of
+  :class:`~coopnav_mav.core.sensor_specs.UwbSpec`, weighted by the probability that the
+  direct path was blocked (:func:`nlos_probability`, from the radio's first-path and total
+  powers), the mixture's spread added to the variance (:func:`bias`).
 * ``eps`` white, ``max(filter_sigma_m, range_sigma_m)`` (the paper's 5 cm, or the radio's
   own figure if worse).
 
@@ -44,6 +45,8 @@ carries it as a state (``bias_state_sigma_m > 0``: ``beta`` is then the flag's b
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -155,28 +158,56 @@ def anchor_var_enu(hacc_m: float, vacc_m: float) -> np.ndarray:
     return np.array([h2, h2, max(float(vacc_m), 0.0) ** 2])
 
 
-def bias(spec: UwbSpec, los: bool | None) -> tuple[float, float]:
-    """``(bias_m, extra_var_m2)`` of the radio for a LOS flag (True, False or None)."""
-    if los is True:
-        return spec.los_bias_m, 0.0
-    if los is False:
-        return spec.nlos_bias_m, 0.0
-    half = 0.5 * (spec.nlos_bias_m - spec.los_bias_m)
-    return spec.los_bias_m + half, half * half
+def nlos_probability(spec: UwbSpec, rx_power_dbm: float, fp_power_dbm: float) -> float:
+    """The probability that the direct path was blocked, from the radio's total and
+    first-path powers: ``D = RX - FP`` is about ``N(fp_deficit_los_db, .)`` in line of sight
+    and ``N(fp_deficit_nlos_db, .)`` through an obstacle (each spread by the two reports'
+    noise), Bayes with the prior ``nlos_prior``; the prior itself without both powers."""
+    p0 = spec.nlos_prior
+    d = float(rx_power_dbm) - float(fp_power_dbm)
+    if not math.isfinite(d):
+        return p0
+    n2 = 2.0 * spec.power_noise_db**2
+    s_l = math.sqrt(spec.fp_deficit_los_sigma_db**2 + n2)
+    s_n = math.sqrt(spec.fp_deficit_nlos_sigma_db**2 + n2)
+    # log-likelihood ratio NLOS : LOS of D, then the posterior's odds
+    llr = (-0.5 * ((d - spec.fp_deficit_nlos_db) / s_n) ** 2 - math.log(s_n)
+           + 0.5 * ((d - spec.fp_deficit_los_db) / s_l) ** 2 + math.log(s_l))  # fmt: skip
+    lo = max(min(llr + math.log(p0 / (1.0 - p0)), 700.0), -700.0) if 0.0 < p0 < 1.0 else None
+    if lo is None:
+        return p0
+    return 1.0 / (1.0 + math.exp(-lo))
+
+
+def nlos_posterior(spec: UwbSpec, p_nlos: float, innovation_m: float, var_m2: float) -> float:
+    """``p_nlos`` updated by the range's own innovation (before the radio's bias) of prior
+    variance ``var_m2``: the two biases' Gaussian likelihoods of it, Bayes."""
+    if not (math.isfinite(innovation_m) and var_m2 > 0.0) or not 0.0 < p_nlos < 1.0:
+        return p_nlos
+    q = (innovation_m - spec.los_bias_m) ** 2 - (innovation_m - spec.nlos_bias_m) ** 2
+    lo = 0.5 * q / var_m2 + math.log(p_nlos / (1.0 - p_nlos))
+    return 1.0 / (1.0 + math.exp(-max(min(lo, 700.0), -700.0)))
+
+
+def bias(spec: UwbSpec, p_nlos: float) -> tuple[float, float]:
+    """``(bias_m, extra_var_m2)`` of the radio when its direct path is blocked with
+    probability ``p_nlos``: the mixture's mean and its spread ``p (1 - p) (b_N - b_L)^2``."""
+    p = min(max(float(p_nlos), 0.0), 1.0)
+    db = spec.nlos_bias_m - spec.los_bias_m
+    return spec.los_bias_m + p * db, p * (1.0 - p) * db * db
 
 
 def noise(
     spec: UwbSpec,
     range_sigma_m: float,
-    los: bool | None,
     u_ecef: np.ndarray | None = None,
     R_enu2ecef: np.ndarray | None = None,
     anchor_var_enu_m2: np.ndarray | None = None,
 ) -> float:
-    """White range variance (m^2): radio noise, unknown-LOS bias spread and (mode ``white``,
-    when ``anchor_var_enu_m2`` is given) the anchor uncertainty along the line of sight."""
+    """White range variance (m^2): radio noise and (mode ``white``, when
+    ``anchor_var_enu_m2`` is given) the anchor uncertainty along the line of sight."""
     sig = max(spec.filter_sigma_m, float(range_sigma_m) if np.isfinite(range_sigma_m) else 0.0)
-    var = sig * sig + bias(spec, los)[1]
+    var = sig * sig
     if anchor_var_enu_m2 is not None and u_ecef is not None and R_enu2ecef is not None:
         u_enu = np.asarray(u_ecef, dtype=float) @ R_enu2ecef
         var += float(u_enu * u_enu @ np.asarray(anchor_var_enu_m2, dtype=float))

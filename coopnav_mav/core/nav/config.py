@@ -77,6 +77,10 @@ class NavConfig:
     uwb_curv_sigma_scale: float = 1.0
     uwb_turn_sigmas: float = 1.0
     uwb_anchor_decorr_s: float = 5.0
+    uwb_report_sigma_scale: float = 1.0
+    uwb_tie_fraction: float = 0.3
+    uwb_couple_fraction: float = 1.0
+    uwb_nlos_innovation: bool = True
     gate_code_chi2: float = CHI2_1DOF_P999
     gate_phase_chi2: float = CHI2_1DOF_P999
     gate_uwb_chi2: float = CHI2_1DOF_P999

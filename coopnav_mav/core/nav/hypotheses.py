@@ -39,10 +39,13 @@ from coopnav_mav.core.nav.startup import (
     initial_solutions,
 )
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
-from coopnav_mav.core.nav.uwb import UwbFusion
-from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS
+from coopnav_mav.core.nav.uwb import BELOW_ANCHOR_M, BELOW_ANCHOR_PENALTY, UwbFusion
+from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS, VEL
 from coopnav_mav.core.types import AttitudeReport, GnssEpoch, StandaloneFix, UwbRange
 
+MIXED = np.r_[np.arange(N_CORE)[VEL], np.arange(N_CORE)[POS], [CLK, DRIFT]]
+"""The error-state indices a mixture of hypotheses reports as its mean: velocity, position,
+clock bias and drift (the other states are the running hypothesis')."""
 MAX_HYPOTHESES = 3
 """Start-up solutions followed at once after an ambiguous start."""
 HYPOTHESIS_MARGIN = 13.8
@@ -50,14 +53,28 @@ HYPOTHESIS_MARGIN = 13.8
 one's by this much: a likelihood ratio of exp(13.8 / 2), about 1000 to 1."""
 HYPOTHESIS_WINDOW_S = 120.0
 """...and after this long only the best is kept, ambiguous or not."""
-MIRROR_BELOW_M = 5.0
+MIRROR_BELOW_M = BELOW_ANCHOR_M
 """A UAV estimated this far below its UGV starts a mirror hypothesis (``check_mirror``)."""
-BELOW_GROUND_PRIOR = 6.0
+BELOW_GROUND_PRIOR = BELOW_ANCHOR_PENALTY
 """The prior penalty of the hypothesis below the UGV: odds of exp(3), 20 to 1, against."""
 MIRROR_SIGMAS = 2.0
-"""On a free range track, how many of its own height sigmas below the UGV (beyond
-``MIRROR_BELOW_M``) the running filter must be before its mirror is followed."""
+"""How many of its own height sigmas below the UGV (beyond ``MIRROR_BELOW_M``) the running
+filter must be before its mirror is followed."""
 BANK_COUNTERS = ("mirrors", "sphere_failed")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Report:
+    """What the navigator reports (:meth:`HypothesisBank.report`), at now: ``dx`` the
+    correction of the running hypothesis' whole error state (its spheres and, while several
+    hypotheses live, the mixture's mean of the :data:`MIXED` states), ``P`` the covariance
+    of the reported state, and the running hypothesis alone on its spheres (``mode_pos``,
+    ``mode_P_pos``: ECEF), what a planner that needs one Gaussian plans for."""
+
+    dx: np.ndarray
+    P: np.ndarray
+    mode_pos: np.ndarray
+    mode_P_pos: np.ndarray
 
 
 @dataclass(slots=True, eq=False)
@@ -98,29 +115,31 @@ class Hypothesis:
             fusion.update(ev)
 
     def on_spheres(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """``(pos_ecef_m, P, failed)``: the position and covariance propagated to now with
-        the free range tracks' spheres applied (:mod:`.sphere`: the exact posterior of the
-        Gaussian and the curvature identity; never fed back), one track after another when
-        there are several anchors, each on the Gaussian the last one left; ``failed``
-        counts the tracks whose sphere could not be applied."""
+        """``(dx, P, failed)``: the correction of the whole error state and its covariance,
+        both at now, with the free range tracks' spheres applied (:mod:`.sphere`: the exact
+        posterior of the Gaussian and the curvature identity; never fed back), one track
+        after another when there are several anchors, each on the Gaussian the last one
+        left; ``failed`` counts the tracks whose sphere could not be applied.  Every state
+        is conditioned together: position, velocity, attitude, clock, the sensors' states."""
         fs = self.fs
-        pos, P = fs.motion.pos(), fs.P_now()
+        P = fs.P_now()
         dx = np.zeros(P.shape[0])
         failed = 0
         for Hz, W, d_hat, c_bar, u, up in self.uwb.sphere_terms(fs.motion.t):
-            S = Hz @ P @ Hz.T
-            S[:3, :3] += W
-            z0 = Hz @ dx  # where an earlier track's sphere moved this one's mean
             try:
-                mu, Sig = sphere.moments(
-                    d_hat + z0[:3], c_bar + z0[3], S, u, up, MIRROR_BELOW_M, BELOW_GROUND_PRIOR
-                )
+                dx, P, _, _ = sphere.apply(P, dx, Hz, W, d_hat, c_bar, u, up,
+                                           MIRROR_BELOW_M, BELOW_GROUND_PRIOR)  # fmt: skip
             except (ValueError, np.linalg.LinAlgError):
                 failed += 1
-                continue
-            ddx, P = sphere.condition(P, Hz, S, mu, Sig)
-            dx += ddx
-        return pos + dx[POS], P, failed
+        return dx, P, failed
+
+    def reported(self, dx: np.ndarray) -> np.ndarray:
+        """The nominal of the mixed states (:data:`MIXED`) corrected by ``dx``, at now:
+        velocity, position (ECEF), clock bias and drift (m, m/s)."""
+        fs = self.fs
+        m = fs.motion
+        clk = fs.es.x[CLK] + fs.es.x[DRIFT] * m.pending_dt
+        return np.concatenate((m.vel(), m.pos(), [clk, fs.es.x[DRIFT]])) + dx[MIXED]
 
     def mirrored(self, u: UwbRange) -> Hypothesis | None:
         """The reflection of this filter through the horizontal plane of range ``u``'s
@@ -136,9 +155,7 @@ class Hypothesis:
         up = R_enu2ecef(float(lat), float(lon))[:, 2]
         r = self.fs.motion.pos()
         d_up = float((r - a) @ up)
-        margin = MIRROR_BELOW_M
-        if self.uwb.free_track(u.anchor_id):
-            margin += MIRROR_SIGMAS * math.sqrt(float(up @ self.fs.es.P[POS, POS] @ up))
+        margin = MIRROR_BELOW_M + MIRROR_SIGMAS * math.sqrt(float(up @ self.fs.es.P[POS, POS] @ up))
         if d_up >= -margin:
             return None
         m = copy.deepcopy(self)
@@ -253,14 +270,16 @@ class HypothesisBank:
         """A range is blind to reflections of the UAV through a plane containing the anchor,
         and with the UAV flying along a street past a UGV on it (the canyon) the horizontal
         one is a real second solution: poor GNSS heights can carry the filter into it.  When
-        the one running filter puts the UAV more than ``MIRROR_BELOW_M`` below its UGV,
-        follow the reflected state as a second hypothesis (:meth:`Hypothesis.mirrored`),
-        the one below ground carrying a prior penalty (``BELOW_GROUND_PRIOR``: the UAV flies
-        above the UGV), and let the data decide (:meth:`rank`).  On a free range track
-        (:mod:`.uwb`) the range's own sphere carries that prior when the solution is
-        reported, and the running filter's height is the satellites' (poor in the building:
-        tens of metres): the mirror is followed only when that height is ``MIRROR_SIGMAS``
-        of its own sigma below as well, the motion between ranges having pulled it there."""
+        the one running filter puts the UAV more than ``MIRROR_BELOW_M`` and ``MIRROR_SIGMAS``
+        of its own height sigma below its UGV, follow the reflected state as a second
+        hypothesis (:meth:`Hypothesis.mirrored`), the one below ground carrying a prior
+        penalty (``BELOW_GROUND_PRIOR``: the UAV flies above the UGV), and let the data
+        decide (:meth:`rank`).  The sigma matters on a free range track (:mod:`.uwb`), whose
+        sphere carries the below-ground prior when the solution is reported while the
+        running filter's height is the satellites' (tens of metres off in the building), and
+        on a tied track in the canyon, where a height a few metres below the UGV's plane is
+        within its uncertainty (without it, every return to one hypothesis there spawned the
+        next mirror: hundreds in a run)."""
         if len(self.hyps) != 1 or not np.all(np.isfinite(u.anchor_pos_ecef_m)):
             return
         h = self.hyps[0]
@@ -282,33 +301,35 @@ class HypothesisBank:
         w = np.exp(-0.5 * (sc - sc.min()))
         return w / w.sum()
 
-    def report(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(pos_ecef_m, P, pos_run, P_run_pos)``: the position and full covariance
-        reported, both propagated to now and on the ranges' spheres
-        (:meth:`Hypothesis.on_spheres`), and the running hypothesis' own position and its
-        covariance (ECEF).  With one hypothesis, its own.  While several live, the position
-        is their mixture's mean ``sum w_i r_i`` (the minimum-mean-square estimate of a
-        Gaussian sum; the best alone would jump between two solutions tens of metres apart
-        as their scores trade places) and the position block of ``P`` grows to cover the
-        mixture's covariance ``sum w_i (P_i + (r_i - r)(r_i - r)^T)``: the running
-        hypothesis' ``P`` plus the positive part of the difference, so ``P`` stays a
-        covariance (its other states are the running hypothesis')."""
+    def report(self) -> Report:
+        """The reported solution (:class:`Report`), propagated to now and on the ranges'
+        spheres (:meth:`Hypothesis.on_spheres`).  With one hypothesis, its own.  While
+        several live, the mixed states (:data:`MIXED`: velocity, position, clock) are their
+        mixture's mean ``sum w_i x_i`` (the minimum-mean-square estimate of a Gaussian sum;
+        the best alone would jump between two solutions tens of metres apart as their
+        scores trade places) and their block of ``P`` grows to cover the mixture's
+        covariance ``sum w_i (P_i + (x_i - x)(x_i - x)^T)``: the running hypothesis' ``P``
+        plus the positive part of the difference, so ``P`` stays a covariance (the other
+        states are the running hypothesis')."""
         rep = []
         for h in self.hyps:
-            pos, P, failed = h.on_spheres()
+            dx, P, failed = h.on_spheres()
             self.counters["sphere_failed"] += failed
-            rep.append((pos, P))
-        pos, P = rep[0]
+            rep.append((h, dx, P))
+        h0, dx, P = rep[0]
+        mode_pos = h0.fs.motion.pos() + dx[POS]
         if len(rep) < 2:
-            return pos, P, pos, P[POS, POS]
-        run_pos, P_run = pos, P[POS, POS].copy()
+            return Report(dx, P, mode_pos, P[POS, POS])
+        mode_P = P[POS, POS].copy()
         w = self.weights()
-        r = np.array([p for p, _ in rep])
-        mean = w @ r
-        dr = r - mean
-        mix = np.einsum("i,ij,ik->jk", w, dr, dr)
-        for wi, (_, Pi) in zip(w, rep, strict=True):
-            mix += wi * Pi[POS, POS]
-        lam, V = np.linalg.eigh(mix - P_run)
-        P[POS, POS] += (V * np.maximum(lam, 0.0)) @ V.T
-        return mean, P, run_pos, P_run
+        X = np.array([h.reported(d) for h, d, _ in rep])
+        mean = w @ X
+        dX = X - mean
+        mix = np.einsum("i,ij,ik->jk", w, dX, dX)
+        for wi, (_, _, Pi) in zip(w, rep, strict=True):
+            mix += wi * Pi[np.ix_(MIXED, MIXED)]
+        lam, V = np.linalg.eigh(mix - P[np.ix_(MIXED, MIXED)])
+        P[np.ix_(MIXED, MIXED)] += (V * np.maximum(lam, 0.0)) @ V.T
+        dx = dx.copy()
+        dx[MIXED] += mean - X[0]
+        return Report(dx, P, mode_pos, mode_P)

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav_mav.core import dop
+from coopnav_mav.core import dop, ins
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav.gnss import EpochDiag
-from coopnav_mav.core.process import CLK, DRIFT, POS, TROPO
+from coopnav_mav.core.process import ATT, BA, BG, CLK, DRIFT, POS, TROPO, VEL
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -96,7 +96,7 @@ def empty_snapshot(
 
 def snapshot_of(
     h,
-    report: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    report,
     ambiguous: bool,
     G: np.ndarray,
     anchor_pos_ecef_m: np.ndarray | None,
@@ -104,21 +104,26 @@ def snapshot_of(
     health: Mapping[str, bool],
 ) -> NavSnapshot:
     """The snapshot of the running hypothesis ``h`` (:class:`~.hypotheses.Hypothesis`) with
-    the reported solution ``report`` (:meth:`~.hypotheses.HypothesisBank.report`: the
-    position, the covariance, the running hypothesis' own position and covariance), copied;
-    the PDOPs of the last epoch's geometry ``G`` (ENU), with a range to the anchor at
-    ``anchor_pos_ecef_m`` for the augmented one (the GNSS PDOP without an anchor)."""
-    pos, P, run_pos, P_run = report
-    pos, P = pos.copy(), P.copy()
+    the reported solution ``report`` (:class:`~.hypotheses.Report`: the correction of its
+    whole error state, the covariance, the running hypothesis alone), copied: every state
+    it reports -- position, velocity, attitude, clock, troposphere, IMU biases -- is the
+    nominal corrected by the report, so they are one Gaussian with ``P``; the PDOPs of the
+    last epoch's geometry ``G`` (ENU), with a range to the anchor at ``anchor_pos_ecef_m``
+    for the augmented one (the GNSS PDOP without an anchor)."""
+    dx, P = report.dx, report.P.copy()
     fs, g, w = h.fs, h.gnss, h.uwb
     es, motion = fs.es, fs.motion
+    pos = motion.pos() + dx[POS]
     lat, lon, alt = (float(v) for v in ecef2lla(pos))
     R = R_enu2ecef(lat, lon)
     mode_pos = mode_cov = None
     if ambiguous:
-        mode_pos = run_pos.copy()
+        mode_pos = report.mode_pos.copy()
         R_m = R_enu2ecef(*(float(v) for v in ecef2lla(mode_pos)[:2]))
-        mode_cov = R_m.T @ P_run @ R_m
+        mode_cov = R_m.T @ report.mode_P_pos @ R_m
+    q = motion.quat()
+    if np.all(np.isfinite(q)) and np.any(dx[ATT]):
+        q = ins.quat_normalize(ins.quat_mul(ins.quat_from_rotvec(dx[ATT]), q))
     pd = dop.dops(G).pdop if G.shape[0] else math.inf
     pa = pd
     if anchor_pos_ecef_m is not None and np.all(np.isfinite(anchor_pos_ecef_m)):
@@ -130,19 +135,19 @@ def snapshot_of(
     return NavSnapshot(
         t_gps_s=motion.t,
         pos_ecef_m=pos,
-        vel_ecef_mps=motion.vel(),
-        q_b2e_wxyz=motion.quat(),
+        vel_ecef_mps=motion.vel() + dx[VEL],
+        q_b2e_wxyz=np.asarray(q, dtype=float),
         P=P,
         state_keys=tuple(es.keys),
         pos_cov_enu_m2=R.T @ P[POS, POS] @ R,
         lat_rad=lat,
         lon_rad=lon,
         h_m=alt,
-        clock_bias_m=float(es.x[CLK] + es.x[DRIFT] * motion.pending_dt),
-        clock_drift_mps=float(es.x[DRIFT]),
-        tropo_zenith_m=float(es.x[TROPO]),
-        accel_bias_mps2=motion.accel_bias_mps2,
-        gyro_bias_rps=motion.gyro_bias_rps,
+        clock_bias_m=float(es.x[CLK] + es.x[DRIFT] * motion.pending_dt + dx[CLK]),
+        clock_drift_mps=float(es.x[DRIFT] + dx[DRIFT]),
+        tropo_zenith_m=float(es.x[TROPO] + dx[TROPO]),
+        accel_bias_mps2=motion.accel_bias_mps2 + dx[BA],
+        gyro_bias_rps=motion.gyro_bias_rps + dx[BG],
         pdop_gnss=float(pd),
         pdop_aug=float(pa),
         sats_used=g.used_ids,

@@ -46,8 +46,12 @@ GRID_N = 49
 LOCAL_SPAN = 2.5
 """The local grid is used while its half-width is below this many ranges (gnomonic
 projection stays well inside the hemisphere); beyond it, the whole sphere."""
-FIBONACCI_N = 8000
-"""Directions of the whole-sphere lattice (0.04 rad apart)."""
+FIBONACCI_N = 20000
+"""Directions of the whole-sphere lattice (0.025 rad apart: 2.5 m at 100 m)."""
+FAR_SIGMAS = 8.0
+"""The whole sphere is also used when the prior reaches the anchor's far side: the point
+opposite ``d_hat`` (``-d_hat``) within this many sigmas of it (a three-satellite ridge
+through the anchor cuts the sphere on both sides)."""
 
 
 def _tangent_basis(u0: np.ndarray) -> np.ndarray:
@@ -78,7 +82,12 @@ def directions(d_hat: np.ndarray, P_dd: np.ndarray) -> tuple[np.ndarray, np.ndar
     B = _tangent_basis(u0)
     C = B.T @ P_dd @ B
     lam = np.linalg.eigvalsh(C)
-    if not (lam[0] > 0.0 and GRID_SIGMAS * math.sqrt(lam[-1]) < LOCAL_SPAN * rho):
+    far = 2.0 * d_hat  # from the prior's mean to the anchor's far side
+    if not (
+        lam[0] > 0.0
+        and GRID_SIGMAS * math.sqrt(lam[-1]) < LOCAL_SPAN * rho
+        and far @ np.linalg.solve(P_dd, far) > FAR_SIGMAS**2
+    ):
         return fibonacci_sphere(FIBONACCI_N)
     L = np.linalg.cholesky(C)
     g = np.linspace(-GRID_SIGMAS, GRID_SIGMAS, GRID_N)
@@ -129,6 +138,31 @@ def moments(
     # spread between directions plus each ray's own radial spread (v v^T / alpha)
     Sig = (D * w[:, None]).T @ D + (V * (w / alpha)[:, None]).T @ V
     return mu, 0.5 * (Sig + Sig.T)
+
+
+def apply(
+    P: np.ndarray,
+    dx: np.ndarray,
+    Hz: np.ndarray,
+    W: np.ndarray,
+    d_hat: np.ndarray,
+    c_bar: float,
+    u: np.ndarray,
+    up: np.ndarray | None = None,
+    below_m: float = 0.0,
+    below_penalty: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(dx', P', mu, Sigma)``: one track's sphere applied to the Gaussian ``N(dx, P)`` of
+    the error state (``dx`` where earlier tracks' spheres moved its mean): ``z = Hz x + w``
+    (``w``'s covariance ``W`` on the position rows), its prior ``S``, the moments of
+    :func:`moments` about the moved mean, then :func:`condition`.  Raises as
+    :func:`moments` does."""
+    S = Hz @ P @ Hz.T
+    S[:3, :3] += W
+    z0 = Hz @ dx
+    mu, Sig = moments(d_hat + z0[:3], c_bar + z0[3], S, u, up, below_m, below_penalty)
+    ddx, Pn = condition(P, Hz, S, mu, Sig)
+    return dx + ddx, Pn, mu, Sig
 
 
 def condition(

@@ -113,8 +113,10 @@ def _weights(cfg, e: GnssEpoch, idx: np.ndarray, r: np.ndarray, ranges) -> tuple
     s_rng = []
     bias = []
     for u in ranges:
-        b, b_var = uwb_range.bias(cfg.uwb, u.los)
-        var = uwb_range.noise(cfg.uwb, u.range_sigma_m, u.los)
+        b, b_var = uwb_range.bias(
+            cfg.uwb, uwb_range.nlos_probability(cfg.uwb, u.rx_power_dbm, u.fp_power_dbm)
+        )
+        var = uwb_range.noise(cfg.uwb, u.range_sigma_m)
         var_a = uwb_range.anchor_var_enu(u.anchor_hacc_m, u.anchor_vacc_m)
         var_a = np.where(np.isfinite(var_a), var_a, 100.0)
         s_rng.append(math.sqrt(var + float(np.max(var_a)) + b_var))

@@ -42,6 +42,8 @@ COUNTERS = (
     "uwb_rejected",
     "uwb_refused",
     "uwb_turns",
+    "uwb_tied",
+    "uwb_untied",
     "inits",
 )
 """The navigator's counters (all start at zero)."""

@@ -2,7 +2,8 @@
 <mavlink>
   <!-- coopnav: cooperative UAV/UGV navigation (raw GNSS, navigation solution, planner,
        lockstep handshake, simulator truth).  MAVLink 2 only (ids above 255).
-       UWB ranges travel as development.xml's RANGING_BEACON (id 513).
+       UWB ranges travel as development.xml's RANGING_BEACON (id 513), the radio's signal
+       powers in COOPNAV_UWB_SIGNAL just before it.
        Message ids 44400-44499 are used by no dialect shipped with pymavlink
        (tests/unit/test_dialect.py scans them all).
        Time fields named t_gps are continuous GPS seconds since 1980-01-06 (no leap
@@ -216,6 +217,14 @@
       <field type="float" name="timeout" units="s">Lockstep: how long the simulator waits for the answer before it exits.</field>
       <field type="uint8_t" name="clock" enum="COOPNAV_SIM_CLOCK">Clock mode.</field>
       <field type="uint8_t" name="state" enum="COOPNAV_SIM_STATE">State.</field>
+    </message>
+    <message id="44407" name="COOPNAV_UWB_SIGNAL">
+      <description>What a UWB radio reports of the signal of one range (a DW1000/DW3000-style receiver's diagnostics), sent just before the RANGING_BEACON of the same range (same time_usec, beacon_id and sequence). A blocked direct path lowers the first path's power against the total: RANGING_BEACON's SIGNAL_POOR is set when rx_power - fp_power exceeds 6 dB.</description>
+      <field type="uint64_t" name="time_usec" units="us">Timestamp of the range (UNIX epoch), as in its RANGING_BEACON.</field>
+      <field type="uint16_t" name="beacon_id" instance="true">ID of the ranging beacon, as in its RANGING_BEACON.</field>
+      <field type="uint8_t" name="sequence">Sequence number of its RANGING_BEACON.</field>
+      <field type="float" name="rx_power" units="dBm" invalid="NaN">Estimated total received power.</field>
+      <field type="float" name="fp_power" units="dBm" invalid="NaN">Estimated first-path power.</field>
     </message>
   </messages>
 </mavlink>
