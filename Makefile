@@ -28,7 +28,7 @@ demo: $(STAMP)
 	$(VENV)/bin/coopnav demo
 
 test: style
-	MPLBACKEND=Agg $(PY) -m pytest -q
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
 
 test-fast: style
 	MPLBACKEND=Agg $(PY) -m pytest -q -m "not slow and not integration"

@@ -390,11 +390,11 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool)
         e["report"] = list(files.written)
         e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
     if e["run"] is not None:
-        out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}")
+        out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}", soft_wrap=True)
     for note in e["notes"]:
-        out.print(f"{s.path}: {note}")
+        out.print(f"{s.path}: {note}", soft_wrap=True)
     if e["report"]:
-        out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+        out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}", soft_wrap=True)
 
 
 class _Dashboard:

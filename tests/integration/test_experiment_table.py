@@ -36,7 +36,8 @@ def tiny(tmp_path_factory):
 
 def test_json_has_exactly_the_issues_keys(tiny):
     res, _ = tiny
-    assert set(res) == {"constellation", "scenario", "runs", "duration_s", "strategies"}
+    assert set(res) == {"constellation", "scenario", "runs", "duration_s", "filter_model",
+                        "strategies"}  # fmt: skip
     assert (res["constellation"], res["scenario"], res["runs"], res["duration_s"]) == (
         "gps", "building", 2, 30.0,
     )  # fmt: skip
@@ -141,8 +142,11 @@ def test_bad_flags_give_one_line_and_exit_2(flags, capsys, tmp_path):
 def test_regional_drives_toward_its_target_in_closed_loop():
     """Eq. 19-20 as printed step away from the grid's best point; ours toward it: over 20
     epochs the UGV's reported position closes on the planner's target by about 1 m each
-    (seed 0 starts the UGV ~110 m out, clear of the ~80 m keep-out radius in force)."""
-    r = table.fly(table.Job("building", "gps", 0, 21.0, "regional", record=True))["record"]
+    (seed 0 starts the UGV ~110 m out, clear of the ~80 m keep-out radius in force). The
+    filter is given the scenario's models: this is a test of the planner's step, and with
+    mismatched models the filter's first solutions hold the UGV still for two epochs."""
+    job = table.Job("building", "gps", 0, 21.0, "regional", record=True, filter_model="matched")
+    r = table.fly(job)["record"]
     ok = np.isfinite(r.planner_target_enu_m).all(axis=1) & np.isfinite(r.ugv_pos_enu_m).all(axis=1)
     d = np.hypot(*(r.planner_target_enu_m[ok, :2] - r.ugv_pos_enu_m[ok, :2]).T)
     assert ok.sum() >= 15
