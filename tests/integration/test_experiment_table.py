@@ -20,6 +20,7 @@ STRATEGY_KEYS = {
     "runs", "anees", "anees_band", "anees_in_band", "anees_inside", "tail_low", "tail_high",
     "nees_ratio_median", "nees_ratio_in_range",
     "pdop_gnss_median", "pdop_aug_median", "per_run",
+    "keepout_radius_m", "keepout_violation_s", "keepout_runs_violated", "ugv_min_distance_m",
 }  # fmt: skip
 
 
@@ -37,7 +38,7 @@ def tiny(tmp_path_factory):
 def test_json_has_exactly_the_issues_keys(tiny):
     res, _ = tiny
     assert set(res) == {"constellation", "scenario", "runs", "duration_s", "filter_model",
-                        "strategies"}  # fmt: skip
+                        "strategies", "comparisons", "paper"}  # fmt: skip
     assert (res["constellation"], res["scenario"], res["runs"], res["duration_s"]) == (
         "gps", "building", 2, 30.0,
     )  # fmt: skip
@@ -48,7 +49,8 @@ def test_json_has_exactly_the_issues_keys(tiny):
         assert s["rms_3d_m"] > 0 and 0.0 <= s["anees_in_band"] <= 1.0 and s["runs"] == 2
         assert s["anees_band"][0] < 3.0 < s["anees_band"][1]
         for p in s["per_run"]:
-            assert {"nees_mean", "nees_ratio", "tail_low", "tail_high"} <= set(p)
+            assert {"nees_mean", "nees_ratio", "tail_low", "tail_high", "keepout_radius_m",
+                    "keepout_violation_s", "ugv_min_distance_m"} <= set(p)  # fmt: skip
         # the table's RMS is the mean of the runs' RMS (the paper's "average RMS")
         per = [p["rms_3d_m"] for p in s["per_run"] if p["rms_3d_m"] is not None]
         assert s["rms_3d_m"] == pytest.approx(np.mean(per), abs=1e-12)
