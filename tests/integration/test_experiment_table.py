@@ -158,23 +158,23 @@ def test_regional_drives_toward_its_target_in_closed_loop():
 def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
     """``feasible`` plans on the filter's P, the anchor's reported accuracy and the lines of
     sight of the ranges fused so far (one per 2 m of the UGV's travel)."""
-    import coopnav_mav.core.companion as companion
+    import coopnav_mav.core.planning as planning
 
     seen = []
-    real = companion.plan_step
+    real = planning.plan_steps
 
     def spy(*args, **kw):
         seen.append(kw)
         return real(*args, **kw)
 
-    monkeypatch.setattr(companion, "plan_step", spy)
+    monkeypatch.setattr(planning, "plan_steps", spy)
     table.fly(table.Job("building", "gps", 4, 15.0, "feasible"))
     assert len(seen) >= 10
     last = seen[-1]
     assert last["P_pos_enu_m2"].shape == (3, 3)
-    A = last["anchor_cov_enu_m2"]
+    (A,) = last["anchor_covs"]
     assert A.shape == (3, 3) and 0.0 < A[0, 0] == A[1, 1] < 100.0 and A[2, 2] > 0.0
-    hist = np.atleast_2d(last["prev_anchor_enu_m"])
+    hist = np.atleast_2d(last["prev_anchors"][0])
     assert 2 <= len(hist) <= 10  # ~14 m of travel at 1 m per epoch, one point per 2 m
     assert np.all(np.linalg.norm(np.diff(hist, axis=0), axis=1) >= 2.0)
-    assert last["prev_target_enu_m"] is not None
+    assert last["prev_targets"][0] is not None
