@@ -2,7 +2,9 @@
 
 :func:`summarize` reads any log :func:`tools.logread.detect_format` recognises and returns
 a :class:`LogSummary`: the messages by type with their count and mean rate (count over the
-log's span), the span in UTC, bad/corrupt chunks and a torn tail, the MAVLink versions,
+log's span: the data's own time, HIL_SENSOR's ``time_usec``, when the log holds it -- a
+lockstep log's records span a fraction of its flight -- else the records' stamps), the span
+in UTC, bad/corrupt chunks and a torn tail, the MAVLink versions,
 the systems and components seen (with what their HEARTBEAT says they are), and -- the
 point of it -- what the companion needs that is missing and what can still be done:
 
@@ -46,6 +48,12 @@ from .logread import DATAFLASH, FORMAT_NAMES, TLOG, LogError, TlogReader, detect
 UGV_SYSID = 2
 """The UGV's MAVLink system id (the codec's default vehicle map: 1 UAV, 2 UGV)."""
 HEARTBEAT_ID = 0
+HIL_SENSOR_ID = 107
+"""HIL_SENSOR: its ``time_usec`` (the payload's first field, a uint64) is the data's own
+clock, which a lockstep or sped-up simulation runs faster than the wall clock the tlog
+stamps its records with."""
+UNIX_US_MIN = 10**15  # a time_usec below this (2001) is a boot clock, not UNIX time
+CLOCKS_AGREE = 0.05  # data and wall spans within 5 %: a real-time log
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,6 +139,9 @@ class LogSummary:
     systems: tuple[SystemSeen, ...] = ()
     time_backwards: int = 0
     firmware: str = ""
+    # the data's own clock (HIL_SENSOR time_usec), s; NaN when the log has none
+    data_t_first_s: float = math.nan
+    data_t_last_s: float = math.nan
 
     @property
     def format_name(self) -> str:
@@ -142,7 +153,23 @@ class LogSummary:
 
     @property
     def duration_s(self) -> float:
+        """The span of the tlog's own record stamps (the wall clock of the recorder)."""
         return self.t_last_unix_s - self.t_first_unix_s
+
+    @property
+    def data_duration_s(self) -> float:
+        """The span of the data's own clock (HIL_SENSOR); NaN without one."""
+        return self.data_t_last_s - self.data_t_first_s
+
+    @property
+    def faster_than_real_time(self) -> bool:
+        """The data's clock ran faster than the recorder's (a lockstep or sped-up run)."""
+        d, w = self.data_duration_s, self.duration_s
+        return math.isfinite(d) and w > 0 and d > w * (1.0 + CLOCKS_AGREE)
+
+    @property
+    def _data_is_unix(self) -> bool:
+        return math.isfinite(self.data_t_first_s) and self.data_t_first_s * 1e6 >= UNIX_US_MIN
 
     def count(self, name: str) -> int:
         return next((m.count for m in self.messages if m.name == name), 0)
@@ -161,6 +188,10 @@ class LogSummary:
             "t_first_utc": _utc(self.t_first_unix_s),
             "t_last_utc": _utc(self.t_last_unix_s),
             "duration_s": _num(self.duration_s),
+            "data_t_first_utc": _utc(self.data_t_first_s) if self._data_is_unix else None,
+            "data_t_last_utc": _utc(self.data_t_last_s) if self._data_is_unix else None,
+            "data_duration_s": _num(self.data_duration_s),
+            "rates_over": "data" if math.isfinite(self.data_duration_s) else "records",
             "bad_chunks": self.bad_chunks,
             "bad_bytes": self.bad_bytes,
             "bad_crc_ids": dict(self.bad_crc_ids),
@@ -217,12 +248,16 @@ def _summarize_tlog(path: Path) -> LogSummary:
     kinds: dict[tuple[int, int], str] = {}
     backwards = 0
     t_prev = -math.inf
+    data_first, data_last = math.inf, -math.inf
     for t, fr in reader:
         if fr[0] == MAGIC_V2:
             msgid, sysid, compid, hlen = fr[7] | (fr[8] << 8) | (fr[9] << 16), fr[5], fr[6], 10
         else:
             msgid, sysid, compid, hlen = fr[5], fr[3], fr[4], 6
         counts[msgid, sysid, compid] += 1
+        if msgid == HIL_SENSOR_ID:  # MAVLink 2 trims trailing zeros: pad back to 8 bytes
+            us = int.from_bytes(bytes(fr[hlen : hlen + min(8, fr[1])]).ljust(8, b"\0"), "little")
+            data_first, data_last = min(data_first, us * 1e-6), max(data_last, us * 1e-6)
         if msgid not in first:
             first[msgid] = t
         last[msgid] = t
@@ -237,6 +272,10 @@ def _summarize_tlog(path: Path) -> LogSummary:
     assert HEADER_LEN_V1 == 6 and HEADER_LEN_V2 == 10  # the offsets used above
     t0, t1 = min(first.values()), max(last.values())
     span = t1 - t0
+    if not math.isfinite(data_first):
+        data_first = data_last = math.nan
+    elif data_last > data_first:  # rates over the data's own time
+        span = data_last - data_first
     by_id: Counter = Counter()
     systems_of: dict[int, set[int]] = {}
     per_sys: Counter = Counter()
@@ -272,6 +311,8 @@ def _summarize_tlog(path: Path) -> LogSummary:
         mavlink_versions=tuple((k, v) for k, v in versions.items() if v),
         systems=systems,
         time_backwards=backwards,
+        data_t_first_s=data_first,
+        data_t_last_s=data_last,
     )
 
 
@@ -401,7 +442,18 @@ def render(s: LogSummary):
     if s.firmware:
         head.append(f", {s.firmware}")
     head.append("\n")
-    if math.isfinite(s.t_first_unix_s):
+    if s.faster_than_real_time:
+        when = (
+            f"{_utc_text(s.data_t_first_s)} to {_utc_text(s.data_t_last_s)} "
+            if s._data_is_unix
+            else ""
+        )
+        head.append(
+            f"data time {when}({s.data_duration_s:.1f} s of flight, by HIL_SENSOR), recorded "
+            f"in {s.duration_s:.1f} s of wall time (a lockstep or sped-up run: rates are per "
+            f"second of data time); {s.n_messages:,} messages of {len(s.messages)} types\n"
+        )
+    elif math.isfinite(s.t_first_unix_s):
         head.append(
             f"{_utc_text(s.t_first_unix_s)} to {_utc_text(s.t_last_unix_s)} ({s.duration_s:.1f} s), "
             f"{s.n_messages:,} messages of {len(s.messages)} types\n"

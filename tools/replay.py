@@ -185,16 +185,17 @@ def run_companion(
     codec, frames = _frames(records, signing_key)
     vehicles = codec.vehicles
     inputs = (*EVENT_TYPES, SimStatus)
-    n_in = n_out = acks = gotos = 0
+    n_in = n_out = acks = gotos = epochs = 0
     recorded = ""
     outputs: list | None = [] if keep_outputs else None
 
     def release(rels) -> None:
-        nonlocal gotos
+        nonlocal gotos, epochs
         for rel in rels:
             outs = feed.release(rel)
             if outs is None:
                 continue
+            epochs += 1
             gotos += sum(type(o) is UgvGoto for o in outs)
             if outputs is not None:
                 outputs.extend(outs)
@@ -228,6 +229,7 @@ def run_companion(
         rejected=dict(rejected),
         waypoints_sent=gotos,
         strategy=cfg.strategy,
+        epochs=epochs,
     )
     return ReplayResult(feed.record.build(), counters, "replayed", recorded,
                         Counter(codec.counters), outputs)  # fmt: skip
@@ -349,16 +351,20 @@ def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
         raise UserError(str(exc)) from None
     dash = _Dashboard(out) if args.dashboard else None
     bar = progress(sys.stderr.isatty() and dash is None, total, "replay", unit="bytes")
+    lines: list[str] = []  # printed once the bar (or the dashboard) is gone
     try:
         with bar as advance:
             for s in ready:
-                _replay_one(args, s, by_path[s.path], dash, advance, out, len(ready) > 1)
+                lines += _replay_one(args, s, by_path[s.path], dash, advance, len(ready) > 1)
     finally:
         if dash is not None:
             dash.stop()
+    for line in lines:
+        out.print(line, soft_wrap=True)
 
 
-def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool) -> None:
+def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> list[str]:
+    """Replay one log into its entry ``e``; the lines to print about it."""
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.runrecord import run_summary
 
@@ -389,12 +395,12 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool)
         files = write_report(rec, d, summary=e["run"])
         e["report"] = list(files.written)
         e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
-    if e["run"] is not None:
-        out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}")
-    for note in e["notes"]:
-        out.print(f"{s.path}: {note}")
+    lines = [f"{s.path}: {note}" for note in e["notes"]]
     if e["report"]:
-        out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+        lines.append(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+    if e["run"] is not None:
+        lines.append(f"{s.path}: {res.mode} run: {run_line(e['run'])}")
+    return lines
 
 
 class _Dashboard:
@@ -422,21 +428,11 @@ class _Dashboard:
         self.live.stop()
 
 
-def run_line(summary: dict, n_epochs: int) -> str:
-    """One line of a run summary (the JSON's numbers, rounded for reading)."""
+def run_line(summary: dict) -> str:
+    """One line of a run summary, in words (:func:`coopnav_mav.ui.summary.summary_line`)."""
+    from coopnav_mav.ui.summary import summary_line
 
-    def f(x, fmt=".2f"):
-        return "-" if x is None else format(x, fmt)
-
-    rms = summary["rms_enu_m"]
-    return (
-        f"{n_epochs} epochs over {summary['duration_s']:.0f} s, strategy {summary['strategy']}; "
-        f"RMS E/N/U {'/'.join(f(v) for v in rms) if rms else '- (no truth)'} m; "
-        f"PDOP median GNSS {f(summary['pdop_gnss_median'])}, "
-        f"augmented {f(summary['pdop_aug_median'])}; "
-        f"UWB used {summary['uwb_used']}, rejected {summary['uwb_rejected']}; "
-        f"UGV path {summary['ugv_path_m']:.1f} m"
-    )
+    return summary_line(summary)
 
 
 if __name__ == "__main__":

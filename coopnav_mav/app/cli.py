@@ -206,23 +206,17 @@ def _listening(prog: str, opts, config: str | None) -> None:
 
 
 def _report(app, prog: str) -> None:
+    from coopnav_mav.ui.summary import summary_line
+
     s = app.summary or {}
-    rms = s.get("rms_3d_m")
-    pg, pa = s.get("pdop_gnss_median"), s.get("pdop_aug_median")
-
-    def f(x, spec=".2f"):
-        return "n/a" if x is None else format(x, spec)
-
     # waypoints are confirmed by the target the UGV reports (Rover acks no
     # SET_POSITION_TARGET), COMMAND_ACKs answer only mode and arming commands
     sup = getattr(app, "sup", None)
     confirmed = sup.counters["target_confirmed"] if sup is not None else 0
-
     print(
-        f"{prog}: {app.end_reason or app.status}; {app.epochs} epochs, strategy {s.get('strategy')}, "
-        f"3D RMS {f(rms)} m, median PDOP {f(pg)} GNSS / {f(pa)} with UWB, "
-        f"UGV path {f(s.get('ugv_path_m'), '.1f')} m, {s.get('waypoints_sent', 0)} waypoints "
-        f"({confirmed} confirmed by the UGV's target report), {s.get('acks', 0)} command acks",
+        f"{prog}: {app.end_reason or app.status}; {summary_line(s)}; "
+        f"{s.get('waypoints_sent', 0)} waypoints ({confirmed} confirmed by the UGV's target "
+        f"report), {s.get('acks', 0)} command acks",
         file=sys.stderr,
     )
 

@@ -550,7 +550,7 @@ class CompanionApp:
         )
 
     def make_summary(self) -> dict:
-        """The run's summary (``run_summary``: exactly issue #12's keys)."""
+        """The run's summary (``run_summary``: :data:`~coopnav_mav.core.runrecord.SUMMARY_KEYS`)."""
         rejected: Counter[str] = Counter()
         n_in = n_out = 0
         for lk in self.links:
@@ -565,5 +565,6 @@ class CompanionApp:
             rejected=dict(rejected),
             waypoints_sent=self.sup.waypoints_sent if self.sup is not None else 0,
             strategy=self.cfg.strategy,
+            epochs=self.epochs,
         )
         return run_summary(self.record.build(), counters)

@@ -20,7 +20,7 @@ position).  The error ``pos_enu_m - truth_pos_enu_m`` equals ``R^T (pos_ecef - t
 exactly (the frame is affine in ECEF).
 
 :func:`run_summary` gives the summary of a run with exactly the keys of
-``coopnav run --summary-json`` (:data:`SUMMARY_KEYS`, issue #12), from a record and the
+``coopnav run --summary-json`` (:data:`SUMMARY_KEYS`), from a record and the
 link's counters (:class:`RunCounters`): the live app and the replay share it.
 """
 
@@ -55,6 +55,9 @@ carries microseconds; the simulator stamps truth, ranges and UGV states at the e
 SUMMARY_KEYS = (
     "duration_s",
     "strategy",
+    "epochs",
+    "epochs_with_solution",
+    "availability",
     "rms_enu_m",
     "rms_3d_m",
     "nees_mean",
@@ -63,7 +66,9 @@ SUMMARY_KEYS = (
     "tail_low",
     "tail_high",
     "pdop_gnss_median",
+    "pdop_gnss_no_fix",
     "pdop_aug_median",
+    "pdop_aug_no_fix",
     "uwb_used",
     "uwb_rejected",
     "ugv_path_m",
@@ -147,7 +152,8 @@ class RunCounters:
     """What the link knows about a run that the record does not.  ``None`` fields are
     taken from the record: ``waypoints_sent`` its goto count, ``uwb_used``/``uwb_rejected``
     its epochs flagged ``UWB_USED``/``UWB_REJECTED``, ``duration_s`` its span,
-    ``strategy`` the planner's reported one."""
+    ``strategy`` the planner's reported one, ``epochs`` (the epochs that ended, with a
+    solution or not) its solutions."""
 
     messages_in: int = 0
     messages_out: int = 0
@@ -158,6 +164,7 @@ class RunCounters:
     uwb_rejected: int | None = None
     duration_s: float | None = None
     strategy: str | None = None
+    epochs: int | None = None
 
 
 class RecordBuilder:
@@ -543,11 +550,17 @@ def path_length_m(track_m: np.ndarray, deadband_m: float = PATH_DEADBAND_M) -> f
 def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
     """The run's summary, JSON-ready, with exactly :data:`SUMMARY_KEYS` in that order.
 
-    * ``rms_enu_m`` [E, N, U] and ``rms_3d_m`` over the epochs with truth; null without;
+    * ``epochs`` (every epoch that ended), ``epochs_with_solution`` and their ratio
+      ``availability``: what every figure below is taken over;
+    * ``rms_enu_m`` [E, N, U] and ``rms_3d_m`` over the epochs with a solution and truth;
+      null without;
     * the two-sided consistency over those epochs (:mod:`coopnav_mav.core.consistency`):
       ``nees_mean`` with ``nees_band`` (one run's two-sided 95 % band), ``nees_ratio``,
       ``tail_low``, ``tail_high``; null without truth;
-    * ``pdop_*_median`` over the finite PDOPs; null without;
+    * ``pdop_*_median`` over every epoch with a solution, an epoch without a fix (an
+      infinite PDOP: fewer than four satellites) included, and beside each the share of
+      those epochs without a fix (``pdop_*_no_fix``); a median that is itself "no fix"
+      (more than half the epochs) is null, as is one without epochs;
     * ``ugv_path_m``: the horizontal length of the UGV's reported track
       (:func:`path_length_m`, a 1 m deadband against its jitter);
     * the rest from ``counters`` (:class:`RunCounters`, whose ``None`` fields fall back to
@@ -576,9 +589,13 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
     else:
         duration = float(r.t_gps_s[-1] - r.t_gps_s[0]) if r.n_epochs > 1 else 0.0
     health = r.health
+    epochs = int(c.epochs) if c.epochs is not None else r.n_epochs
     out = {
         "duration_s": duration,
         "strategy": c.strategy if c.strategy is not None else (r.strategy or None),
+        "epochs": epochs,
+        "epochs_with_solution": r.n_epochs,
+        "availability": r.n_epochs / epochs if epochs else None,
         "rms_enu_m": rms_enu,
         "rms_3d_m": rms_3d,
         "nees_mean": fig["nees_mean"],
@@ -586,8 +603,10 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
         "nees_ratio": fig["nees_ratio"],
         "tail_low": fig["tail_low"],
         "tail_high": fig["tail_high"],
-        "pdop_gnss_median": median_finite(r.pdop_gnss),
-        "pdop_aug_median": median_finite(r.pdop_aug),
+        "pdop_gnss_median": median_all(r.pdop_gnss),
+        "pdop_gnss_no_fix": no_fix_share(r.pdop_gnss),
+        "pdop_aug_median": median_all(r.pdop_aug),
+        "pdop_aug_no_fix": no_fix_share(r.pdop_aug),
         "uwb_used": int(c.uwb_used)
         if c.uwb_used is not None
         else int(np.count_nonzero(health & NavHealth.UWB_USED)),
@@ -617,6 +636,23 @@ def median_finite(x: np.ndarray) -> float | None:
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
     return float(np.median(x)) if x.size else None
+
+
+def median_all(pdop: np.ndarray) -> float | None:
+    """The median PDOP over every epoch that has one, an infinite one (no fix) included:
+    None when there is none or when the median itself is infinite (a JSON null; the
+    share of epochs without a fix, :func:`no_fix_share`, says which)."""
+    x = np.asarray(pdop, dtype=float)
+    x = x[~np.isnan(x)]
+    return finite_or_none(float(np.median(x))) if x.size else None
+
+
+def no_fix_share(pdop: np.ndarray) -> float | None:
+    """The share of the epochs with a PDOP whose PDOP is infinite (no fix: fewer than four
+    satellites); None without epochs."""
+    x = np.asarray(pdop, dtype=float)
+    x = x[~np.isnan(x)]
+    return float(np.mean(np.isinf(x))) if x.size else None
 
 
 def solution_error(sol: NavSolution, truth_pos_ecef_m: np.ndarray) -> tuple[np.ndarray, float]:

@@ -37,7 +37,10 @@ def _cli(argv, capsys):
 def test_own_log_replays_into_report_and_json(own, tmp_path, capsys):
     rc, out, err = _cli([own, "--report", tmp_path / "rep", "--json", tmp_path / "r.json"], capsys)
     assert rc == 0 and err == "", err
-    assert "the companion can run on this log" in out and "replayed run: 20 epochs" in out
+    assert (
+        "the companion can run on this log" in out
+        and "replayed run: 20 of 20 epochs with a solution" in out
+    )
     j = json.loads((tmp_path / "r.json").read_text())
     (e,) = j["logs"]
     assert e["mode"] == "replayed" and e["summary"]["companion_ready"] and e["notes"] == []
@@ -162,7 +165,7 @@ def test_recorded_mode_reads_the_live_runs_outputs(own):
 
 def test_the_dashboard_draws_the_replay(own, capsys):
     rc = replay.main([str(own), "--dashboard"])
-    assert rc == 0 and "replayed run: 20 epochs" in capsys.readouterr().out
+    assert rc == 0 and "replayed run: 20 of 20 epochs" in capsys.readouterr().out
 
 
 def test_strategy_note_says_what_a_recorded_ugv_means():
