@@ -20,7 +20,10 @@ class OutputError(UserError):
 
 
 def check_writable(path: str | None) -> None:
-    """Fail before a long run, not after it, when an output file cannot be written."""
+    """Fail before a long run, not after it, when an output file cannot be written: the
+    file is opened for appending (and removed again when it did not exist), so what the
+    permission bits do not say -- a read-only or virtual file system, a full quota, root on
+    ``/proc`` -- is found now."""
     if path is None:
         return
     parent = os.path.dirname(os.path.abspath(path))
@@ -28,8 +31,32 @@ def check_writable(path: str | None) -> None:
         raise OutputError(f"cannot write {path}: it is a directory")
     if not os.path.isdir(parent):
         raise OutputError(f"cannot write {path}: no such directory")
-    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
-        raise OutputError(f"cannot write {path}: not writable")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if not existed:
+        with contextlib.suppress(OSError):
+            os.remove(path)
+
+
+def check_dir_writable(path: str | None) -> None:
+    """An output directory: created now when missing (its parent must exist), and a file
+    can be made in it; otherwise one line (:class:`OutputError`) before any work."""
+    if path is None:
+        return
+    import tempfile  # here: the command lines' --help must stay light
+
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise OutputError(f"cannot write into {path}: not a directory")
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write into {path}: {exc.strerror or exc}") from None
 
 
 def write_json(path: str, payload: dict) -> None:

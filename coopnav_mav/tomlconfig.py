@@ -160,6 +160,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """The tables of a TOML file (:class:`ConfigError` when it is missing, unreadable or not
     TOML)."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{path}: a directory, not a config file")
     if not p.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:

@@ -79,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace one scenario value, e.g. ugv.initial_mode=GUIDED, "
                    "ugv.initial_armed=true (a TOML value; anything else is a string)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no summary line at exit")
+    p.add_argument("--check", action="store_true",
+                   help="only check the scenario and the options (exit 0, or 2 with one line)")  # fmt: skip
     p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
                    help="stop when process PID ends, however it ends (coopnav demo's)")  # fmt: skip
     return p
@@ -91,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.parent_pid is not None:
             exit_with_parent(args.parent_pid)
         sim = _setup(args)
+        if sim is None:  # --check: all is well
+            return EXIT_OK
     except SystemExit as exc:  # the parser has printed its one line (or --help)
         return int(exc.code or 0)
     except UserError as exc:
@@ -146,7 +150,7 @@ def _setting(text: str) -> tuple[str, object]:
         return key.strip(), value.strip()
 
 
-def _setup(args) -> Simulation:
+def _setup(args) -> Simulation | None:
     from coopnav_mav.link.signing import SigningKeyError, parse_key
     from coopnav_mav.link.transports import LinkError, parse_url
     from sitl_sim.lockstep import DEFAULT_TIMEOUT_S, STARTUP_TIMEOUT_S
@@ -173,6 +177,8 @@ def _setup(args) -> Simulation:
     overrides |= dict(_setting(s) for s in args.set)
     try:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
+        if args.check:
+            return None
         world = World(scenario, args.seed)
     except ValueError as exc:  # ScenarioError is a ValueError
         raise UserError(str(exc).splitlines()[0]) from None

@@ -6,23 +6,10 @@ from __future__ import annotations
 import os
 
 # the JSON writer and the file check live with the CLI plumbing the flight path uses too
-from coopnav_mav.cliutil import OutputError, check_writable, write_json
+from coopnav_mav.cliutil import OutputError, check_dir_writable, check_writable, write_json
 
 __all__ = ["OutputError", "check_dir_writable", "check_writable", "make_dir", "save_figure",
            "write_json"]  # fmt: skip
-
-
-def check_dir_writable(path: str | None) -> None:
-    """An output directory: it exists and is writable, or its parent is (it is created)."""
-    if path is None:
-        return
-    if os.path.isdir(path):
-        if not os.access(path, os.W_OK):
-            raise OutputError(f"cannot write into {path}: not writable")
-        return
-    if os.path.exists(path):
-        raise OutputError(f"cannot write into {path}: not a directory")
-    check_writable(path)
 
 
 def make_dir(path: str) -> None:

@@ -259,8 +259,13 @@ def _speed(text: str) -> float | None:
 
 def _add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG", help="tlog or DataFlash .bin file(s)")
-    p.add_argument("--report", metavar="DIR", help="write the figures and summary.json here")
-    p.add_argument("--json", metavar="FILE", help="write the log summaries and run summaries")
+    p.add_argument("--report", metavar="DIR",
+                   help="write the figures and summary.json here (default: none)")  # fmt: skip
+    p.add_argument("--export", metavar="DIR",
+                   help="write the replayed run for other viewers: MCAP (Foxglove, "
+                   "PlotJuggler), RTKLIB .pos, GeoJSON and CSV (default: none)")  # fmt: skip
+    p.add_argument("--json", metavar="FILE",
+                   help="write the log summaries and run summaries (default: none)")  # fmt: skip
     p.add_argument(
         "--speed", type=_speed, default=None, metavar="X|max",
         help="replay at X times real time, or max (default) as fast as the CPU allows",
@@ -307,6 +312,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_writable(args.json)
         check_dir_writable(args.report)
+        if args.export is not None:
+            from coopnav_mav.export import check_export
+
+            check_export(args.export)
         if args.config:
             try:
                 companion_config(args.config)  # a bad file: one line before any log is read
@@ -334,7 +343,7 @@ def _run(args: argparse.Namespace) -> int:
             continue
         out.print(render(s))
         entries.append({"path": s.path, "summary": s.to_json(), "mode": None, "run": None,
-                        "report": [], "notes": []})  # fmt: skip
+                        "report": [], "export": [], "notes": []})  # fmt: skip
         if s.companion_ready:
             ready.append(s)
     if ready:
@@ -395,9 +404,18 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> l
         files = write_report(rec, d, summary=e["run"])
         e["report"] = list(files.written)
         e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
+    if args.export and rec.n_epochs:
+        from coopnav_mav.export import write_export
+
+        d = os.path.join(args.export, Path(s.path).stem) if several else args.export
+        ex = write_export(rec, d)
+        e["export"] = list(ex.written)
+        e["notes"] += [f"{k} not exported: {why}" for k, why in ex.skipped.items()]
     lines = [f"{s.path}: {note}" for note in e["notes"]]
     if e["report"]:
         lines.append(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+    if e.get("export"):
+        lines.append(f"{s.path}: export in {os.path.dirname(e['export'][0])}")
     if e["run"] is not None:
         lines.append(f"{s.path}: {res.mode} run: {run_line(e['run'])}")
     return lines

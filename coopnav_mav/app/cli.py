@@ -35,44 +35,63 @@ CONFIG_ENV = "COOPNAV_CONFIG"
 SYSTEM_CONFIG = "/etc/coopnav/coopnav.toml"
 
 # coopnav demo: the building beside its wall (half the sky blocked below 50 deg), the UGV
-# driving to where its range helps most (feasible).  Seed 3 of the first ten shows the
-# point best: three satellites above the wall (no GNSS-only fix, PDOP inf), and over four
-# minutes the error falls from 33 to 19 m and the sigma from 27 to 7 m (3D RMS 30 m;
-# the UGV parked, ends at 29 m and 14 m, 3D RMS 47 m); at 4x in about 60 s.
+# driving to where its range helps most (feasible), at a real place (the paper's home);
+# the seed draws the time, the wall's azimuth and the UGV's start.  README.md gives what
+# it shows.
 DEMO_SCENARIO = "building"
 DEMO_SEED = 3
 DEMO_DURATION_S = 240.0
 DEMO_SPEED = 4.0
 DEMO_CLOCK = "realtime"
+DEMO_PLACE = "West Virginia University, Morgantown, WV"
+DEMO_LLA = (39.6295, -79.9559, 300.0)  # deg, deg, m (ellipsoidal)
 CHILD_EXIT_GRACE_S = 5.0
+SIM_CHECK_TIMEOUT_S = 60.0
+
+URL_HELP = "udpin:HOST:PORT (listen), udpout:HOST:PORT (send), tcp:HOST:PORT or DEVICE,BAUD"
+ROLE_HELP = (
+    "planned: the planner steers the UGV; parked: a ranging anchor, never "
+    "commanded; absent: no UGV, no range (default: the config file's, else planned)"
+)
+STRATEGY_HELP = (
+    "how the planner moves the UGV: greedy, regional (the paper's) or feasible "
+    "(ours) (default: the config file's, else feasible)"
+)
+BACKEND_HELP = (
+    "how the UGV is commanded: pymavlink (our own MAVLink messages) or mavsdk "
+    "(MAVSDK's goto_location over the same link) (default pymavlink)"
+)
 
 
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--ugv-role", choices=UGV_ROLES, default=None,
-                   help="planned: the planner steers the UGV; parked: a ranging anchor, never "
-                        "commanded; absent: no UGV, no range (default: the config file's, "
-                        "else planned)")  # fmt: skip
-    p.add_argument("--strategy", choices=PLANNER_STRATEGIES, default=None,
-                   help="how the planner moves the UGV (default: the config file's, else "
-                        "feasible)")  # fmt: skip
-    p.add_argument("--summary-json", metavar="FILE", help="write the run's summary here")
-    p.add_argument("--headless", action="store_true", help="no dashboard (also when not a TTY)")
-    p.add_argument("--duration", type=positive_float, metavar="S",
-                   help="seconds of flight to run, from the first GNSS epoch")  # fmt: skip
-    p.add_argument("--tlog", metavar="FILE", help="record every frame in and out")
+def _common(p: argparse.ArgumentParser, duration_help: str) -> None:
+    p.add_argument("--ugv-role", choices=UGV_ROLES, default=None, help=ROLE_HELP)
+    p.add_argument("--strategy", choices=PLANNER_STRATEGIES, default=None, help=STRATEGY_HELP)
+    p.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink", help=BACKEND_HELP)
+    p.add_argument("--summary-json", metavar="FILE",
+                   help="write the run's summary here (default: none)")  # fmt: skip
+    p.add_argument("--headless", action="store_true",
+                   help="no dashboard: a progress line every 30 s on stderr instead (also "
+                   "when stdout is not a terminal)")  # fmt: skip
+    p.add_argument("--duration", type=positive_float, metavar="S", help=duration_help)
+    p.add_argument("--tlog", metavar="FILE",
+                   help="record every frame in and out, MAVProxy's format (default: none)")  # fmt: skip
+    p.add_argument("--export", metavar="DIR",
+                   help="at the end, write the run for other viewers: MCAP (Foxglove, "
+                   "PlotJuggler), RTKLIB .pos, GeoJSON and CSV (default: none)")  # fmt: skip
 
 
 def register(sub) -> None:
     run = sub.add_parser("run", help="the companion against a UAV and a UGV (MAVLink)",
                          description="Run the companion computer: UWB-augmented GNSS/INS for "
                          "the UAV, guided waypoints for the UGV.", strict=True)  # fmt: skip
-    run.add_argument("--uav", required=True, metavar="URL", help="UAV link (udpin:HOST:PORT...)")
-    run.add_argument("--ugv", required=True, metavar="URL", help="UGV link (udpin:HOST:PORT...)")
-    run.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink")
+    run.add_argument("--uav", required=True, metavar="URL", help=f"the UAV's link: {URL_HELP}")
+    run.add_argument("--ugv", required=True, metavar="URL", help=f"the UGV's link: {URL_HELP}")
     run.add_argument("--arm", action="store_true",
                      help="switch the UGV to GUIDED and arm it (default: wait for the operator "
                      "to; the UGV is steered only while GUIDED and armed)")  # fmt: skip
-    run.add_argument("--signing-key", metavar="HEX|FILE", help="MAVLink 2 signing key")
+    run.add_argument("--signing-key", metavar="HEX|FILE",
+                     help="MAVLink 2 signing key: 64 hex digits, or a file holding them or "
+                     "32 raw bytes (default: no signing)")  # fmt: skip
     run.add_argument("--output", action="append", choices=OUTPUTS, default=[], metavar="KIND",
                      help="send the fused solution to the UAV's autopilot as odometry "
                      "(ODOMETRY: ArduPilot, PX4), gps-input (GPS_INPUT: ArduPilot), "
@@ -84,23 +103,45 @@ def register(sub) -> None:
                      help="the same as --output gps-input")  # fmt: skip
     run.add_argument("--config", metavar="FILE.toml",
                      help=f"filter, planner, companion settings (default: ${CONFIG_ENV}, else "
-                     f"{SYSTEM_CONFIG} if it exists)")  # fmt: skip
+                     f"{SYSTEM_CONFIG} if it exists, else the built-in defaults)")  # fmt: skip
     run.add_argument("--wait", type=positive_float, metavar="S",
                      help="give up (exit status 1) when no vehicle is heard within S seconds "
                      "(default: wait for ever)")  # fmt: skip
-    _common(run)
+    _common(run, "seconds of flight to run, from the first GNSS epoch (default: until "
+                 "the simulator finishes, SIGTERM or Ctrl-C)")  # fmt: skip
     run.set_defaults(func=run_command)
 
     demo = sub.add_parser("demo", help="the companion against the simulator, with the dashboard",
                           description="Start coopnav-sim and the companion against it over "
                           "UDP on 127.0.0.1.", strict=True)  # fmt: skip
-    demo.add_argument("--scenario", default=DEMO_SCENARIO, help=f"default {DEMO_SCENARIO}")
-    demo.add_argument("--constellation", default=None, help="gps | gnss (default: the scenario's)")
-    demo.add_argument("--seed", type=int, default=DEMO_SEED, help=f"default {DEMO_SEED}")
-    demo.add_argument("--clock", choices=SIM_CLOCKS, default=DEMO_CLOCK)
-    demo.add_argument("--speed", type=positive_float, default=DEMO_SPEED, metavar="X",
-                      help=f"realtime factor (default {DEMO_SPEED:g})")  # fmt: skip
-    _common(demo)
+    demo.add_argument("--scenario", default=DEMO_SCENARIO, metavar="NAME|FILE.toml",
+                      help="a preset (building, urban-canyon, open-sky) or a scenario file "
+                      f"(default {DEMO_SCENARIO})")  # fmt: skip
+    demo.add_argument("--constellation", default=None, metavar="LIST",
+                      help="gps, gnss (GPS, Galileo, GLONASS, BeiDou) or system letters such "
+                      "as G,E (default: the scenario's)")  # fmt: skip
+    demo.add_argument("--seed", type=int, default=DEMO_SEED, metavar="N",
+                      help="draws the time, the wall or street and the UGV's start, and every "
+                      f"error of the simulation (default {DEMO_SEED})")  # fmt: skip
+    demo.add_argument("--lla", type=float, nargs=3, default=None,
+                      metavar=("LAT_DEG", "LON_DEG", "H_M"),
+                      help="where to fly (default, for a preset: "
+                      f"{' '.join(f'{v:g}' for v in DEMO_LLA)}, {DEMO_PLACE}; a scenario "
+                      "file's own place, or one drawn from the seed)")  # fmt: skip
+    demo.add_argument("--clock", choices=SIM_CLOCKS, default=DEMO_CLOCK,
+                      help="realtime: paced by --speed; lockstep: as fast as the CPU allows, "
+                      f"the same numbers every run (default {DEMO_CLOCK})")  # fmt: skip
+    demo.add_argument(
+        "--speed",
+        type=positive_float,
+        default=DEMO_SPEED,
+        metavar="X",
+        help=f"times real time, with --clock realtime (default {DEMO_SPEED:g})",
+    )
+    demo.add_argument("--config", metavar="FILE.toml",
+                      help="filter, planner, companion settings, as coopnav run --config "
+                      "(default: the built-in defaults)")  # fmt: skip
+    _common(demo, f"seconds of flight (default {DEMO_DURATION_S:g})")
     demo.set_defaults(func=demo_command)
 
 
@@ -183,14 +224,15 @@ def threading_main() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def _run(app, prog: str) -> int:
+def _run(app, prog: str) -> int | None:
+    """Run the app under the signal handlers; its exit status (None: an internal error,
+    said in one line)."""
     with _signals(app):
         try:
             code = app.run()
         except Exception as exc:  # not a user mistake: one line that says what
             print(f"{prog}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return EXIT_RUNTIME
-    _report(app, prog)
+            return None
     return EXIT_SIGINT if app.stopped_by == "SIGINT" else code
 
 
@@ -219,6 +261,10 @@ def _report(app, prog: str) -> None:
         f"report), {s.get('acks', 0)} command acks",
         file=sys.stderr,
     )
+    ex = getattr(app, "exported", None)
+    if ex is not None and ex.written:
+        names = ", ".join(os.path.basename(p) for p in ex.written)
+        print(f"{prog}: export in {os.path.dirname(ex.written[0])}: {names}", file=sys.stderr)
 
 
 # ------------------------------------------------------------------------- commands
@@ -233,8 +279,13 @@ def _options(args, uav: str, ugv: str, **kw):
             raise UserError(str(exc)) from None
     check_writable(args.summary_json)
     check_writable(args.tlog)
+    if args.export is not None:
+        from coopnav_mav.export import check_export
+
+        check_export(args.export)  # the packages it needs, and the directory
     return AppOptions(uav_url=uav, ugv_url=ugv, tlog=args.tlog, summary_json=args.summary_json,
-                      duration_s=args.duration, **kw)  # fmt: skip
+                      duration_s=args.duration, ugv_backend=args.ugv_backend,
+                      export_dir=args.export, **kw)  # fmt: skip
 
 
 def _outputs(names: list[str]) -> tuple[str, ...]:
@@ -252,41 +303,86 @@ def run_command(args) -> int:
     cfg = _companion_config(path, args)
     console = _console(args.headless)
     opts = _options(
-        args, args.uav, args.ugv, ugv_backend=args.ugv_backend, signing_key=key,
+        args, args.uav, args.ugv, signing_key=key,
         outputs=_outputs(args.output + ["gps-input"] * args.inject_gps_input),
         output_hz=args.output_rate, arm=args.arm, wait_s=args.wait, progress=console is None,
     )  # fmt: skip
     app = _open_app(opts, cfg, console)
     _listening("coopnav run", opts, path)
-    return _run(app, "coopnav run")
+    code = _run(app, "coopnav run")
+    if code is None:
+        return EXIT_RUNTIME
+    _report(app, "coopnav run")
+    return code
+
+
+def _sim_argv(args, duration_s: float, lla) -> list[str]:
+    """The simulator's command line: ``python -m sitl_sim`` (a child process: the flight
+    path never imports the simulator) with the demo's scenario, seed and place."""
+    argv = [sys.executable, "-m", "sitl_sim", "--scenario", args.scenario, "--seed",
+            str(args.seed), "--duration", f"{duration_s:g}"]  # fmt: skip
+    if args.constellation is not None:
+        argv += ["--constellation", args.constellation]
+    if lla is not None:
+        argv += [f"--set=lat_deg={lla[0]!r}", f"--set=lon_deg={lla[1]!r}", f"--set=h_m={lla[2]!r}"]
+    return argv
+
+
+def _check_simulation(argv: list[str]) -> None:
+    """The simulator checks the scenario and the demo's options (``--check``: it loads and
+    resolves the scenario, then exits) before anything starts: a bad one is its one line."""
+    check = [*argv, "--check", "--uav", "udpout:127.0.0.1:9", "--ugv", "udpout:127.0.0.1:9"]
+    try:
+        r = subprocess.run(check, stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                           timeout=SIM_CHECK_TIMEOUT_S)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise UserError(f"cannot start the simulator: {exc}") from None
+    if r.returncode != 0:
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        why = lines[-1] if lines else f"exit status {r.returncode}"
+        raise UserError(why.removeprefix("coopnav-sim: error: "))
 
 
 def demo_command(args) -> int:
-    cfg = _companion_config(None, args)
     duration = args.duration if args.duration is not None else DEMO_DURATION_S
+    preset = not args.scenario.endswith(".toml")
+    lla = tuple(args.lla) if args.lla is not None else (DEMO_LLA if preset else None)
+    sim = _sim_argv(args, duration, lla)
+    cfg = _companion_config(args.config, args)
     console = _console(args.headless)
     from coopnav_mav.link.transports import free_udp_port
 
-    pu, pg = free_udp_port(), free_udp_port()
+    if lla is None:
+        where = "the scenario's place"
+    else:
+        where = DEMO_PLACE if lla == DEMO_LLA else f"{lla[0]:.4f}, {lla[1]:.4f}"
     args.duration = None  # the simulator ends the run (FINISHED)
+    pu, pg = free_udp_port(), free_udp_port()
+    opts = _options(args, f"udpin:127.0.0.1:{pu}", f"udpin:127.0.0.1:{pg}",
+                    progress=console is None, arm=True,
+                    site=f"{args.scenario} at {where}")  # fmt: skip
+    _check_simulation(sim)
     # the demo is the UGV's operator: its Rover boots in HOLD, disarmed, and the demo
     # switches it to GUIDED and arms it (coopnav run --arm)
-    print("coopnav demo: arming the simulated UGV and switching it to GUIDED (as run --arm)",
-          file=sys.stderr)  # fmt: skip
-    opts = _options(args, f"udpin:127.0.0.1:{pu}", f"udpin:127.0.0.1:{pg}",
-                    progress=console is None, arm=True)  # fmt: skip
+    print(f"coopnav demo: {args.scenario}, seed {args.seed}, at {where}; the simulated UGV "
+          "is armed and switched to GUIDED (as run --arm)", file=sys.stderr)  # fmt: skip
     app = _open_app(opts, cfg, console)  # binds both ports before the simulator sends
-    argv = [
-        sys.executable, "-m", "sitl_sim", "--uav", f"udpout:127.0.0.1:{pu}",
-        "--ugv", f"udpout:127.0.0.1:{pg}", "--scenario", args.scenario, "--seed", str(args.seed),
-        "--duration", f"{duration:g}", "--clock", args.clock, "--speed", f"{args.speed:g}",
-        "--quiet", "--parent-pid", str(os.getpid()),  # it stops when we do, even by kill -9
-    ]  # fmt: skip
-    if args.constellation is not None:
-        argv += ["--constellation", args.constellation]
+    sim += [
+        "--uav",
+        f"udpout:127.0.0.1:{pu}",
+        "--ugv",
+        f"udpout:127.0.0.1:{pg}",
+        "--clock",
+        args.clock,
+        "--speed",
+        f"{args.speed:g}",
+        "--quiet",
+        "--parent-pid",
+        str(os.getpid()),
+    ]  # it stops when we do, even by kill -9
     with tempfile.TemporaryFile(mode="w+") as err:
         try:
-            child = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            child = subprocess.Popen(sim, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                      stderr=err, start_new_session=True)  # fmt: skip
         except OSError as exc:
             app.close()
@@ -298,10 +394,13 @@ def demo_command(args) -> int:
             sim_code = _stop_child(child, finished=app.asm.finished)
         err.seek(0)
         lines = [ln for ln in err.read().splitlines() if ln.strip()]
-    if sim_code not in (0, -signal.SIGTERM) and code == 0:
+    if sim_code not in (0, -signal.SIGTERM) and code in (0, None):
         why = lines[-1] if lines else f"exit status {sim_code}"
         print(f"coopnav demo: the simulator failed: {why}", file=sys.stderr)
         return 2 if sim_code == 2 else EXIT_RUNTIME
+    if code is None:
+        return EXIT_RUNTIME
+    _report(app, "coopnav demo")
     return code
 
 

@@ -104,6 +104,8 @@ class AppOptions:
     duration_s: float | None = None
     progress: bool = False  # headless: a line of progress every PROGRESS_PERIOD_S
     wait_s: float | None = None  # no UAV heard within this: end, exit status 1
+    export_dir: str | None = None  # at the end, the run for other viewers (coopnav_mav.export)
+    site: str = ""  # where the vehicles are, when the app knows it (the demo's place)
 
 
 class LinkStats:
@@ -224,6 +226,7 @@ class CompanionApp:
         self._next_coast = 0.0
         self.epochs = 0
         self.summary: dict | None = None
+        self.exported = None  # what --export wrote (coopnav_mav.export.ExportFiles)
         self.end_reason: str | None = None
         self.exit_code = 0
         self.stopped_by: str | None = None  # the signal's name that stopped the run
@@ -310,11 +313,27 @@ class CompanionApp:
             if self.dashboard is not None:
                 self.dashboard.update(self._view(self.clock()))
                 self.dashboard.stop()
-            self.summary = self.make_summary()
+            record = self.record.build()
+            self.summary = self.make_summary(record)
             if self.opts.summary_json is not None:
                 write_json(self.opts.summary_json, self.summary)
+            if self.opts.export_dir is not None:
+                self._export(record)
         finally:
             self._close_io()
+
+    def _export(self, record) -> None:
+        """``--export DIR``: the run for other viewers (:mod:`coopnav_mav.export`); a
+        failure now, after the run, is one line (the directory was checked at start)."""
+        from coopnav_mav.cliutil import UserError
+        from coopnav_mav.export import write_export
+
+        try:
+            files = write_export(record, self.opts.export_dir)
+        except UserError as exc:
+            print(f"coopnav: --export: {exc}", file=sys.stderr)
+            return
+        self.exported = files
 
     def _close_io(self) -> None:
         if self.sup is not None:
@@ -549,7 +568,7 @@ class CompanionApp:
             f"{self.sup.waypoints_sent} waypoints; {self.status}"
         )
 
-    def make_summary(self) -> dict:
+    def make_summary(self, record=None) -> dict:
         """The run's summary (``run_summary``: :data:`~coopnav_mav.core.runrecord.SUMMARY_KEYS`)."""
         rejected: Counter[str] = Counter()
         n_in = n_out = 0
@@ -567,4 +586,4 @@ class CompanionApp:
             strategy=self.cfg.strategy,
             epochs=self.epochs,
         )
-        return run_summary(self.record.build(), counters)
+        return run_summary(record if record is not None else self.record.build(), counters)
