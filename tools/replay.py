@@ -436,7 +436,7 @@ class _Dashboard:
     def epoch(self, feed) -> None:
         self.epochs += 1
         view = self.views.build(
-            feed.companion, epoch=None, links=(), ugv_mode="(recorded)", ugv_armed=True,
+            feed.companion, epoch=None, links=(), ugv_mode="as recorded", ugv_armed=None,
             status=f"replay: epoch {self.epochs}", elapsed_s=0.0,
             truth=feed.truth.get(feed.vehicle),
         )  # fmt: skip

@@ -41,7 +41,9 @@ def example_view() -> DashboardView:
     aug = tuple(p * (1.0 - 0.01 * k) for k, p in enumerate(gnss))
     return DashboardView(
         t_gps_s=1_400_000_123.0,
-        elapsed_s=123.0,
+        elapsed_s=31.0,
+        flight_s=123.0,
+        site="building at West Virginia University, Morgantown, WV",
         status="running: UGV to the regional target",
         strategy="regional",
         keepout_radius_m=70.0,

@@ -39,7 +39,7 @@ SYSTEM_CONFIG = "/etc/coopnav/coopnav.toml"
 # the seed draws the time, the wall's azimuth and the UGV's start.  README.md gives what
 # it shows.
 DEMO_SCENARIO = "building"
-DEMO_SEED = 3
+DEMO_SEED = 12
 DEMO_DURATION_S = 240.0
 DEMO_SPEED = 4.0
 DEMO_CLOCK = "realtime"

@@ -547,9 +547,14 @@ class CompanionApp:
         sup = self.sup
         return self.views.build(
             self.companion, epoch=self.companion.epoch, links=links, ugv_mode=sup.mode or "",
-            ugv_armed=bool(sup.armed), status=self.status, elapsed_s=now - self._t0,
+            ugv_armed=sup.armed, status=self.status, elapsed_s=now - self._t0,
             stale=stale or self.uav_lost, solution=solution, truth=self.feed.truth.get(self.vehicle),
+            site=self.opts.site,
         )  # fmt: skip
+
+    def view(self):
+        """The dashboard's view of this instant (what the dashboard draws next)."""
+        return self._view(self.clock())
 
     def _progress_line(self) -> str:
         sol = self.companion.last_solution

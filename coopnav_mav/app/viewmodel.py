@@ -67,6 +67,7 @@ class ViewBuilder:
         self._last_ugv_t = -math.inf
         self.scored: deque[tuple[float, float, float]] = deque(maxlen=CONSISTENCY_WINDOW)
         self._last_scored_t = -math.inf
+        self._t_first = math.nan  # the first solution's time: the flight's clock starts
 
     def _frame(self, companion, sol: NavSolution | None) -> LocalFrame | None:
         if companion.frame is not None:
@@ -85,15 +86,20 @@ class ViewBuilder:
         epoch: GnssEpoch | None,
         links: tuple[LinkView, ...],
         ugv_mode: str,
-        ugv_armed: bool,
+        ugv_armed: bool | None,
         status: str,
         elapsed_s: float,
         stale: bool = False,
         solution: NavSolution | None = None,
         truth: Truth | None = None,
+        site: str = "",
     ) -> DashboardView:
-        """``truth``: the simulator's UAV truth (the error shown), when there is one."""
+        """``truth``: the simulator's UAV truth (the error shown), when there is one;
+        ``ugv_mode`` "" and ``ugv_armed`` None: not reported yet; ``site``: where the
+        vehicles are, when the app knows."""
         sol = solution if solution is not None else companion.last_solution
+        if sol is not None and math.isnan(self._t_first):
+            self._t_first = float(sol.t_gps_s)
         frame = self._frame(companion, sol)
         snap = companion.last_snapshot
         if snap is None:  # no epoch has ended yet: the navigator's (empty) state
@@ -145,6 +151,8 @@ class ViewBuilder:
         return DashboardView(
             t_gps_s=float(sol.t_gps_s) if sol is not None else math.nan,
             elapsed_s=float(elapsed_s),
+            flight_s=float(sol.t_gps_s) - self._t_first if sol is not None else math.nan,
+            site=site,
             status=status,
             strategy=ps.strategy if ps is not None else self.strategy,
             keepout_radius_m=radius,

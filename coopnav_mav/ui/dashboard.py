@@ -4,12 +4,23 @@ No I/O, no clock, no state: the same :class:`~coopnav_mav.ui.view.DashboardView`
 gives the same renderable, so it is tested on a recording ``Console`` (rich's own style)
 and drawn at a bounded rate by :class:`coopnav_mav.ui.live.LiveDashboard`.
 
-Sections (panel titles): "Status" (time, strategy, status line, the filter's health
-flags), "Map" (top-down ENU, north up), "UAV estimate", "PDOP", "UWB", "UGV",
-"Satellites", "Links".  From :data:`WIDE` columns on the map sits beside the estimate
-panels and the satellites beside the links; at 80 the map sits beside the satellites and
-the rest is stacked below; narrower, everything is stacked.  Colour marks health, and
-every warning also carries a word or mark, so the view reads with ``color_system=None``.
+Sections (panel titles): "Status" (the UTC time of the data, flight and wall time, the
+strategy, the status line, the filter's health in words), "UAV estimate" (3D error and
+sigma, E/N/U), "PDOP" (GNSS alone and with the UWB range, with their history on a clipped
+logarithmic scale where an epoch without a fix is drawn as such), "UWB", "UGV", "Links",
+"Satellites" and "Map" (top-down ENU, north up).  The arrangement follows the console's
+size (:func:`layout_for`):
+
+* ``compact`` (below :data:`ROOMY_WIDTH` x :data:`ROOMY_HEIGHT`, e.g. 80 x 24): the
+  essentials in two columns, the satellites folded to one line, no map;
+* ``roomy`` (e.g. 120 x 40): the estimate panels and the satellites' table on the left,
+  the map and the links on the right;
+* ``wide`` (from :data:`WIDE_WIDTH` x :data:`WIDE_HEIGHT`, e.g. 200 x 50): three columns,
+  a larger map and every satellite.
+
+Colour marks health, and every warning is also a word, so the view reads with
+``color_system=None``; the words are calm ("few satellites", "inside the keep-out by 3 m"),
+and a value not known yet says "unknown" or "—".
 
 Panels of styled ``Text``: the small tables are fixed-width :func:`text_grid` texts rather
 than ``rich.table.Table`` (rich measures every table cell on every frame: the satellites
@@ -30,22 +41,31 @@ from rich.panel import Panel
 from rich.segment import Segment
 from rich.text import Text
 
-from coopnav_mav.ui.view import SAT_GATED, SAT_USED, DashboardView, HealthView, SatView
+from coopnav_mav.ui.view import (
+    SAT_GATED,
+    SAT_USED,
+    DashboardView,
+    HealthView,
+    SatView,
+    UgvView,
+)
 
 DASH = "—"
+UNKNOWN = "unknown"
 MAP_COLS, MAP_ROWS = 40, 20  # text cells; a braille cell is 2x4 dots -> 80x80 dots
 MAP_MIN_SPAN_M = 10.0  # the map never zooms in further than this across
 MAP_MARGIN = 1.08  # room around the outermost feature
 MAX_SAT_ROWS = 14  # the highest satellites; a caption counts the rest
 SPARK_WIDTH = 40  # newest PDOP samples drawn
+PDOP_SCALE = (1.0, 30.0)  # the history's logarithmic scale; above its top: the top bar
 LINK_SLOW_S = 2.0  # last-seen age drawn as a warning ...
-LINK_LOST_S = 5.0  # ... and as lost (with a "!")
-WIDE = 96  # from this console width on, the wide arrangement
-MAP_WIDTH = MAP_COLS + 2  # the map panel: canvas and border
-LINKS_WIDTH = 40
+LINK_LOST_S = 5.0  # ... and as lost
+ROOMY_WIDTH, ROOMY_HEIGHT = 100, 37  # from this size on, the map and the satellites' table
+WIDE_WIDTH, WIDE_HEIGHT = 160, 46  # from this size on, three columns
 BIG = 1e6  # numbers at least this large switch to 3 significant digits
 
 GLYPH_UAV, GLYPH_UGV, GLYPH_TARGET = "A", "G", "X"
+GLYPH_MORE_UGVS = "g"  # every UGV after the first
 _SPARKS = "▁▂▃▄▅▆▇█"
 # braille dot bits by (row 0..3, column 0..1) inside a cell (Unicode 2800 block)
 _BRAILLE = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint8)
@@ -97,18 +117,30 @@ def _elapsed(s: float) -> str:
 # ---------------------------------------------------------------- layout
 
 
-class _ByWidth:
-    """``wide`` on a console at least ``min_width`` columns wide, ``narrow`` otherwise
-    (both are built up front; choosing is all this does)."""
+class _BySize:
+    """One of several arrangements, chosen by the console's size when drawn
+    (:func:`layout_for`); each is built only when chosen."""
 
-    def __init__(self, wide: RenderableType, narrow: RenderableType, min_width: int):
-        self.wide, self.narrow, self.min_width = wide, narrow, min_width
+    def __init__(self, view: DashboardView):
+        self.view = view
 
     def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
-        yield self.wide if options.max_width >= self.min_width else self.narrow
+        height = options.height or options.max_height
+        yield LAYOUTS[layout_for(options.max_width, height)](self.view, options.max_width, height)
 
     def __rich_measure__(self, console: Console, options: ConsoleOptions) -> Measurement:
-        return Measurement(min(self.min_width, options.max_width), options.max_width)
+        return Measurement(min(40, options.max_width), options.max_width)
+
+
+def layout_for(width: int, height: int | None) -> str:
+    """``compact``, ``roomy`` or ``wide`` (module docstring) for a console of ``width``
+    columns and ``height`` rows (None: unknown, taken as tall)."""
+    h = height if height else 10**6
+    if width >= WIDE_WIDTH and h >= WIDE_HEIGHT:
+        return "wide"
+    if width >= ROOMY_WIDTH and h >= ROOMY_HEIGHT:
+        return "roomy"
+    return "compact"
 
 
 class _Beside:
@@ -205,53 +237,96 @@ def _panel(title: str, *parts: RenderableType) -> Panel:
     return Panel(Group(*parts), title=title, title_align="left")
 
 
-def _health_text(h: HealthView) -> Text:
-    # (label, value, is the value the good one)
-    flags = (
-        ("initialised", h.initialised, h.initialised),
-        ("predict-only", h.predict_only, not h.predict_only),
-        ("few sats", h.few_sats, not h.few_sats),
-        ("uwb active", h.uwb_active, h.uwb_active),
-        ("stale", h.stale, not h.stale),
-    )
-    t = Text()
-    for i, (label, value, good) in enumerate(flags):
-        if i:
-            t.append("  ")
-        word = "yes" if value else "no"
-        # a bad value is also written in capitals with a "!", for a colourless terminal
-        t.append(f"{label} ")
-        t.append(word if good else f"{word.upper()}!", style=S_OK if good else S_BAD)
+def utc_text(t_gps_s: float, date: bool = True) -> str:
+    """The UTC clock time of a GPS time (``2022-03-10 07:41:10 UTC``), "unknown" before
+    there is one."""
+    if not math.isfinite(t_gps_s):
+        return f"time {UNKNOWN}"
+    from coopnav_mav.core.gnss_time import datetime_from_gps_s
+
+    try:
+        d = datetime_from_gps_s(t_gps_s, "utc")
+    except (OverflowError, ValueError):
+        return f"time {UNKNOWN}"
+    return f"{d:%Y-%m-%d %H:%M:%S} UTC" if date else f"{d:%H:%M:%S} UTC"
+
+
+# (text, style) of each health word; the words say what is wrong in plain terms
+def health_words(h: HealthView, n_used: int | None = None) -> list[tuple[str, str]]:
+    """The filter's health as calm words, each with its style."""
+    if h.stale:
+        return [("stale: coasting on the last solution", S_BAD)]
+    if not h.initialised:
+        return [("filter waiting for its first solution", S_WARN)]
+    words: list[tuple[str, str]] = [("filter running", S_OK)]
+    if h.predict_only:
+        words.append(("predicting only (no measurement this epoch)", S_WARN))
+    if h.few_sats:
+        few = "few satellites" + (f" ({n_used} used)" if n_used is not None else "")
+        words.append((few, S_WARN))
+    words.append(("UWB in use", S_OK) if h.uwb_active else ("no UWB range", S_DIM))
     if h.consistency:
-        t.append("  NEES ")
-        t.append(fmt(h.nees_mean, ".1f"))
-        t.append(" (ratio " + fmt(h.nees_ratio, ".2f") + ") ")
-        t.append(h.consistency, style=S_OK if h.consistency == "consistent" else S_WARN)
+        style = S_OK if h.consistency == "consistent" else S_WARN
+        words.append((f"NEES {fmt(h.nees_mean, '.1f')}, {h.consistency}", style))
+    return words
+
+
+def _words(words: list[tuple[str, str]]) -> Text:
+    t = Text(no_wrap=True, overflow="ellipsis")
+    for i, (w, style) in enumerate(words):
+        if i:
+            t.append(" · ", S_DIM)
+        t.append(w, style)
     return t
 
 
 def _overall_style(h: HealthView) -> str:
     if not h.initialised or h.stale:
-        return S_BAD
+        return S_BAD if h.stale else S_WARN
     return S_WARN if h.predict_only or h.few_sats else S_OK
 
 
-def _status_panel(v: DashboardView) -> Panel:
+def _status_panel(v: DashboardView, date: bool = True) -> Panel:
+    n_used = sum(s.state == SAT_USED for s in v.sats) if v.sats else None
     top = _line(
-        ("t_gps", fmt(v.t_gps_s, ".1f", "s", big=1e12)),
-        ("elapsed", _elapsed(v.elapsed_s)),
-        ("strategy", _clean(v.strategy, 24) or DASH, "bold"),
-        ("", _clean(v.status), _overall_style(v.health)),
+        ("", utc_text(v.t_gps_s, date), "bold"),
+        ("flight", _elapsed(v.flight_s) if math.isfinite(v.flight_s) else UNKNOWN),
+        ("up", _elapsed(v.elapsed_s)),
+        ("strategy", _clean(v.strategy, 24) or UNKNOWN, "bold"),
+        *((("", _clean(v.site, 60), S_DIM),) if v.site else ()),
     )
-    return _panel("Status", top, _health_text(v.health))
+    news = Text(no_wrap=True, overflow="ellipsis")
+    news.append(_clean(v.status), _overall_style(v.health))
+    news.append("  ")
+    news.append_text(_words(health_words(v.health, n_used)))
+    return _panel("Status", top, news)
 
 
 def _vec_cells(vec: Sequence[float] | None, spec: str = "+.2f") -> list[str]:
     return [DASH] * 3 if vec is None else [fmt(x, spec) for x in vec[:3]]
 
 
-def _uav_panel(v: DashboardView) -> Panel:
+def _norm(vec: Sequence[float] | None) -> float:
+    if vec is None:
+        return math.nan
+    return math.hypot(*(float(x) for x in vec[:3]))
+
+
+def _uav_panel(v: DashboardView, full: bool = True) -> Panel:
+    """The estimate: 3D error and sigma first, then E/N/U (``full``: velocity and the
+    geodetic position too)."""
     u = v.uav
+    err3, sig3 = _norm(u.err_enu_m), _norm(u.sigma_enu_m)
+    if not math.isfinite(sig3):
+        head = Text("no solution yet", S_DIM)
+    else:
+        over = u.err_enu_m is not None and err3 > 3.0 * sig3
+        head = _line(
+            ("3D error", fmt(err3, ".2f", "m") if u.err_enu_m is not None else "unknown (no truth)",
+             S_BAD if over else "bold"),
+            ("σ", fmt(sig3, ".2f", "m"), "bold"),
+            *((("", "(>3σ)", S_BAD),) if over else ()),
+        )  # fmt: skip
     err: list[Cell] = list(_vec_cells(u.err_enu_m, "+.2f"))
     if u.err_enu_m is not None:
         # an error beyond 3 sigma: the filter is over-confident (or the truth is off)
@@ -259,106 +334,125 @@ def _uav_panel(v: DashboardView) -> Panel:
             (c, S_BAD) if abs(e) > 3 * sd else c
             for c, e, sd in zip(err, u.err_enu_m, u.sigma_enu_m, strict=False)
         ]
-    label = [("", S_DIM), ("pos m", S_DIM), ("vel m/s", S_DIM), ("err m", S_DIM), ("1σ m", S_DIM)]
-    table = text_grid(
-        [
-            [label[0], "E", "N", "U"],
-            [label[1], *_vec_cells(u.pos_enu_m, "+.2f")],
-            [label[2], *_vec_cells(u.vel_enu_mps, "+.2f")],
-            [label[3], *err],
-            [label[4], *_vec_cells(u.sigma_enu_m, ".2f")],
-        ],
-        (8, -10, -10, -10),
-        header_rows=1,
-    )
+    rows = [
+        [("", S_DIM), "E", "N", "U"],
+        [("err m", S_DIM), *err],
+        [("1σ m", S_DIM), *_vec_cells(u.sigma_enu_m, ".2f")],
+        [("pos m", S_DIM), *_vec_cells(u.pos_enu_m, "+.2f")],
+    ]
+    if full:
+        rows.append([("vel m/s", S_DIM), *_vec_cells(u.vel_enu_mps, "+.2f")])
+    table = text_grid(rows, (7, -9, -9, -8), header_rows=1)
     where = _line(
-        ("lat", fmt(u.lat_deg, ".6f", "°")),
-        ("lon", fmt(u.lon_deg, ".6f", "°")),
-        ("h", fmt(u.h_m, ".2f", "m")),
+        ("", fmt(u.lat_deg, ".6f", "°")),
+        ("", fmt(u.lon_deg, ".6f", "°")),
+        ("h", fmt(u.h_m, ".1f", "m")),
     )
-    return _panel("UAV estimate", where, table)
+    return _panel("UAV estimate", head, table, where)
 
 
 def sparkline(values: Sequence[float], lo: float, hi: float, width: int = SPARK_WIDTH) -> str:
-    """The newest ``width`` values as block characters on the scale ``lo``..``hi``
-    (non-finite values as "·")."""
+    """The newest ``width`` values as block characters on the logarithmic scale
+    ``lo``..``hi`` (clipped: a value above ``hi`` is the top bar, below ``lo`` the lowest);
+    an infinite value (no fix) as "×", an unknown one (NaN) as "·"."""
     x = np.asarray(values[-width:] if width > 0 else (), dtype=float)
     if x.size == 0:
         return ""
-    ok = np.isfinite(x)
-    span = hi - lo
-    if not (math.isfinite(span) and span > 0):
-        level = np.full(x.shape, len(_SPARKS) // 2)
+    ok = np.isfinite(x) & (x > 0)
+    top = len(_SPARKS) - 1
+    if not (0 < lo < hi and math.isfinite(hi)):
+        level = np.full(x.shape, top // 2)
     else:
-        with np.errstate(invalid="ignore", over="ignore"):
-            level = np.clip((x - lo) / span * (len(_SPARKS) - 1), 0, len(_SPARKS) - 1)
-        level = np.where(ok, np.rint(np.nan_to_num(level)), 0).astype(int)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = (np.log(np.where(ok, x, lo)) - math.log(lo)) / (math.log(hi) - math.log(lo))
+        level = np.rint(np.clip(frac, 0.0, 1.0) * top).astype(int)
     chars = np.array(list(_SPARKS))[level]
-    return "".join(np.where(ok, chars, "·"))
+    return "".join(np.where(ok, chars, np.where(np.isinf(x), "×", "·")))
 
 
-def _pdop_panel(v: DashboardView) -> Panel:
+def pdop_text(p: float) -> str:
+    """A PDOP for reading: "no fix" when infinite (fewer than four satellites)."""
+    if math.isinf(p):
+        return "no fix"
+    return fmt(p, ".2f" if p < 100 else ".0f")
+
+
+def _pdop_panel(v: DashboardView, width: int = SPARK_WIDTH) -> Panel:
     d = v.dop
-    both = np.asarray(d.pdop_gnss_history[-SPARK_WIDTH:] + d.pdop_aug_history[-SPARK_WIDTH:])
-    fin = both[np.isfinite(both)] if both.size else both
-    lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (math.nan, math.nan)
+    lo, hi = PDOP_SCALE
     spark = (
-        sparkline(d.pdop_gnss_history, lo, hi),
-        sparkline(d.pdop_aug_history, lo, hi),
+        sparkline(d.pdop_gnss_history, lo, hi, width),
+        sparkline(d.pdop_aug_history, lo, hi, width),
     )
-    width = max(1, len(spark[0]), len(spark[1]))
+    w = max(1, len(spark[0]), len(spark[1]))
     t = text_grid(
         [
-            [("GNSS", S_DIM), fmt(d.pdop_gnss), (spark[0], S_WARN)],
-            [("aug", S_DIM), fmt(d.pdop_aug), (spark[1], S_OK)],
+            [("GNSS", S_DIM), (pdop_text(d.pdop_gnss), S_WARN if math.isinf(d.pdop_gnss) else ""),
+             (spark[0], S_WARN)],
+            [("UWB", S_DIM), pdop_text(d.pdop_aug), (spark[1], S_OK)],
         ],
-        (4, -6, width),
-    )
+        (4, -6, w),
+    )  # fmt: skip
+    hist = np.asarray(d.pdop_gnss_history[-width:], dtype=float)
     note = Text(style=S_DIM, no_wrap=True, overflow="ellipsis")
-    g, a = d.pdop_gnss, d.pdop_aug
-    if math.isfinite(g) and math.isfinite(a) and g > 0:
-        note.append(f"UWB changes PDOP by {fmt(100.0 * (a - g) / g, '+.0f', '%')}", style="")
-    if fin.size:
-        note.append(f"   scale {fmt(lo)}..{fmt(hi)}")
+    note.append(f"log {lo:g}–{hi:g}")
+    if hist.size:
+        nofix = int(np.isinf(hist).sum())
+        note.append(f" · × no fix: {nofix} of {hist.size} epochs" if nofix else
+                    f" · last {hist.size} epochs")  # fmt: skip
     return _panel("PDOP", t, note)
 
 
 def _uwb_panel(v: DashboardView) -> Panel:
     w = v.uwb
+    if not math.isfinite(w.range_m) and not (w.used or w.rejected):
+        return _panel("UWB", Text("no range yet", S_DIM),
+                      _line(("used", "0"), ("rejected", "0")))  # fmt: skip
     line = _line(
         ("range", fmt(w.range_m, ".2f", "m")),
         ("residual", fmt(w.residual_m, "+.3f", "m")),
-        ("test ratio", fmt(w.test_ratio), _ratio_style(w.test_ratio)),
     )
     counts = _line(
+        ("ratio", fmt(w.test_ratio), _ratio_style(w.test_ratio)),
         ("used", str(w.used)),
         ("rejected", str(w.rejected), S_WARN if w.rejected else ""),
     )
     return _panel("UWB", line, counts)
 
 
-def _ugv_panel(v: DashboardView) -> Panel:
-    g = v.ugv
-    e, n, u = _vec_cells(g.pos_enu_m, "+.1f")
-    pos = _line(("pos", f"E {e}  N {n}  U {u} m"))
+def _ugv_lines(v: DashboardView, g: UgvView, full: bool) -> list[Text]:
+    mode = _clean(g.mode, 20)
+    if not mode and g.armed is None:
+        state = _line((g.name, "mode and arming unknown", S_DIM))
+    else:
+        state = _line(
+            (g.name, mode or f"mode {UNKNOWN}", "bold" if mode == "GUIDED" else S_WARN),
+            *((("", "armed" if g.armed else "disarmed", S_OK if g.armed else S_WARN),)
+              if g.armed is not None else ()),
+        )  # fmt: skip
+    if not np.isfinite(np.asarray(g.pos_enu_m, dtype=float)).all():
+        return [state, Text("no position reported yet", S_DIM)]
+    e, n, _u = _vec_cells(g.pos_enu_m, "+.1f")
+    pos = _line(("at", f"E {e}  N {n} m"))
     if g.target_enu_m is None:
-        target = _line(("target", f"{DASH} (holding)", S_DIM))
+        target = _line(("target", "none (holding)", S_DIM))
     else:
         te, tn, _ = _vec_cells(g.target_enu_m, "+.1f")
         dist = math.hypot(g.target_enu_m[0] - g.pos_enu_m[0], g.target_enu_m[1] - g.pos_enu_m[1])
         target = _line(("target", f"E {te}  N {tn} m"), ("to go", fmt(dist, ".1f", "m")))
-    mode = _clean(g.mode, 20) or DASH
-    state = _line(
-        ("mode", mode, "bold" if mode == "GUIDED" else S_WARN),
-        ("", "armed", S_OK) if g.armed else ("", "DISARMED", S_WARN),
-    )
     c = g.keepout_clearance_m
-    clearance = fmt(c, "+.1f", "m") + (" INSIDE!" if c < 0 else "")
-    keep = _line(
-        ("keep-out", fmt(v.keepout_radius_m, ".0f", "m")),
-        ("clearance", clearance, S_BAD if c < 0 else S_OK),
-    )
-    return _panel("UGV", pos, target, state, keep)
+    if math.isfinite(c):
+        words = (f"clear by {c:.1f} m", S_OK) if c >= 0 else (f"inside by {-c:.1f} m", S_BAD)
+        keep = _line(("keep-out", fmt(v.keepout_radius_m, ".0f", "m")), ("", *words))
+    else:
+        keep = _line(("keep-out", fmt(v.keepout_radius_m, ".0f", "m")))
+    lines = [state, pos, target, keep] if full else [state, pos, keep]
+    return lines
+
+
+def _ugv_panel(v: DashboardView, full: bool = True) -> Panel:
+    title = "UGV" if not v.more_ugvs else "UGVs"
+    return _panel(title, *(ln for g in v.ugvs for ln in _ugv_lines(v, g, full)))
 
 
 _STATE_MARK = {SAT_USED: ("✓ used", S_OK), SAT_GATED: ("✗ gated", S_BAD)}
@@ -369,8 +463,23 @@ def _sat_order(sats: Sequence[SatView]) -> list[SatView]:
     return sorted(sats, key=lambda s: -s.el_deg if math.isfinite(s.el_deg) else math.inf)
 
 
-def _sats_panel(v: DashboardView) -> Panel:
-    shown = _sat_order(v.sats)[:MAX_SAT_ROWS]
+def _sat_counts(v: DashboardView) -> str:
+    n_used = sum(s.state == SAT_USED for s in v.sats)
+    n_gated = sum(s.state == SAT_GATED for s in v.sats)
+    return f"{n_used} used  {n_gated} gated  {len(v.sats) - n_used - n_gated} not used"
+
+
+def _sats_line(v: DashboardView) -> Panel:
+    """The satellites folded to their counts (compact)."""
+    if not v.sats:
+        return _panel("Satellites", Text("none tracked yet", S_DIM))
+    return _panel("Satellites", Text(_sat_counts(v), no_wrap=True, overflow="ellipsis"))
+
+
+def _sats_panel(v: DashboardView, max_rows: int = MAX_SAT_ROWS) -> Panel:
+    if not v.sats:
+        return _panel("Satellites", Text("none tracked yet", S_DIM))
+    shown = _sat_order(v.sats)[: max(1, max_rows)]
     rows: list[list[Cell]] = [
         ["sat", "az", "el", "C/N0", "state", "test"],
         ["", "°", "°", "dB-Hz", "", "ratio"],
@@ -387,35 +496,36 @@ def _sats_panel(v: DashboardView) -> Panel:
                 (fmt(r, ".2f" if not abs(r) >= 10 else ".0f", big=1e5), _ratio_style(r)),
             ]
         )
-    n_used = sum(s.state == SAT_USED for s in v.sats)
-    n_gated = sum(s.state == SAT_GATED for s in v.sats)
-    caption = f"{n_used} used  {n_gated} gated  {len(v.sats) - n_used - n_gated} not used"
+    caption = _sat_counts(v)
     if len(v.sats) > len(shown):
         caption += f"  (+{len(v.sats) - len(shown)} lower not shown)"
     table = text_grid(rows, (4, -4, -3, -5, 8, -5), header_rows=2)
-    if not v.sats:
-        return _panel("Satellites", Text("no satellites", S_DIM))
     return _panel("Satellites", table, Text(caption, style=S_DIM))
 
 
+def _link_words(age: float) -> tuple[str, str]:
+    if not math.isfinite(age):
+        return "never heard", S_BAD
+    if age > LINK_LOST_S:
+        return f"lost {age:.0f} s", S_BAD
+    return f"{age:.1f} s ago", S_WARN if age > LINK_SLOW_S else ""
+
+
 def _links_panel(v: DashboardView) -> Panel:
-    rows: list[list[Cell]] = [["link", "rate", "age", "bad", "lost"], ["", "Hz", "s", "", ""]]
-    for k in v.links:
-        age = k.last_seen_age_s
-        lost = not age <= LINK_LOST_S  # NaN (never seen) counts as lost
-        style = S_BAD if lost else S_WARN if age > LINK_SLOW_S else ""
-        rows.append(
-            [
-                _clean(k.name, 12),
-                fmt(k.rate_hz, ".1f"),
-                (fmt(age, ".1f") + (" !" if lost else ""), style),
-                (str(k.bad), S_WARN if k.bad else ""),
-                (str(k.lost), S_WARN if k.lost else ""),
-            ]
-        )
     if not v.links:
         return _panel("Links", Text("no links", S_DIM))
-    return _panel("Links", text_grid(rows, (6, -7, -7, -5, -5), header_rows=2))
+    rows: list[list[Cell]] = []
+    for k in v.links:
+        rows.append(
+            [
+                (_clean(k.name, 6), "bold"),
+                fmt(k.rate_hz, ".0f", "Hz"),
+                _link_words(k.last_seen_age_s),
+                (f"{k.bad} bad", S_WARN if k.bad else S_DIM),
+                (f"{k.lost} lost", S_WARN if k.lost else S_DIM),
+            ]
+        )
+    return _panel("Links", text_grid(rows, (3, -6, 11, -6, -6)))
 
 
 # ---------------------------------------------------------------- map
@@ -447,14 +557,18 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
     about square on a terminal) as one ``Text`` of ``rows`` lines of ``cols`` cells, and
     its scale note.
 
-    It fits the UAV (:data:`GLYPH_UAV`), the UGV (:data:`GLYPH_UGV`) and its path (braille
-    dots), the target (:data:`GLYPH_TARGET`) and the keep-out circle about the UAV."""
-    uav, ugv, tgt = _en(v.uav.pos_enu_m), _en(v.ugv.pos_enu_m), _en(v.ugv.target_enu_m)
-    path = np.array([p[:2] for p in v.ugv.path_enu_m if len(p) >= 2], dtype=float).reshape(-1, 2)
+    It fits the UAV (:data:`GLYPH_UAV`), each UGV (:data:`GLYPH_UGV`, the others
+    :data:`GLYPH_MORE_UGVS`) and its path (braille dots), the targets
+    (:data:`GLYPH_TARGET`) and the keep-out circle about the UAV."""
+    uav = _en(v.uav.pos_enu_m)
+    ugvs = [_en(g.pos_enu_m) for g in v.ugvs]
+    tgts = [_en(g.target_enu_m) for g in v.ugvs]
+    path = np.array([p[:2] for g in v.ugvs for p in g.path_enu_m if len(p) >= 2],
+                    dtype=float).reshape(-1, 2)  # fmt: skip
     path = path[np.isfinite(path).all(axis=1)]
     r = v.keepout_radius_m
     circle = uav is not None and math.isfinite(r) and r > 0
-    pts = [p for p in (uav, ugv, tgt) if p is not None] + list(path)
+    pts = [p for p in (uav, *ugvs, *tgts) if p is not None] + list(path)
     if circle:
         pts += [uav - r, uav + r]
     blank = Text("\n".join([" " * cols] * rows), no_wrap=True)
@@ -484,7 +598,12 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
             np.bitwise_or.at(bits, (y // 4, x // 2), _BRAILLE[y % 4, x % 2])
         return bits
 
-    path_bits = layer(_resample(path, m_per_dot / 2))
+    # each UGV's path on its own (a polyline from one UGV's last point to the next's first
+    # would draw a line no UGV drove)
+    path_bits = np.zeros((rows, cols), dtype=np.uint8)
+    for g in v.ugvs:
+        pg = np.array([p[:2] for p in g.path_enu_m if len(p) >= 2], dtype=float).reshape(-1, 2)
+        path_bits |= layer(_resample(pg[np.isfinite(pg).all(axis=1)], m_per_dot / 2))
     ring_bits = np.zeros_like(path_bits)
     if circle:
         n = int(min(2000, max(64, 4 * math.pi * r / m_per_dot)))
@@ -495,11 +614,9 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
     code = np.where(dotted > 0, 0x2800 + dotted.astype(np.uint32), 0x20).astype(np.uint32)
     style = np.where(path_bits > 0, 1, np.where(ring_bits > 0, 2, 0))
     styles = ["", S_PATH, S_KEEPOUT]
-    for p, glyph, s in (
-        (tgt, GLYPH_TARGET, S_TARGET),
-        (ugv, GLYPH_UGV, S_UGV),
-        (uav, GLYPH_UAV, S_UAV),
-    ):
+    marks = [(t, GLYPH_TARGET, S_TARGET) for t in tgts]
+    marks += [(g, GLYPH_UGV if i == 0 else GLYPH_MORE_UGVS, S_UGV) for i, g in enumerate(ugvs)]
+    for p, glyph, s in (*marks, (uav, GLYPH_UAV, S_UAV)):
         if p is not None:
             y, x = dots(p)
             code[y[0] // 4, x[0] // 2] = ord(glyph)
@@ -518,46 +635,62 @@ def map_canvas(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> 
     return canvas, note
 
 
-def _map_panel(v: DashboardView) -> Panel:
-    canvas, note = map_canvas(v)
+def _map_panel(v: DashboardView, cols: int = MAP_COLS, rows: int = MAP_ROWS) -> Panel:
+    canvas, note = map_canvas(v, cols, rows)
     legend = Text.assemble(
-        (GLYPH_UAV, S_UAV),
-        " UAV ",
-        (GLYPH_UGV, S_UGV),
-        " UGV ",
-        (GLYPH_TARGET, S_TARGET),
-        " target ",
-        ("⠿", S_PATH),
-        " path ",
-        ("○", S_KEEPOUT),
-        " keep-out",
-        no_wrap=True,
-        overflow="ellipsis",
-    )
+        (GLYPH_UAV, S_UAV), " UAV ", (GLYPH_UGV, S_UGV), " UGV ", (GLYPH_TARGET, S_TARGET),
+        " target ", ("⠿", S_PATH), " path ", ("○", S_KEEPOUT), " keep-out",
+        no_wrap=True, overflow="ellipsis",
+    )  # fmt: skip
     body = Group(canvas, Text(note, style=S_DIM, no_wrap=True, overflow="ellipsis"), legend)
-    return Panel(body, title="Map", title_align="left", width=MAP_WIDTH, padding=0)
+    return Panel(body, title="Map", title_align="left", width=cols + 2, padding=0)
 
 
 # ---------------------------------------------------------------- the view
 
 
-def render(view: DashboardView) -> RenderableType:
-    """The whole dashboard for ``view`` (pure: nothing is printed or read).
+def _two(left: RenderableType, right: RenderableType, width: int, left_width: int):
+    return _Beside(left, right, fixed_width=left_width, min_flex=max(1, width - left_width))
 
-    At least :data:`WIDE` columns: the map beside the estimate panels, the satellites
-    beside the links; narrower: the map beside the satellites, the rest below; narrower
-    than the map and the satellites side by side, everything stacked."""
-    status, map_ = _status_panel(view), _map_panel(view)
-    uav, pdop, uwb, ugv = _uav_panel(view), _pdop_panel(view), _uwb_panel(view), _ugv_panel(view)
-    sats, links = _sats_panel(view), _links_panel(view)
-    wide = Group(
-        status,
-        _Beside(map_, Group(uav, pdop, uwb, ugv), fixed_width=MAP_WIDTH, min_flex=WIDE - MAP_WIDTH),
-        _Beside(
-            sats, links, fixed_width=LINKS_WIDTH, min_flex=WIDE - LINKS_WIDTH, fixed_left=False
-        ),
-    )
-    narrow = Group(
-        status, _Beside(map_, sats, fixed_width=MAP_WIDTH, min_flex=36), uav, pdop, uwb, ugv, links
-    )
-    return _ByWidth(wide, narrow, WIDE)
+
+def _compact(v: DashboardView, width: int, height: int) -> RenderableType:
+    """80 x 24: the essentials in two columns (about 20 rows), no map."""
+    half = width // 2
+    left = Group(_uav_panel(v, full=False), _pdop_panel(v, width=max(8, half - 16)))
+    right = Group(_uwb_panel(v), _ugv_panel(v, full=False), _sats_line(v), _links_panel(v))
+    if width < 2 * 38:  # too narrow for two columns: stacked
+        return Group(_status_panel(v, date=False), left, right)
+    return Group(_status_panel(v, date=False), _two(left, right, width, half))
+
+
+def _roomy(v: DashboardView, width: int, height: int) -> RenderableType:
+    """120 x 40: the estimate panels on the left; the map, the links and the highest
+    satellites on the right (the map takes the rows they leave)."""
+    map_cols = min(56, max(MAP_COLS, width - 62))
+    map_rows = max(12, min(MAP_ROWS, height - 25))  # status 4, links 4, satellites 12, spare 1
+    right = Group(_map_panel(v, map_cols, map_rows), _links_panel(v), _sats_panel(v, max_rows=7))
+    left_w = width - (map_cols + 2)
+    left = Group(_uav_panel(v), _pdop_panel(v, width=max(8, left_w - 16)), _uwb_panel(v),
+                 _ugv_panel(v))  # fmt: skip
+    return Group(_status_panel(v), _two(left, right, width, left_w))
+
+
+def _wide(v: DashboardView, width: int, height: int) -> RenderableType:
+    """200 x 50: estimate | map | satellites and links (the map as tall as the rows allow)."""
+    side = 48
+    map_cols = max(MAP_COLS, min(90, width - 2 * side - 2))
+    map_rows = max(MAP_ROWS, min(2 * map_cols // 4, height - 9))  # status, border, notes, spare
+    left = Group(_uav_panel(v), _pdop_panel(v, width=side - 16), _uwb_panel(v), _ugv_panel(v))
+    right = Group(_sats_panel(v), _links_panel(v))
+    middle = _map_panel(v, map_cols, map_rows)
+    rest = _Beside(middle, right, fixed_width=map_cols + 2, min_flex=side)
+    return Group(_status_panel(v), _two(left, rest, width, side))
+
+
+LAYOUTS = {"compact": _compact, "roomy": _roomy, "wide": _wide}
+
+
+def render(view: DashboardView) -> RenderableType:
+    """The whole dashboard for ``view`` (pure: nothing is printed or read), arranged for
+    the console it is drawn on (module docstring)."""
+    return _BySize(view)

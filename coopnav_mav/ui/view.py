@@ -16,8 +16,10 @@ Frames and units (the names carry them):
   the ENU position covariance (m).
 * Test ratios follow the filter's gate (ArduPilot's ``testRatio``):
   ``ratio = y^2 / (S * gate)``, accepted when ``ratio <= 1``.
-* Times: ``t_gps_s`` continuous GPS seconds (``coopnav_mav.core.gnss_time``); ages, elapsed
-  times and periods in seconds; rates in Hz; C/N0 in dB-Hz.
+* Times: ``t_gps_s`` continuous GPS seconds (``coopnav_mav.core.gnss_time``; drawn as the
+  UTC clock time); ages, elapsed times and periods in seconds; rates in Hz; C/N0 in dB-Hz.
+* Unknown states: a UGV ``mode`` of "" and ``armed`` None until the UGV has reported them
+  (drawn as "unknown", never as a default that looks like news).
 """
 
 from __future__ import annotations
@@ -100,18 +102,20 @@ class UwbView:
 
 @dataclass(frozen=True)
 class UgvView:
-    """The UGV: ``pos_enu_m`` (m, local ENU), the commanded ``target_enu_m`` (``None``: no
-    target, holding), its autopilot ``mode`` name ("GUIDED", "HOLD"... empty: unknown),
-    ``armed``, ``keepout_clearance_m`` = horizontal distance from the UAV minus the keep-out
-    radius (m; negative: inside the circle), and ``path_enu_m``, its recent positions
-    (oldest first, decimated by the app to at most :data:`PATH_POINTS_MAX`)."""
+    """A UGV: ``name`` ("UGV", "UGV 2"...), ``pos_enu_m`` (m, local ENU), the commanded
+    ``target_enu_m`` (``None``: no target, holding), its autopilot ``mode`` name ("GUIDED",
+    "HOLD"... empty: unknown), ``armed`` (None: unknown), ``keepout_clearance_m`` =
+    horizontal distance from the UAV minus the keep-out radius (m; negative: inside the
+    circle), and ``path_enu_m``, its recent positions (oldest first, decimated by the app to
+    at most :data:`PATH_POINTS_MAX`)."""
 
     pos_enu_m: Vec3 = NAN3
     target_enu_m: Vec3 | None = None
     mode: str = ""
-    armed: bool = False
+    armed: bool | None = None
     keepout_clearance_m: float = NAN
     path_enu_m: tuple[Vec3, ...] = ()
+    name: str = "UGV"
 
 
 @dataclass(frozen=True)
@@ -150,17 +154,23 @@ class HealthView:
 class DashboardView:
     """Everything the dashboard shows, at one instant.
 
-    * ``t_gps_s`` (s, continuous GPS time of the last epoch), ``elapsed_s`` (s since start);
+    * ``t_gps_s`` (s, continuous GPS time of the last epoch: drawn as UTC), ``flight_s`` (s
+      of the vehicles' time since the first epoch), ``elapsed_s`` (s of wall time since
+      the app started);
+    * ``site``: where the vehicles are, when the app knows ("building at ..."; "" else);
     * ``status``: one free line of text (the app's latest news: "running", "UGV link lost"...);
     * ``strategy``: the planner's strategy ("none", "greedy", "regional", "feasible");
     * ``keepout_radius_m`` (m): the keep-out circle about the UAV (horizontal);
     * ``uav`` (:class:`UavView`), ``dop`` (:class:`DopView`), ``sats`` (a tuple of
-      :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`), ``links``
-      (a tuple of :class:`LinkView`), ``health`` (:class:`HealthView`).
+      :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`) and
+      ``more_ugvs`` (any further UGVs), ``links`` (a tuple of :class:`LinkView`),
+      ``health`` (:class:`HealthView`).
     """
 
     t_gps_s: float = NAN
     elapsed_s: float = NAN
+    flight_s: float = NAN
+    site: str = ""
     status: str = "starting"
     strategy: str = ""
     keepout_radius_m: float = NAN
@@ -171,6 +181,12 @@ class DashboardView:
     ugv: UgvView = field(default_factory=UgvView)
     links: tuple[LinkView, ...] = ()
     health: HealthView = field(default_factory=HealthView)
+    more_ugvs: tuple[UgvView, ...] = ()
+
+    @property
+    def ugvs(self) -> tuple[UgvView, ...]:
+        """Every UGV, the first (``ugv``) first."""
+        return (self.ugv, *self.more_ugvs)
 
 
 def decimate_path(points: Sequence[Vec3], max_points: int = PATH_POINTS_MAX) -> tuple[Vec3, ...]:

@@ -65,12 +65,23 @@ def test_the_view_holds_plain_values_in_the_companions_frame(run):
 
 def test_the_renderer_draws_it(run):
     _comp, _epoch, views, _truth = run
-    console = Console(file=io.StringIO(), width=120, color_system=None)
+    console = Console(file=io.StringIO(), width=120, height=40, color_system=None)
     console.print(render(views[-1]))
     text = console.file.getvalue()
     for title in ("Status", "Map", "UAV estimate", "PDOP", "UWB", "UGV", "Satellites", "Links"):
         assert title in text
-    assert "GUIDED" in text and "feasible" in text
+    assert "GUIDED" in text and "feasible" in text and "UTC" in text
+
+
+def test_the_flight_clock_starts_at_the_first_solution_and_unknown_ugv_says_so(run):
+    _comp, _epoch, views, _truth = run
+    first = next(v for v in views if math.isfinite(v.t_gps_s))
+    assert first.flight_s == 0.0
+    assert views[-1].flight_s == pytest.approx(views[-1].t_gps_s - first.t_gps_s, abs=0)
+    vb = ViewBuilder()
+    v = vb.build(_comp, epoch=None, links=(), ugv_mode="", ugv_armed=None, status="",
+                 elapsed_s=0.0, site="building at somewhere")  # fmt: skip
+    assert v.ugv.armed is None and v.ugv.mode == "" and v.site == "building at somewhere"
 
 
 def test_the_health_says_how_consistent_the_filter_is_against_the_truth(run):

@@ -7,6 +7,7 @@ import io
 import math
 import threading
 import time
+from datetime import timedelta
 
 import pytest
 from hypothesis import given, settings
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 from rich.cells import cell_len
 from rich.console import Console
 
+from coopnav_mav.core.gnss_time import GPS_EPOCH
 from coopnav_mav.ui.dashboard import (
     DASH,
     GLYPH_TARGET,
@@ -23,6 +25,7 @@ from coopnav_mav.ui.dashboard import (
     MAP_ROWS,
     MAX_SAT_ROWS,
     fmt,
+    layout_for,
     map_canvas,
     render,
     sparkline,
@@ -47,10 +50,15 @@ from coopnav_tools.sample_view import example_view
 TITLES = ("Status", "Map", "UAV estimate", "PDOP", "UWB", "UGV", "Satellites", "Links")
 
 
-def text_of(view: DashboardView, width: int = 100) -> str:
-    console = Console(file=io.StringIO(), width=width, color_system=None)
+SIZES = ((80, 24), (120, 40), (200, 50))  # what a terminal gives: compact, roomy, wide
+
+
+def text_of(view: DashboardView, width: int = 120, height: int = 40) -> str:
+    """The view drawn on rich's recording console of ``width`` x ``height``."""
+    console = Console(width=width, height=height, color_system=None, record=True,
+                      file=io.StringIO())  # fmt: skip
     console.print(render(view))
-    return console.file.getvalue()
+    return console.export_text()
 
 
 def line_with(text: str, needle: str) -> str:
@@ -89,13 +97,13 @@ def geometry(uav=(0.0, 0.0, 0.0), ugv=None, target=None, radius=math.nan, path=(
 # ------------------------------------------------------------------ the sections
 
 
-def test_every_section_title_is_present():
-    out = text_of(example_view())
+def test_every_section_title_is_present_when_there_is_room():
+    out = text_of(example_view(), 200, 50)
     for title in TITLES:
         assert f" {title} " in out, title
 
 
-def test_numbers_carry_their_units():
+def test_numbers_carry_their_units_and_the_time_is_utc():
     v = dataclasses.replace(
         example_view(),
         t_gps_s=1_400_000_123.0,
@@ -111,37 +119,50 @@ def test_numbers_carry_their_units():
         ),
     )
     out = text_of(v)
+    # 1980-01-06 + 1400000123 s of GPS time, less the 18 leap seconds of 2024
+    utc = GPS_EPOCH + timedelta(seconds=1_400_000_123 - 18)
     for s in (
-        "1400000123.0 s",
+        f"{utc:%Y-%m-%d %H:%M:%S} UTC",
+        "flight 0:02:03",
         "39.630123°",
         "-79.955432°",
-        "h 312.45 m",
+        "h 312.4 m",
         "range 78.31 m",
         "residual +0.034 m",
-        "test ratio 0.42",
+        "ratio 0.42",
         "rejected 3",
-        "E +70.6  N +18.8  U -30.0 m",
+        "at E +70.6  N +18.8 m",
         "to go 30.0 m",
         "keep-out 70 m",
-        "clearance +2.5 m",
+        "clear by 2.5 m",
         "GUIDED",
         "armed",
     ):
         assert s in out, s
-    assert "INSIDE" not in out
+    assert "1400000123" not in out  # never raw GPS seconds
     inside = dataclasses.replace(v, ugv=dataclasses.replace(v.ugv, keepout_clearance_m=-4.0))
-    assert "clearance -4.0 m INSIDE!" in text_of(inside)
+    assert "inside by 4.0 m" in text_of(inside)
 
 
-def test_missing_truth_is_a_dash_beside_the_sigma():
+def test_the_3d_error_and_sigma_lead_the_estimate():
+    uav = UavView(pos_enu_m=(1.0, 2.0, 3.0), sigma_enu_m=(3.0, 4.0, 12.0),
+                  err_enu_m=(0.0, 3.0, -4.0))  # fmt: skip
+    out = text_of(DashboardView(uav=uav), 80, 24)
+    assert "3D error 5.00 m  σ 13.00 m" in out
+    far = dataclasses.replace(uav, err_enu_m=(0.0, 30.0, -40.0))
+    assert "σ 13.00 m  (>3σ)" in text_of(DashboardView(uav=far), 80, 24)
+
+
+def test_missing_truth_is_said_beside_the_sigma():
     uav = UavView(pos_enu_m=(1.0, 2.0, 3.0), sigma_enu_m=(0.42, 0.37, 1.12), err_enu_m=None)
     out = text_of(DashboardView(uav=uav))
+    assert "3D error unknown (no truth)" in out
     err = line_with(out, "err m")
-    assert err.count(DASH) == 3 and not any(c.isdigit() for c in err)
+    assert err.count(DASH) == 3 and not any(c.isdigit() for c in err.split("│")[1])
     assert all(s in line_with(out, "1σ m") for s in ("0.42", "0.37", "1.12"))
     with_truth = dataclasses.replace(uav, err_enu_m=(0.31, -0.22, 0.95))
     err = line_with(text_of(DashboardView(uav=with_truth)), "err m")
-    assert all(s in err for s in ("+0.31", "-0.22", "+0.95")) and DASH not in err
+    assert all(s in err for s in ("+0.31", "-0.22", "+0.95"))
 
 
 def test_satellite_rows_with_used_and_gated_marks_highest_first():
@@ -167,36 +188,60 @@ def test_satellite_rows_with_used_and_gated_marks_highest_first():
 
 def test_satellites_beyond_the_table_are_counted():
     sats = tuple(SatView(f"G{i:02d}", el_deg=float(80 - i)) for i in range(MAX_SAT_ROWS + 3))
-    out = text_of(DashboardView(sats=sats))
+    out = text_of(DashboardView(sats=sats), 200, 50)
     assert f"G{MAX_SAT_ROWS - 1:02d}" in out and f"G{MAX_SAT_ROWS:02d}" not in out
     assert "(+3 lower not shown)" in out
 
 
-def test_links_and_health_flags():
+def test_links_in_words():
     links = (
         LinkView("UAV", rate_hz=131.0, last_seen_age_s=0.01, bad=2, lost=0),
         LinkView("UGV", rate_hz=0.0, last_seen_age_s=12.0, bad=0, lost=7),
+        LinkView("GCS"),
     )
-    health = HealthView(initialised=True, predict_only=True, uwb_active=False, stale=True)
-    out = text_of(DashboardView(links=links, health=health, status="UGV link lost"))
-    uav, ugv = line_with(out, "UAV   "), line_with(out, "UGV   ")
-    assert "131.0" in uav and "!" not in uav
-    assert "12.0 !" in ugv and ugv.rstrip(" │").endswith("7")
-    assert "initialised yes" in out and "predict-only YES!" in out
-    assert "uwb active NO!" in out and "stale YES!" in out and "few sats no" in out
+    out = text_of(DashboardView(links=links), 80, 24)
+    uav, ugv, gcs = (
+        line_with(out, "UAV 131 Hz"),
+        line_with(out, "UGV   0 Hz"),
+        line_with(out, "GCS"),
+    )
+    assert "0.0 s ago" in uav and "2 bad" in uav and "0 lost" in uav
+    assert "lost 12 s" in ugv and "7 lost" in ugv
+    assert "never heard" in gcs
+
+
+@pytest.mark.parametrize(
+    "health, words",
+    [
+        (HealthView(), ["filter waiting for its first solution"]),
+        (HealthView(initialised=True, uwb_active=True), ["filter running", "UWB in use"]),
+        (HealthView(initialised=True, few_sats=True), ["few satellites (0 used)", "no UWB range"]),
+        (HealthView(initialised=True, predict_only=True), ["predicting only"]),
+        (HealthView(initialised=True, stale=True), ["stale: coasting on the last solution"]),
+        (HealthView(initialised=True, nees_mean=3.1, nees_ratio=1.0, consistency="consistent"),
+         ["NEES 3.1, consistent"]),
+    ],
+)  # fmt: skip
+def test_health_in_calm_words(health, words):
+    sats = (SatView("G01", el_deg=40.0),)
+    out = text_of(DashboardView(health=health, sats=sats, status="UGV link lost"), 80, 24)
+    for w in words:
+        assert w in out, (w, out)
     assert "UGV link lost" in out
+    assert "!" not in out and "YES" not in out and "INSIDE" not in out
 
 
-def test_pdop_values_and_sparklines():
-    gnss = tuple(10.0 - 0.0 * k for k in range(20))
-    aug = tuple(10.0 - 0.45 * k for k in range(20))
-    out = text_of(DashboardView(dop=DopView(10.0, aug[-1], gnss, aug)))
-    g, a = line_with(out, "GNSS "), line_with(out, "aug ")
-    assert "10.00" in g and "█" * 20 in g  # constant at the shared maximum
-    assert "1.45" in a and "█▇" in a and a.rstrip(" │").endswith("▁")
-    assert "UWB changes PDOP by -86 %" in out
-    assert sparkline((1.0, math.nan, math.inf, 3.0), 1.0, 3.0) == "▁··█"
-    assert sparkline((), 0, 1) == "" and sparkline((5.0, 5.0), 5.0, 5.0) == "▅▅"
+def test_pdop_history_is_logarithmic_clipped_and_shows_no_fix():
+    # a start near 2990 and a no-fix stretch: the rest keeps its own bars
+    gnss = (2990.0,) + (math.inf,) * 10 + (3.5,) * 9
+    aug = (2990.0,) + (3.5,) * 19
+    out = text_of(DashboardView(dop=DopView(math.inf, 3.5, gnss, aug)), 80, 24)
+    g, a = line_with(out, "GNSS "), line_with(out, "UWB  ")
+    assert "no fix" in g and "█" + "×" * 10 + "▄" * 9 in g
+    assert "3.50" in a and "█" + "▄" * 19 in a
+    assert "log 1–30 · × no fix: 10 of 20 epochs" in out
+    assert sparkline((1.0, math.nan, math.inf, 30.0, 900.0), 1.0, 30.0) == "▁·×██"
+    assert sparkline((), 1, 30) == "" and sparkline((5.0, 5.0), 5.0, 5.0) == "▄▄"
 
 
 def test_fmt_degrades_without_raising():
@@ -258,38 +303,64 @@ def test_map_without_positions_and_with_absurd_ones():
 
 
 def test_full_render_holds_the_map():
-    out = text_of(example_view())
-    lines, note = canvas(example_view())
-    assert note in out and "".join(lines).strip()
-    for ln in lines:
-        assert ln.rstrip() in out
+    out = text_of(example_view(), 200, 50)
+    assert " Map " in out and "N up, " in out
+    lines, _ = canvas(example_view())
+    assert "".join(lines).strip()
 
 
-# ------------------------------------------------------------------ widths
+# ------------------------------------------------------------------ sizes
+
+ESSENTIALS = ("Status", "UTC", "flight", "3D error", "σ", "err m", "1σ m", "GNSS", "UWB",
+              "range 78.31 m", "GUIDED", "UAV 131 Hz", "UGV   5 Hz", "6 used  3 gated")  # fmt: skip
+
+
+@pytest.mark.parametrize("width, height", SIZES)
+def test_fits_the_terminal_and_keeps_the_essentials(width, height):
+    out = text_of(example_view(), width, height)
+    lines = out.rstrip("\n").splitlines()
+    assert len(lines) <= height and max(cell_len(ln) for ln in lines) <= width, len(lines)
+    for s in ESSENTIALS:
+        assert s in out, (width, height, s)
+
+
+def test_each_size_uses_its_room():
+    small, medium, large = (text_of(example_view(), w, h) for w, h in SIZES)
+    assert " Map " not in small and "G05" not in small  # folded away at 80 x 24
+    assert " Map " in medium and "G05" in medium and "lower not shown" in medium
+    assert "vel m/s" in medium and "vel m/s" not in small
+    assert " Map " in large and "lower not shown" not in large  # every satellite
+    assert all(f"G{p:02d}" in large for p in (2, 5, 6, 9, 12, 13, 17, 19, 20, 25, 28, 29))
+    assert "2024-05-17" in medium and "2024-05-17" not in small  # the date where it fits
+    assert layout_for(80, 24) == "compact" and layout_for(120, 40) == "roomy"
+    assert layout_for(200, 50) == "wide" and layout_for(200, 30) == "compact"
 
 
 @pytest.mark.parametrize("width", [100, 80, 60])
-def test_fits_the_console_width(width):
-    out = text_of(example_view(), width)
+def test_never_wider_than_the_console(width):
+    out = text_of(example_view(), width, 40)
     assert max(cell_len(ln) for ln in out.splitlines()) <= width
-    for title in TITLES:
-        assert f" {title} " in out, (width, title)
-    assert "range 78.31 m" in out and "G05" in out
+    assert "range 78.31 m" in out
 
 
-def test_wide_console_puts_the_map_beside_the_estimate():
-    wide = line_with(text_of(example_view(), 100), " Map ")
-    narrow = line_with(text_of(example_view(), 80), " Map ")
-    assert "UAV estimate" in wide and "UAV estimate" not in narrow
-    assert "Satellites" in narrow  # at 80 columns the satellites take the map's side
+def test_default_view_says_unknown():
+    for w, h in SIZES:
+        out = text_of(DashboardView(), w, h)
+        assert "starting" in out and "time unknown" in out and "flight unknown" in out
+        assert "mode and arming unknown" in out and "disarmed" not in out.lower()
+        assert "no solution yet" in out and "no range yet" in out and "no links" in out
+        assert "none tracked yet" in out
+    assert "no positions yet" in text_of(DashboardView(), 120, 40)
 
 
-def test_default_view_renders():
-    out = text_of(DashboardView())
-    for title in TITLES:
-        assert f" {title} " in out
-    assert "starting" in out and "no positions yet" in out and "initialised NO!" in out
-    assert "no satellites" in out and "no links" in out and "target — (holding)" in out
+def test_a_second_ugv_is_drawn_too():
+    v = example_view()
+    two = dataclasses.replace(v, more_ugvs=(UgvView(name="UGV 2", pos_enu_m=(-40.0, 10.0, 0.0),
+                                                    mode="HOLD", armed=False),))  # fmt: skip
+    out = text_of(two, 120, 40)
+    assert " UGVs " in out and "UGV 2 HOLD  disarmed" in out
+    lines, _ = canvas(two)
+    assert sum(ln.count(GLYPH_UGV) for ln in lines) == 1 and "g" in "".join(lines)
 
 
 def test_view_holds_only_plain_values():
@@ -335,6 +406,8 @@ views = st.builds(
     DashboardView,
     t_gps_s=num,
     elapsed_s=num,
+    flight_s=num,
+    site=name,
     status=name,
     strategy=name,
     keepout_radius_m=num,
@@ -369,7 +442,7 @@ views = st.builds(
         pos_enu_m=vec,
         target_enu_m=st.none() | vec,
         mode=name,
-        armed=st.booleans(),
+        armed=st.none() | st.booleans(),
         keepout_clearance_m=num,
         path_enu_m=st.lists(vec, max_size=30).map(tuple),
     ),
@@ -382,11 +455,11 @@ views = st.builds(
 
 
 @settings(max_examples=60, deadline=None)
-@given(view=views, width=st.sampled_from((80, 100, 140)))
-def test_random_views_render(view, width):
-    out = text_of(view, width)
+@given(view=views, size=st.sampled_from(SIZES + ((100, 40), (140, 30))))
+def test_random_views_render(view, size):
+    out = text_of(view, *size)
     assert " Satellites " in out
-    assert max(cell_len(ln) for ln in out.splitlines()) <= width
+    assert max(cell_len(ln) for ln in out.splitlines()) <= size[0]
 
 
 # ------------------------------------------------------------------ the live runner
