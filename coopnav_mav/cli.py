@@ -27,7 +27,10 @@ from coopnav_mav.cliutil import OneLineParser, UserError, fail
 TOOL_COMMANDS: dict[str, tuple[str, str]] = {
     # name: (module whose main(argv: list[str]) -> int runs it, one line for --help).
     # A tool parses its own argv; its parser's prog should read "coopnav NAME".
-    "experiment": ("coopnav_tools.experiment", "the paper's experiments (Fig. 2: PDOP reduction)"),
+    "experiment": (
+        "coopnav_tools.experiment",
+        "the paper's experiments and ours: pdop-reduction, uwb-gain, uwb-indoor, table, all",
+    ),
     "replay": ("coopnav_tools.replay", "summarise logs and replay them through the companion"),
 }
 

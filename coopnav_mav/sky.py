@@ -29,7 +29,10 @@ SYSTEM_NAMES = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C"}
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "sky", help="satellites, DOPs and the best UGV placement at a place and time"
+        "sky",
+        help="satellites, DOPs and the best UGV placement at a place and time",
+        description="The sky at a place and time: the satellites above the mask, their DOPs, "
+        "and where a UGV's UWB range would cut the PDOP most.",
     )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--nav", metavar="FILE", help="RINEX 2/3 navigation file")
@@ -42,21 +45,31 @@ def register(sub) -> None:
         help="nominal constellations, comma-separated from gps,galileo,glonass,beidou (default gps)",
     )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--lla", nargs=3, type=float, metavar=("LAT_DEG", "LON_DEG", "H_M"))
-    where.add_argument("--ecef", nargs=3, type=float, metavar=("X", "Y", "Z"))
+    where.add_argument("--lla", nargs=3, type=float, metavar=("LAT_DEG", "LON_DEG", "H_M"),
+                       help="the receiver's place, degrees and ellipsoidal metres (default "
+                       f"{' '.join(f'{v:g}' for v in DEFAULT_LLA)}: West Virginia University, "
+                       "Morgantown)")  # fmt: skip
+    where.add_argument("--ecef", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                       help="the receiver's place in ECEF metres, instead of --lla")  # fmt: skip
     p.add_argument("--time", metavar="ISO8601", help=f"default {DEFAULT_TIME}")
-    p.add_argument("--time-scale", choices=("utc", "gps"), default="utc")
+    p.add_argument("--time-scale", choices=("utc", "gps"), default="utc",
+                   help="the scale --time is written in (default utc)")  # fmt: skip
     m = p.add_mutually_exclusive_group()
     m.add_argument("--mask", choices=MASK_PRESETS, help="sky mask preset (default building)")
-    m.add_argument("--mask-el", type=float, metavar="DEG", help="plain elevation mask")
+    m.add_argument("--mask-el", type=float, metavar="DEG",
+                   help="a plain elevation mask instead of a preset")  # fmt: skip
     p.add_argument(
-        "--wall-az", type=float, default=0.0, metavar="DEG", help="building wall / street azimuth"
-    )
+        "--wall-az", type=float, default=0.0, metavar="DEG",
+        help="azimuth of the building's wall or of the street (default 0: north)",
+    )  # fmt: skip
     p.add_argument("--sats", metavar="IDS", help="keep only these satellites, e.g. G02,G05")
-    p.add_argument("--ugv-grid", nargs=2, type=float, metavar=("SIZE_M", "STEP_M"))
+    p.add_argument("--ugv-grid", nargs=2, type=float, metavar=("SIZE_M", "STEP_M"),
+                   help="also the UWB-augmented PDOP for a UGV at every point of a square "
+                   "ground grid this wide and this fine (default: none)")  # fmt: skip
     p.add_argument(
-        "--uav-height", type=float, default=30.0, metavar="M", help="receiver height above the UGV"
-    )
+        "--uav-height", type=float, default=30.0, metavar="M",
+        help="the receiver's height above the UGV's grid (default 30)",
+    )  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="sky plot (and grid heat map)")
     p.set_defaults(func=run)

@@ -1,5 +1,5 @@
 """The GNSS-only accuracy a scenario should give: the formula behind a scenario's
-``[expect]`` table (:class:`~sitl_sim.scenario.ExpectSpec`, issue #11).
+``[expect]`` table (:class:`~sitl_sim.scenario.ExpectSpec`).
 
 Model.  With range errors independent across satellites, of zero mean and one variance
 ``URE^2``, a least-squares position errs in 3D by ``PDOP * URE`` RMS.  The GNSS-only

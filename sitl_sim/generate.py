@@ -53,15 +53,32 @@ def _check_writable(path: Path) -> None:
         raise OSError(f"{path} is not writable")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
-    ap.add_argument("--duration", type=float, default=None, metavar="S", help="seconds")
-    ap.add_argument("--seed", type=int, default=0, metavar="N")
-    ap.add_argument("--out", default=None, metavar="FILE.npz")
-    ap.add_argument("--rinex", default=None, metavar="DIR", help="also write RINEX files here")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+def build_parser() -> OneLineParser:
+    ap = OneLineParser(
+        prog=PROG,
+        description="Write a simulated data set, with its truth, to .npz and/or RINEX "
+        "(no network).",
+    )
+    ap.add_argument("--scenario", default="urban-canyon", metavar="NAME|FILE.toml",
+                    help="a preset (urban-canyon, building, open-sky) or a scenario file "
+                    "(default urban-canyon)")  # fmt: skip
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="seconds to simulate (default: the scenario's duration_s)")  # fmt: skip
+    ap.add_argument("--seed", type=int, default=0, metavar="N",
+                    help="draws the place, the time and every error (default 0)")  # fmt: skip
+    ap.add_argument("--out", default=None, metavar="FILE.npz",
+                    help="the data set: every stream, the truth, each error term")  # fmt: skip
+    ap.add_argument("--rinex", default=None, metavar="DIR",
+                    help="also write RINEX observations, navigation and truth files here")  # fmt: skip
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="replace one scenario value, e.g. constellation=gnss or "
+                    "imu.preset=tactical (a TOML value; anything else is a string); repeatable")  # fmt: skip
     ap.add_argument("--compress", action="store_true", help="zip-deflate the arrays")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     try:
         args = ap.parse_args(argv)
         overrides = _parse_set(args.set)

@@ -56,22 +56,37 @@ YIELD_AFTER_IMU_S = 3e-4
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         prog="coopnav-sim",
+        usage="coopnav-sim [-h] --uav URL --ugv URL [options]\n"
+        "       coopnav-sim generate [-h] [options]   (a data set, no network: generate --help)",
         description="Serve the simulated UAV (system 1) and UGV (system 2) over MAVLink 2. "
         "To write a data set without any network instead: coopnav-sim generate --help.",
     )
     p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
     p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
-    p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
+    p.add_argument("--scenario", default="urban-canyon", metavar="NAME|FILE.toml",
+                   help="a preset (urban-canyon, building, open-sky) or a scenario file "
+                   "(default urban-canyon)")  # fmt: skip
     p.add_argument("--constellation", default=None,
                    help="replace the scenario's: gps, gnss or system letters (G,E)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
-    p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X", help="realtime factor")
-    p.add_argument("--signing-key", default=None, metavar="HEX|FILE")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="draws the place, the time and every error (default 0)")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds to run (default: the scenario's duration_s)")  # fmt: skip
+    p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime",
+                   help="realtime: paced by --speed; lockstep: each GNSS epoch waits for the "
+                   "companion's answer, as fast as the CPU allows (default realtime)")  # fmt: skip
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="times real time, with --clock realtime (default 1)")  # fmt: skip
+    p.add_argument("--signing-key", default=None, metavar="HEX|FILE",
+                   help="sign what it sends and take only signed commands: 64 hex digits or a "
+                   "file holding them (default: no signing)")  # fmt: skip
     p.add_argument("--tlog", default=None, metavar="FILE", help="record every frame in and out")
-    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S")
-    p.add_argument("--startup-timeout", type=float, default=None, metavar="S")
+    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S",
+                   help="lockstep: exit (status 3) when an epoch's answer takes longer "
+                   "(default 10)")  # fmt: skip
+    p.add_argument("--startup-timeout", type=float, default=None, metavar="S",
+                   help="exit (status 3) when no companion is heard on both links within S "
+                   "seconds (default 30)")  # fmt: skip
     p.add_argument("--stats", default=None, metavar="FILE", help="write link counters (JSON)")
     p.add_argument("--rinex", default=None, metavar="DIR",
                    help="write RINEX observations, navigation and truth files here")  # fmt: skip

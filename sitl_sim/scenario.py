@@ -238,7 +238,7 @@ class UgvSpec:
 
 @dataclass(frozen=True, slots=True)
 class ExpectSpec:
-    """What the scenario's GNSS-only navigation should give (issue #11), the ``[expect]``
+    """What the scenario's GNSS-only navigation should give, the ``[expect]``
     table; the formula and the choice of runs are :mod:`sitl_sim.expect`'s, the derivation
     of each band is in its scenario file, and a slow test checks both.
 

@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # ``coopnav experiment --help`` is built without numpy: impor
     from coopnav_mav.core import masks
 
 Handler = Callable[[argparse.Namespace], int]
+HELP = "the paper's experiments and ours: pdop-reduction, uwb-gain, uwb-indoor, table, all"
 
 
 class ExperimentError(UserError):
@@ -275,7 +276,8 @@ def _print_binned(result: dict) -> None:
 
 
 def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runs", type=positive_int, default=1000, metavar="N")
+    p.add_argument("--runs", type=positive_int, default=1000, metavar="N",
+                   help="random places and times (default 1000)")  # fmt: skip
     p.add_argument(
         "--mask",
         choices=MASK_PRESETS,
@@ -300,7 +302,8 @@ def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
         metavar="M",
         help="UAV height above the ground grid (default 30)",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="draws the places, times and wall azimuths (default 0)")  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the samples and binned medians")
     p.add_argument("--plot", metavar="FILE.png", help="draw the paper's Fig. 2")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -475,7 +478,7 @@ def register(subparsers, only: str | None = "*") -> argparse.ArgumentParser:
     ``only``: the experiment whose flags to declare (``"*"`` all of them; None none, for
     the list alone): declaring one imports its module."""
     ep = subparsers.add_parser(
-        "experiment", help="the paper's experiments", description=__doc__.splitlines()[0]
+        "experiment", help=HELP, description=f"{HELP}: coopnav experiment NAME [options]."
     )
     ep.set_defaults(func=_no_experiment(ep))
     sub = ep.add_subparsers(dest="experiment", metavar="NAME", parser_class=OneLineParser)

@@ -54,15 +54,22 @@ def add_args(p: argparse.ArgumentParser) -> None:
         type=positive_int,
         default=1000,
         metavar="N",
-        help="pdop-reduction geometries (1000)",
+        help="pdop-reduction geometries (default 1000)",
     )
     p.add_argument(
-        "--data", default=DEFAULT_DATA, metavar="DIR", help=f"indoor UWB data ({DEFAULT_DATA})"
+        "--data",
+        default=DEFAULT_DATA,
+        metavar="DIR",
+        help=f"the indoor UWB data (default {DEFAULT_DATA})",
     )
     p.add_argument(
-        "--only", type=_steps, default=STEPS, metavar="LIST", help=f"a subset of {','.join(STEPS)}"
+        "--only",
+        type=_steps,
+        default=STEPS,
+        metavar="LIST",
+        help=f"a comma-separated subset of the steps (default {','.join(STEPS)})",
     )
-    p.add_argument("--no-progress", action="store_true")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run_all(args: argparse.Namespace) -> dict:

@@ -434,8 +434,10 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps")
-    p.add_argument("--scenario", choices=SCENARIOS, default="building")
+    p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps",
+                   help="gps, or gnss: GPS, Galileo, GLONASS and BeiDou (default gps)")  # fmt: skip
+    p.add_argument("--scenario", choices=SCENARIOS, default="building",
+                   help="the UAV beside a building or in an urban canyon (default building)")  # fmt: skip
     add_run_args(p)
     p.add_argument(
         "--strategies",

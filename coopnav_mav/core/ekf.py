@@ -49,7 +49,7 @@ CHI2_2DOF_P99 = 9.210
 """99 % quantile of chi-square with 2 degrees of freedom (a 2-D position's NEES)."""
 CHI2_3DOF_P99 = 11.34
 """99 % quantile of chi-square with 3 degrees of freedom (a 3-D position's NEES), to the
-two decimals issue #10 states its criterion in (exactly 11.345)."""
+two decimals the UWB study states its criterion in (exactly 11.345)."""
 
 
 class UpdateResult(NamedTuple):

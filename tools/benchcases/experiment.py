@@ -1,4 +1,4 @@
-"""The closed-loop table as a benchmark case (issue #11 item 7): ``experiment_table_10runs``.
+"""The closed-loop table as a benchmark case: ``experiment_table_10runs``.
 
 10 runs x 5 strategies (none, parked, greedy, regional, feasible) x 300 s, GPS, building,
 two local worker processes (:func:`coopnav_tools.table.run_table`); the goal is <= 60 s

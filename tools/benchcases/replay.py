@@ -2,7 +2,7 @@
 MAVLink 1 messages, 957 kB), each call one whole pass over the file:
 
 * ``tlog_parse_pymavlink``: pymavlink's own tlog reader (``mavutil.mavlink_connection``,
-  its default dialect), every message decoded into an object -- the baseline the issue
+  its default dialect), every message decoded into an object -- the baseline the goal
   quotes (about 25,000 messages/s);
 * ``tlog_read_ours``: :class:`coopnav_tools.logread.TlogReader`, every record's frame
   checked (timestamp window, length, CRC with the dialect's CRC_EXTRA) and cut out, not

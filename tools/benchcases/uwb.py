@@ -1,4 +1,4 @@
-"""The UWB study as a benchmark case (issue #10): ``uwb_gain``.
+"""The UWB study as a benchmark case: ``uwb_gain``.
 
 Building and urban canyon, seeds 0-9, 300 s, GPS, UGV parked, with and without UWB, two
 worker processes (:mod:`coopnav_tools.uwb_gain`); the wall time is the case's time and the

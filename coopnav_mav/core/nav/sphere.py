@@ -8,7 +8,7 @@ leave out is the identity that defines ``c``::
 
     c = |d| - u . d            (>= 0: the sphere |d| = u . d + c)
 
-It is nonlinear (its Gaussian approximations are what issue #10 measured failing: a start
+It is nonlinear (its Gaussian approximations are what the UWB study measured failing: a start
 three sigma off across the line of sight makes the curvature a six-sigma value), and it is
 static, so it can be applied *once*, to the running filter's Gaussian, whenever a solution
 is reported, and never fed back (the next report applies it again to a Gaussian that has

@@ -4,7 +4,7 @@ The range ``y = |d| + beta + eps`` to the UGV, ``d = r_uav - (a - M x_a)`` the U
 position relative to the anchor's best estimate (:mod:`.anchor`), is linear only while the
 relative position's uncertainty across the line of sight is small against the range --
 and it is not when GNSS is poor, exactly when the range is needed.  Measured on the
-building scenario before this module (issue #10), two things broke a plain (iterated) EKF:
+building scenario before this module (the UWB study), two things broke a plain (iterated) EKF:
 
 1. *Invented cross-range information.*  Re-evaluating the line of sight at every epoch's
    estimate, which wanders by metres across it, gives rows in different directions whose
@@ -51,7 +51,7 @@ as a random walk, variance ``2 v2 dt / uwb_curv_tau_s`` per step with ``v2`` the
 curvature's: ``c`` is a quadratic of the cross-range error, its Gaussian prior fails in the
 tail (a start three sigma off across the line of sight makes ``c`` a six-sigma value), and
 the wander lets the filter recover from that at the price of some along-range information
-(issue #10's measurements: README, "What the UWB range buys").  When the propagated
+(the UWB study's measurements: docs/filter.md, "What the UWB range buys").  When the propagated
 relative motion across the line of sight exceeds ``uwb_turn_sigmas`` of its uncertainty
 the geometry has turned: ``c`` restarts from the present curvature's moments instead of
 being carried.
