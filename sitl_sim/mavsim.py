@@ -46,6 +46,10 @@ EXIT_OK = 0
 EXIT_RUNTIME = 1
 EXIT_USAGE = 2
 HEARTBEAT_PERIOD_S = 1.0
+ANNOUNCE_PERIOD_S = 30.0  # the scenario's STATUSTEXT: at start, then this often (wall time)
+STATUSTEXT_MAX = 50  # MAVLink's STATUSTEXT text field
+SEVERITY_INFO = 6  # MAV_SEVERITY_INFO
+MASK_KEYS = ("site.", "site__", "uav.", "uav__")  # --set keys that change the sky's mask
 MAX_LAG_S = 0.5  # realtime: further behind than this, re-anchor the clock instead of bursting
 WAIT_SLICE_S = 0.2  # longest blocking wait, so SIGINT/SIGTERM are seen promptly
 LOOKAHEAD_TICKS = 5  # realtime: how far the world is computed ahead of the wall clock
@@ -212,6 +216,7 @@ def _setup(args) -> Simulation | None:
         world,
         args.uav,
         args.ugv,
+        announce=scenario_note(args.scenario, args.seed, overrides),
         clock=args.clock,
         speed=args.speed,
         signing_key=key,
@@ -222,6 +227,16 @@ def _setup(args) -> Simulation | None:
         quiet=args.quiet,
         rinex=rinex,
     )
+
+
+def scenario_note(scenario: str, seed: int, overrides: dict) -> str | None:
+    """The STATUSTEXT that names the scenario on the UAV link (a log's reader draws its sky
+    mask from it: ``coopnav replay``), or None when it cannot say it truly in 50
+    characters or an override changed the mask."""
+    text = f"coopnav-sim: scenario {scenario} seed {seed}"
+    if len(text) > STATUSTEXT_MAX or any(k.startswith(MASK_KEYS) for k in overrides):
+        return None
+    return text
 
 
 class WorldView:
@@ -365,6 +380,7 @@ class Simulation:
         stats_path: str | None = None,
         quiet: bool = False,
         rinex=None,
+        announce: str | None = None,
     ):
         from coopnav_mav.link.codec import Codec
         from coopnav_mav.link.tlog import TlogWriter
@@ -380,6 +396,8 @@ class Simulation:
         self.stats_path = stats_path
         self.quiet = quiet
         self.rinex = rinex  # a RinexRecorder (sitl_sim.rinex), closed with the simulation
+        self.announce = announce  # the scenario's STATUSTEXT (scenario_note)
+        self._next_announce = -math.inf
         self.stop_requested = False
         self.gate = EpochGate()
         self.epochs = 0
@@ -497,6 +515,10 @@ class Simulation:
         for ep in self.endpoints:
             ep.send_heartbeat()
             ep.send_system_time(t_gps_s)
+        now = time.monotonic()
+        if self.announce is not None and now >= self._next_announce:
+            self.uav.statustext(self.announce, severity=SEVERITY_INFO)
+            self._next_announce = now + ANNOUNCE_PERIOD_S
 
     def run(self) -> None:
         from coopnav_mav.core.types import SimStatus

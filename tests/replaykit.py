@@ -46,9 +46,13 @@ def _vehicle_of(ev) -> str:
 
 def write_world_tlog(
     path: Path, seconds: float = 20.0, scenario: str = "building", seed: int = 1,
-    solutions: bool = True,
+    solutions: bool = True, wall_speed: float = 1.0, announce: bool = False,
 ):  # fmt: skip
-    """Write the tlog; returns the world (its frame and mask are the run's)."""
+    """Write the tlog; returns the world (its frame and mask are the run's).
+
+    ``wall_speed``: the records are stamped as a recorder running that many times faster
+    than the data would stamp them (a lockstep run's tlog); ``announce``: the simulator's
+    STATUSTEXT naming the scenario and seed comes first on the UAV's link."""
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import World
 
@@ -66,14 +70,22 @@ def write_world_tlog(
     seq = -1
     with TlogWriter(path) as log:
 
+        def stamp(t: float) -> int:
+            return unix_us_from_gps(t0 + (t - t0) / wall_speed)
+
         def send(who: str, codec: Codec, item, t: float) -> None:
             for part in codec.encode(item):
-                log.write(builders[who].build(*part), t_unix_us=unix_us_from_gps(t))
+                log.write(builders[who].build(*part), t_unix_us=stamp(t))
 
         for who in ("uav", "ugv"):
             m = codecs[who].m
             msg = m.MAVLink_system_time_message(unix_us_from_gps(t0), 0)
-            log.write(builders[who].build(*codecs[who].encode_message(msg)), unix_us_from_gps(t0))
+            log.write(builders[who].build(*codecs[who].encode_message(msg)), stamp(t0))
+        if announce:
+            m = codecs["uav"].m
+            text = f"coopnav-sim: scenario {scenario} seed {seed}".encode()
+            msg = m.MAVLink_statustext_message(6, text)
+            log.write(builders["uav"].build(*codecs["uav"].encode_message(msg)), stamp(t0))
         for ev in w.events(seconds):
             who = _vehicle_of(ev)
             send(who, codecs[who], ev, ev.t_gps_s)

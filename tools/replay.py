@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
@@ -120,6 +121,39 @@ def recorded_strategy(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAM
     return ""
 
 
+SCENARIO_NOTE = re.compile(r"^coopnav-sim: scenario (\S+) seed (-?\d+)$")
+"""The simulator's STATUSTEXT naming its scenario (``sitl_sim.mavsim.scenario_note``)."""
+
+
+def recorded_scenario(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAMES):
+    """``(scenario, seed)`` as the simulator's STATUSTEXT names them in the log's first
+    ``limit`` frames, or None (a log of real vehicles, or a scenario it could not name)."""
+    codec, frames = _frames(records)
+    statustext = codec.m.MAVLINK_MSG_ID_STATUSTEXT
+    for n, fr in enumerate(frames, 1):
+        if fr.msgid == statustext and fr.compid != COMPANION_COMPID:
+            for item in codec.decode(fr):
+                text = getattr(item, "text", "")
+                text = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
+                m = SCENARIO_NOTE.match(text.rstrip("\x00").strip())
+                if m:
+                    return m.group(1), int(m.group(2))
+        if n >= limit:
+            break
+    return None
+
+
+def scenario_mask(scenario: str, seed: int):
+    """The sky mask of a simulated run: the scenario resolved with its seed (the wall's or
+    street's azimuth is drawn from it).  A :class:`UserError` when it cannot be loaded."""
+    from sitl_sim.scenario import load_scenario
+
+    try:
+        return load_scenario(scenario, seed=seed).mask
+    except ValueError as exc:  # ScenarioError
+        raise UserError(str(exc).splitlines()[0]) from None
+
+
 def recorded_run(
     records: Iterable[Record], *, frame: LocalFrame | None = None, mask: Mask | None = None
 ) -> ReplayResult:
@@ -155,6 +189,7 @@ def run_companion(
     signing_key: bytes | None = None,
     keep_outputs: bool = False,
     on_epoch: Callable[[object], None] | None = None,
+    mask=None,
 ) -> ReplayResult:
     """Replay one log's records through the live app's input path without its sockets.
 
@@ -168,7 +203,7 @@ def run_companion(
     otherwise), so our own lockstep log gives the live run's solution and summary exactly.
     What the live companion sent (component 191) is never an input.  ``on_epoch(feed)``
     after each epoch's end (the dashboard); ``keep_outputs``: every output in
-    :attr:`ReplayResult.outputs`."""
+    :attr:`ReplayResult.outputs`; ``mask``: the sky mask of the record (its sky plot)."""
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.epochs import EVENT_TYPES
     from coopnav_mav.core.feed import CompanionFeed
@@ -181,7 +216,7 @@ def run_companion(
         cfg = config
     else:
         cfg = replace(config, planner=replace(config.planner, strategy=strategy))
-    feed = CompanionFeed(cfg)
+    feed = CompanionFeed(cfg, mask=mask)
     codec, frames = _frames(records, signing_key)
     vehicles = codec.vehicles
     inputs = (*EVENT_TYPES, SimStatus)
@@ -278,7 +313,14 @@ def _add_args(p: argparse.ArgumentParser) -> None:
                    help="planned, parked or absent (default: the log's own: parked when its "
                         "companion planned nothing, else planned)")  # fmt: skip
     p.add_argument("--config", metavar="FILE.toml",
-                   help="filter, planner, companion settings (as coopnav run --config)")  # fmt: skip
+                   help="filter, planner, companion settings (as coopnav run --config; "
+                   "default: the built-in defaults)")  # fmt: skip
+    p.add_argument("--scenario", metavar="NAME|FILE.toml",
+                   help="the simulated run's scenario, for the sky plot's mask (default: the "
+                   "one the simulator names in the log, if it does)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="with --scenario: its seed, which draws the wall's or street's azimuth "
+                   "(default 0)")  # fmt: skip
 
 
 DESCRIPTION = "Summarise logs and replay them through the companion."
@@ -378,6 +420,16 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> l
     from coopnav_mav.core.runrecord import run_summary
 
     recorded = recorded_strategy(TlogReader(s.path))
+    mask, why = None, ""
+    named = (args.scenario, args.seed or 0) if args.scenario else recorded_scenario(
+        TlogReader(s.path))  # fmt: skip
+    if named is not None:
+        try:
+            mask = scenario_mask(*named)
+        except UserError as exc:
+            why = f"the mask of scenario {named[0]} (seed {named[1]}): {exc}"
+    else:
+        why = "the log does not name its scenario (give --scenario and --seed for the mask)"
     strategy = args.strategy or recorded or None
     role = args.ugv_role
     if strategy == NO_STRATEGY:  # the recorded companion planned nothing
@@ -389,8 +441,11 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> l
     on_epoch = dash.epoch if dash is not None else None
     # the file and the strategy through the app's own merge (the objective follows)
     cfg = companion_config(args.config, strategy, ugv_role=role)
-    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch)
+    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch,
+                        mask=mask)  # fmt: skip
     rec = res.record
+    if args.report and mask is None:
+        e["notes"].append(f"sky.png without a mask: {why}")
     if args.strategy:
         e["notes"].append(strategy_note(args.strategy, res.recorded_strategy))
     if rec.n_epochs == 0:

@@ -18,7 +18,13 @@ file                   content                                                  
 ``summary.json``       :func:`~coopnav_mav.core.runrecord.run_summary`             --
 =====================  ==========================================================  =========
 
-Time axes are seconds since the first epoch of the first run.
+Time axes are seconds since the first epoch of the first run.  The axes are robust: a few
+wild values (a first epoch's PDOP near 3000, one -13 m UWB residual as the filter starts)
+do not set the scale; they are drawn as triangles on the axis edge and counted in the
+legend.  Epochs at which GNSS alone has no fix (an infinite PDOP: fewer than four
+satellites) are shaded, never left out; legends round their numbers; the UAV's track
+starts at its first solution, marked with that solution's sigma, beside its truth when the
+run has one.
 """
 
 from __future__ import annotations
@@ -71,6 +77,57 @@ def _save(fig, path: str) -> None:
     save_figure(fig, path, dpi=DPI)
 
 
+def robust_range(
+    values: np.ndarray,
+    q: tuple[float, float] = (1.0, 99.0),
+    pad: float = 0.15,
+    floor: float | None = None,
+) -> tuple[float, float]:
+    """Axis limits holding the ``q`` percentiles of the finite ``values`` with ``pad`` of
+    their span on each side (``floor``: the lower limit at least this); a wild value or
+    two outside them is drawn on the edge (:func:`edge_marks`), not allowed to squash the
+    rest.  (0, 1) without finite values."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return 0.0, 1.0
+    lo, hi = (float(v) for v in np.percentile(x, q))
+    span = hi - lo if hi > lo else max(abs(hi), 1.0)
+    lo, hi = lo - pad * span, hi + pad * span
+    if floor is not None:
+        lo = max(lo, floor)
+    return lo, hi
+
+
+def edge_marks(ax, t: np.ndarray, y: np.ndarray, lo: float, hi: float, colour: str) -> int:
+    """Values of ``y`` outside ``[lo, hi]`` as triangles on the axis edge; how many."""
+    y = np.asarray(y, dtype=float)
+    above, below = np.isfinite(y) & (y > hi), np.isfinite(y) & (y < lo)
+    if above.any():
+        ax.plot(t[above], np.full(above.sum(), hi), "^", c=colour, ms=7, clip_on=False)
+    if below.any():
+        ax.plot(t[below], np.full(below.sum(), lo), "v", c=colour, ms=7, clip_on=False)
+    return int(above.sum() + below.sum())
+
+
+def no_fix_spans(t: np.ndarray, pdop: np.ndarray) -> list[tuple[float, float]]:
+    """The stretches ``(t_first, t_last)`` of epochs whose PDOP is infinite (no fix), each
+    widened by half an epoch on both sides so that one epoch shows."""
+    bad = np.isinf(np.asarray(pdop, dtype=float))
+    if not bad.any():
+        return []
+    half = 0.5 * float(np.median(np.diff(t))) if len(t) > 1 else 0.5
+    edges = np.flatnonzero(np.diff(np.r_[0, bad.astype(int), 0]))
+    return [
+        (float(t[a]) - half, float(t[b - 1]) + half)
+        for a, b in zip(edges[::2], edges[1::2], strict=True)
+    ]
+
+
+def _off(n: int) -> str:
+    return f", {n} off the scale" if n else ""
+
+
 def _t0(runs: list[tuple[str, RunRecord]]) -> float:
     starts = [r.t_gps_s[0] for _, r in runs if r.n_epochs]
     if not starts:
@@ -82,24 +139,30 @@ def _t0(runs: list[tuple[str, RunRecord]]) -> float:
 
 
 def plot_position_error(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> None:
-    """E/N/U error (solution minus truth) against time with the filter's +-3 sigma."""
+    """E/N/U error (solution minus truth) against time with the filter's +-3 sigma, on
+    robust axes (the first epochs' large errors and sigmas drawn on the edge)."""
     rr = _runs(runs)
     if not any(r.has_truth for _, r in rr):
         raise NoData("no truth (COOPNAV_TRUTH): position errors need it")
     t0 = _t0(rr)
     fig = _figure(size_px)
     axs = fig.subplots(3, 1, sharex=True)
-    for k, (label, r) in enumerate(rr):
-        c = COLOURS[k % len(COLOURS)]
-        t = r.t_gps_s - t0
-        err, sig = r.error_enu_m, 3.0 * r.sigma_enu_m
-        ok = np.isfinite(err).all(axis=1)
-        rms = np.sqrt(np.mean(err[ok] ** 2, axis=0)) if ok.any() else np.full(3, np.nan)
-        for i, ax in enumerate(axs):
-            ax.plot(t, err[:, i], c=c, lw=1.0, label=f"{_label(label, r)} (RMS {rms[i]:.2f} m)")
-            ax.plot(t, sig[:, i], c=c, lw=0.8, ls="--", alpha=0.7)
-            ax.plot(t, -sig[:, i], c=c, lw=0.8, ls="--", alpha=0.7)
     for i, ax in enumerate(axs):
+        both = np.concatenate(
+            [np.r_[r.error_enu_m[:, i], 3.0 * r.sigma_enu_m[:, i]] for _, r in rr]
+        )
+        lim = max(abs(v) for v in robust_range(np.r_[both, -both], (2.0, 98.0), pad=0.1))
+        for k, (label, r) in enumerate(rr):
+            c = COLOURS[k % len(COLOURS)]
+            t = r.t_gps_s - t0
+            err, sig = r.error_enu_m[:, i], 3.0 * r.sigma_enu_m[:, i]
+            ok = np.isfinite(err)
+            rms = float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else float("nan")
+            n = edge_marks(ax, t, err, -lim, lim, c)
+            ax.plot(t, err, c=c, lw=1.0, label=f"{_label(label, r)} (RMS {rms:.2f} m{_off(n)})")
+            ax.plot(t, sig, c=c, lw=0.8, ls="--", alpha=0.7)
+            ax.plot(t, -sig, c=c, lw=0.8, ls="--", alpha=0.7)
+        ax.set_ylim(-lim, lim)
         ax.set_ylabel(f"{AXES[i]} error (m)")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
@@ -108,25 +171,41 @@ def plot_position_error(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZ
     _save(fig, path)
 
 
+PDOP_FLOOR = 1.0  # no PDOP is below 1
+PDOP_TOP_MIN = 10.0  # the PDOP axis reaches at least this far
+
+
 def plot_pdop(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> None:
-    """GNSS-only PDOP (dashed) and UWB-augmented PDOP (solid) over time, per run."""
+    """GNSS-only PDOP (dashed) and UWB-augmented PDOP (solid) over time, per run, on a
+    logarithmic axis up to the 98th percentile (wilder values on its edge); the epochs
+    without a GNSS-only fix shaded."""
     rr = _runs(runs)
     t0 = _t0(rr)
     allp = np.concatenate([np.r_[r.pdop_gnss, r.pdop_aug] for _, r in rr])
-    allp = allp[np.isfinite(allp) & (allp > 0)]
-    if not allp.size:
+    fin = allp[np.isfinite(allp) & (allp > 0)]
+    if not fin.size and not np.isinf(allp).any():
         raise NoData("no PDOP (no epoch had a satellite geometry)")
+    top = max(PDOP_TOP_MIN, 1.5 * float(np.percentile(fin, 98))) if fin.size else PDOP_TOP_MIN
     fig = _figure(size_px)
     ax = fig.subplots()
+    shaded = False
     for k, (label, r) in enumerate(rr):
         c = COLOURS[k % len(COLOURS)]
         t = r.t_gps_s - t0
         name = _label(label, r)
-        ax.plot(t, r.pdop_gnss, c=c, ls="--", lw=1.0, label=f"{name}: GNSS only")
+        for a, b in no_fix_spans(t, r.pdop_gnss):
+            ax.axvspan(a, b, color=c, alpha=0.12, lw=0,
+                       label=None if shaded else "GNSS alone: no fix")  # fmt: skip
+            shaded = True
+        nofix = float(np.mean(np.isinf(r.pdop_gnss))) if r.n_epochs else 0.0
+        n = edge_marks(ax, t, r.pdop_gnss, PDOP_FLOOR, top, c)
+        ax.plot(t, np.where(np.isinf(r.pdop_gnss), np.nan, r.pdop_gnss), c=c, ls="--", lw=1.0,
+                label=f"{name}: GNSS only (no fix on {100 * nofix:.0f} % of epochs{_off(n)})")  # fmt: skip
         if np.isfinite(r.pdop_aug).any():
-            ax.plot(t, r.pdop_aug, c=c, lw=1.4, label=f"{name}: UWB-augmented")
-    if allp.max() / allp.min() > 20:
-        ax.set_yscale("log")
+            n = edge_marks(ax, t, r.pdop_aug, PDOP_FLOOR, top, c)
+            ax.plot(t, r.pdop_aug, c=c, lw=1.4, label=f"{name}: UWB-augmented{_off(n)}")
+    ax.set_yscale("log")
+    ax.set_ylim(PDOP_FLOOR * 0.95, top)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("PDOP")
     ax.set_title("PDOP, GNSS only and with the UGV's UWB range")
@@ -137,7 +216,9 @@ def plot_pdop(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> N
 
 def plot_ugv_path(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> None:
     """Top-down E/N: each run's UGV path (start ``*``, end ``x``) and waypoints, the UAV's
-    track and final position, and the keep-out circle around it (the paper's Fig. 11)."""
+    estimated track from its first solution (marked ``o`` with its sigma) and its true
+    track when the run has it, its final position, and the keep-out circle around it (the
+    paper's Fig. 11)."""
     import matplotlib.patches as mpatches
 
     rr = _runs(runs)
@@ -156,16 +237,23 @@ def plot_ugv_path(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) 
         wp = r.ugv_goto_enu_m[np.isfinite(r.ugv_goto_enu_m).all(axis=1)]
         if len(wp):
             ax.plot(wp[:, 0], wp[:, 1], ".", c=c, ms=3, alpha=0.5, label=f"waypoints, {name}")
-        uav = r.pos_enu_m[np.isfinite(r.pos_enu_m).all(axis=1)]
+        truth = r.truth_pos_enu_m[np.isfinite(r.truth_pos_enu_m).all(axis=1)]
+        if len(truth):
+            ax.plot(truth[:, 0], truth[:, 1], c="k", lw=1.2, alpha=0.6, label=f"UAV truth, {name}")
+        ok = np.isfinite(r.pos_enu_m).all(axis=1)
+        uav = r.pos_enu_m[ok]
         if len(uav):
-            ax.plot(uav[:, 0], uav[:, 1], c="0.4", lw=0.8, ls=":", label=f"UAV track, {name}")
+            sig0 = float(np.sqrt(np.sum(r.sigma_enu_m[ok][0, :2] ** 2)))
+            ax.plot(uav[:, 0], uav[:, 1], c="0.4", lw=0.8, ls=":", label=f"UAV estimate, {name}")
+            ax.plot(*uav[0, :2], "o", c="0.4", ms=8, mfc="none",
+                    label=f"first solution, {name} (horizontal 1σ {sig0:.0f} m)")  # fmt: skip
             ax.plot(*uav[-1, :2], "^", c="k", ms=10, label=f"UAV at the end, {name}")
             radius = r.keepout_radius_m[np.isfinite(r.keepout_radius_m)]
             if radius.size and radius[-1] > 0:
                 ax.add_patch(
                     mpatches.Circle(
                         tuple(uav[-1, :2]), radius[-1], fill=False, ls="--", ec=c,
-                        label=f"keep-out {radius[-1]:g} m, {name}",
+                        label=f"keep-out at the end, {radius[-1]:.0f} m, {name}",
                     )
                 )  # fmt: skip
     ax.plot([], [], "k*", ms=10, label="start")
@@ -217,13 +305,16 @@ def plot_sky(record: RunRecord, path: str, *, size_px: tuple[int, int] = SIZE_PX
 
 def plot_uwb(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> None:
     """UWB innovation (residual, m) and test ratio against time; fused ranges as dots,
-    rejected ones as crosses; the gate (test ratio 1) as a line."""
+    rejected ones as crosses; the gate (test ratio 1) as a line; robust axes (a start's
+    wild residual on the edge)."""
     rr = _runs(runs)
     if not any(np.isfinite(r.uwb_residual_m).any() for _, r in rr):
         raise NoData("no UWB range was tested (no RANGING_BEACON fused or gated)")
     t0 = _t0(rr)
     fig = _figure(size_px)
     ax_r, ax_t = fig.subplots(2, 1, sharex=True)
+    res_lim = robust_range(np.concatenate([r.uwb_residual_m for _, r in rr]))
+    ratio_top = max(1.2, robust_range(np.concatenate([r.uwb_test_ratio for _, r in rr]))[1])
     for k, (label, r) in enumerate(rr):
         c = COLOURS[k % len(COLOURS)]
         t = r.t_gps_s - t0
@@ -231,9 +322,15 @@ def plot_uwb(runs: Runs, path: str, *, size_px: tuple[int, int] = SIZE_PX) -> No
         name = _label(label, r)
         for sel, marker, what in ((~rejected, ".", "fused"), (rejected, "x", "rejected")):
             if sel.any() and np.isfinite(r.uwb_residual_m[sel]).any():
-                ax_r.plot(t[sel], r.uwb_residual_m[sel], marker, c=c, ms=5, label=f"{name} {what}")
-                ax_t.plot(t[sel], r.uwb_test_ratio[sel], marker, c=c, ms=5, label=f"{name} {what}")
+                n = edge_marks(ax_r, t[sel], r.uwb_residual_m[sel], *res_lim, c)
+                ax_r.plot(t[sel], r.uwb_residual_m[sel], marker, c=c, ms=5,
+                          label=f"{name} {what}{_off(n)}")  # fmt: skip
+                n = edge_marks(ax_t, t[sel], r.uwb_test_ratio[sel], 0.0, ratio_top, c)
+                ax_t.plot(t[sel], r.uwb_test_ratio[sel], marker, c=c, ms=5,
+                          label=f"{name} {what}{_off(n)}")  # fmt: skip
     ax_t.axhline(1.0, c="k", lw=1.0, ls="--", label="gate")
+    ax_r.set_ylim(*res_lim)
+    ax_t.set_ylim(0.0, ratio_top)
     ax_r.set_ylabel("UWB residual (m)")
     ax_t.set_ylabel("UWB test ratio")
     ax_t.set_xlabel("time (s)")

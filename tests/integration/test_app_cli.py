@@ -89,17 +89,30 @@ def test_demo_runs_the_simulator_and_stops_both(tmp_path):
     s = json.loads(summary.read_text())
     assert tuple(s) == SUMMARY_KEYS and s["strategy"] == "feasible"
     assert s["waypoints_sent"] >= 10 and s["ugv_path_m"] > 5.0
+    assert s["epochs"] == 20 and s["availability"] == 1.0
     assert "the simulator finished" in proc.stderr and "Traceback" not in proc.stderr
+    assert "at West Virginia University, Morgantown, WV" in proc.stderr  # a named place
+    assert "20 of 20 epochs with a solution (100 %)" in proc.stderr and "n/a" not in proc.stderr
     assert _msgids(tlog, 1).count(107) == 20 * 100  # every HIL_SENSOR of the flight
 
 
-def test_demo_with_a_bad_scenario_says_so(tmp_path):
-    proc = subprocess.run(
-        [*COOPNAV, "demo", "--scenario", "moon", "--headless"],
-        cwd=REPO, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    assert "unknown scenario" in proc.stderr and "Traceback" not in proc.stderr
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--scenario", "moon"], "coopnav demo: error: unknown scenario 'moon'"),
+        (["--scenario", "nowhere.toml"], "coopnav demo: error: scenario file not found"),
+        (["--constellation", "moon"], "coopnav demo: error: constellation: unknown"),
+    ],
+)
+def test_demo_with_a_bad_scenario_says_so_before_anything_starts(argv, says):
+    """The simulator checks the scenario first: one line, no run, no made-up summary."""
+    t0 = time.monotonic()
+    proc = subprocess.run([*COOPNAV, "demo", *argv, "--headless"], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 2 and time.monotonic() - t0 < 30
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(says), lines
+    assert "epochs" not in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_no_vehicle_within_wait_is_status_1_with_the_reason():
@@ -113,7 +126,7 @@ def test_no_vehicle_within_wait_is_status_1_with_the_reason():
     assert 1.5 <= time.monotonic() - t0 < 30
     lines = p.stderr.strip().splitlines()
     assert "listening on udpin:127.0.0.1:" in lines[0] and len(lines) == 2, lines
-    assert lines[1].startswith("coopnav run: no vehicle on the UAV link within 1.5 s; 0 epochs")
+    assert lines[1].startswith("coopnav run: no vehicle on the UAV link within 1.5 s; no epoch")
 
 
 def test_duration_counts_from_the_first_epoch(tmp_path):

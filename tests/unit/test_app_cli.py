@@ -19,6 +19,9 @@ OK_LINKS = ["--uav", "udpin:127.0.0.1:14550", "--ugv", "udpin:127.0.0.1:14551"]
         ([*OK_LINKS, "--signing-key", "zz"], "signing key"),
         ([*OK_LINKS, "--summary-json", "/nonexistent/dir/s.json"], "no such directory"),
         ([*OK_LINKS, "--tlog", "/"], "is a directory"),
+        ([*OK_LINKS, "--config", "/tmp"], "/tmp: a directory, not a config file"),
+        ([*OK_LINKS, "--summary-json", "/proc/s.json"], "cannot write /proc/s.json"),
+        ([*OK_LINKS, "--export", "/proc/nope"], "cannot write into /proc/nope"),
     ],
 )
 def test_run_user_mistakes_are_one_line_exit_2(capsys, argv, match):
@@ -26,6 +29,21 @@ def test_run_user_mistakes_are_one_line_exit_2(capsys, argv, match):
     err = capsys.readouterr().err
     assert err.startswith("coopnav run: error: ") and match in err
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--config", "/nonexistent/c.toml"], "config file not found"),
+        (["--summary-json", "/proc/s.json"], "cannot write /proc/s.json"),
+        (["--tlog", "/nonexistent/dir/t.tlog"], "no such directory"),
+        (["--export", "/proc/nope"], "cannot write into /proc/nope"),
+    ],
+)
+def test_demo_checks_its_files_before_it_starts_anything(capsys, argv, match):
+    assert main(["demo", "--headless", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("coopnav demo: error: ") and match in err and err.count("\n") == 1
 
 
 def test_bad_config_key(tmp_path, capsys):

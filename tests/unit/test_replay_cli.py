@@ -240,3 +240,73 @@ def test_byte_progress_bar_renders(capsys):
     assert "replay" in capsys.readouterr().err
     with progress(False, 10, "x") as advance:
         advance()
+
+
+# ------------------------------------------------------------------- what a person reads
+
+
+def test_a_lockstep_logs_span_and_rates_are_in_the_datas_own_time(tmp_path):
+    """A recorder ten times faster than the data (a lockstep run): the rates per second of
+    data time (HIL_SENSOR's own clock), not of the records' stamps."""
+    from coopnav_tools.logsummary import render_text, summarize
+
+    path = tmp_path / "fast.tlog"
+    w = write_world_tlog(path, seconds=20.0, wall_speed=10.0)
+    s = summarize(path)
+    assert s.faster_than_real_time
+    assert s.data_duration_s == pytest.approx(20.0, abs=0.02)
+    assert s.duration_s == pytest.approx(2.0, abs=0.05)
+    hil = next(m for m in s.messages if m.name == "HIL_SENSOR")
+    assert hil.rate_hz == pytest.approx(w.scenario.imu_hz, rel=0.01)
+    text = render_text(s)
+    assert "data time" in text and "recorded in 2.0 s of wall time" in text
+    assert s.to_json()["rates_over"] == "data"
+
+
+def test_a_real_time_log_keeps_its_record_stamps(own):
+    from coopnav_tools.logsummary import summarize
+
+    s = summarize(own)
+    assert not s.faster_than_real_time and s.data_duration_s == pytest.approx(
+        s.duration_s, abs=0.05
+    )
+
+
+def test_the_sky_mask_comes_from_the_log_or_the_scenario(tmp_path, capsys):
+    path = tmp_path / "named.tlog"
+    w = write_world_tlog(path, seconds=10.0, announce=True)
+    assert replay.recorded_scenario(TlogReader(path)) == ("building", 1)
+    mask = replay.scenario_mask("building", 1)
+    np.testing.assert_array_equal(mask.profile_deg(1.0)[1], w.mask.profile_deg(1.0)[1])
+    rc, out, _ = _cli([path, "--report", tmp_path / "a"], capsys)
+    assert rc == 0 and "without a mask" not in out
+    plain = tmp_path / "plain.tlog"
+    write_world_tlog(plain, seconds=10.0)
+    assert replay.recorded_scenario(TlogReader(plain)) is None
+    rc, out, _ = _cli([plain, "--report", tmp_path / "b"], capsys)
+    assert rc == 0 and "sky.png without a mask: the log does not name its scenario" in out
+    rc, out, _ = _cli([plain, "--report", tmp_path / "c", "--scenario", "building", "--seed", "1"],
+                      capsys)  # fmt: skip
+    assert rc == 0 and "without a mask" not in out
+
+
+def test_the_result_line_comes_last_after_the_notes(own, tmp_path, capsys):
+    rc, out, _ = _cli([own, "--strategy", "regional", "--report", tmp_path / "r"], capsys)
+    lines = out.strip().splitlines()
+    assert rc == 0 and lines[-1].startswith(f"{own}: replayed run: ")
+    assert sum("replayed run:" in ln for ln in lines) == 1
+    assert any("--strategy regional" in ln for ln in lines[:-1])
+
+
+@pytest.mark.parametrize(
+    "flag, target, says",
+    [
+        ("--report", "/proc/nope", "cannot write into /proc/nope"),
+        ("--export", "/proc/nope", "cannot write into /proc/nope"),
+        ("--json", "/proc/nope.json", "cannot write /proc/nope.json"),
+    ],
+)
+def test_an_output_that_cannot_be_written_fails_before_the_replay(own, capsys, flag, target, says):
+    rc, out, err = _cli([own, flag, target], capsys)
+    assert rc == 2 and says in err and len(err.strip().splitlines()) == 1
+    assert "replayed run" not in out and "What the filter needs" not in out

@@ -4,6 +4,7 @@ data are skipped with the reason; several runs on one figure."""
 from __future__ import annotations
 
 import json
+import re
 import struct
 from dataclasses import replace
 
@@ -87,3 +88,46 @@ def test_an_unwritable_report_directory_is_one_line(record, tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputError, match="cannot create"):
         report.write_report(record, str(tmp_path / "file" / "sub"))
+
+
+def test_robust_axes_keep_a_wild_value_from_setting_the_scale():
+    # a first epoch's PDOP near 3000 among 240 epochs of 3.5-4.5 (the demo's)
+    x = np.r_[2990.0, np.linspace(3.5, 4.5, 239)]
+    lo, hi = report.robust_range(x, (1.0, 99.0), pad=0.1)
+    assert 3.3 < lo < 3.5 and 4.5 < hi < 4.7  # the 2990 is left to the edge marks
+    assert report.robust_range(np.array([np.nan, np.inf])) == (0.0, 1.0)
+    assert report.robust_range(np.array([5.0, 5.0]), pad=0.5) == (2.5, 7.5)
+
+
+def test_no_fix_spans_are_the_stretches_of_infinite_pdop():
+    t = np.arange(10.0)
+    p = np.array([np.inf, np.inf, 3, 3, np.inf, 3, 3, 3, np.inf, np.inf])
+    assert report.no_fix_spans(t, p) == [(-0.5, 1.5), (3.5, 4.5), (7.5, 9.5)]
+    assert report.no_fix_spans(t, np.full(10, 3.0)) == []
+
+
+def test_the_figures_say_what_they_show(record, tmp_path, monkeypatch):
+    """Rounded legends, the no-fix share, the first solution marked, the mask named."""
+    from matplotlib.figure import Figure
+
+    seen: dict[str, list[str]] = {}
+
+    def legends(fig: Figure) -> list[str]:
+        return [t.get_text() for ax in fig.axes if ax.get_legend()
+                for t in ax.get_legend().get_texts()]  # fmt: skip
+
+    real = report._save
+
+    def keep(fig, path):
+        seen[path.rsplit("/", 1)[-1]] = legends(fig) + [ax.get_title() for ax in fig.axes]
+        real(fig, path)
+
+    no_fix = replace(record, pdop_gnss=np.where(np.arange(record.n_epochs) < 5, np.inf, 6.0))
+    monkeypatch.setattr(report, "_save", keep)  # reads each figure, then saves it
+    report.write_report(no_fix, str(tmp_path))
+    assert any("keep-out at the end, 70 m" in s for s in seen["ugv_path.png"])
+    assert any(s.startswith("first solution") and "1σ" in s for s in seen["ugv_path.png"])
+    assert "GNSS alone: no fix" in seen["pdop.png"]
+    assert any("no fix on 20 % of epochs" in s for s in seen["pdop.png"])
+    assert any("(mask: building)" in s for s in seen["sky.png"])
+    assert not any(re.search(r"\d\.\d{4,}", s) for v in seen.values() for s in v)

@@ -4,6 +4,7 @@ summary's keys, and an empty run."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -199,3 +200,39 @@ def test_path_length_lies_between_the_chord_and_the_epoch_by_epoch_sum(track):
     steps = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum())
     chord = float(np.linalg.norm(track[-1] - track[0]))
     assert chord - 1e-9 <= path <= steps + 1e-9
+
+
+def test_pdop_medians_count_the_epochs_without_a_fix_and_say_so():
+    """GNSS alone without a fix on three epochs of four (an infinite PDOP): its median is
+    "no fix" (null) with the share beside it, never the one finite epoch's 4.0."""
+    from coopnav_mav.ui.summary import summary_line
+
+    b = RecordBuilder(FRAME)
+    gnss = (math.inf, math.inf, 4.0, math.inf)
+    for k, p in enumerate(gnss):
+        b.add(_truth(T0 + k, OFFSET))
+        b.add(_sol(T0 + k, k, 2 * OFFSET, pdop_gnss=p, pdop_aug=3.0 + k))
+    s = run_summary(b.build(), RunCounters(epochs=8))
+    assert s["pdop_gnss_median"] is None and s["pdop_gnss_no_fix"] == 0.75
+    assert s["pdop_aug_median"] == 4.5 and s["pdop_aug_no_fix"] == 0.0
+    assert (s["epochs"], s["epochs_with_solution"], s["availability"]) == (8, 4, 0.5)
+    json.dumps(s, allow_nan=False)
+    line = summary_line(s)
+    assert "4 of 8 epochs with a solution (50 %)" in line
+    assert "GNSS alone no fix (no fix on 75 % of epochs)" in line and "with UWB 4.50;" in line
+    assert "n/a" not in line and "3D RMS" in line
+    two = run_summary(b.build(), RunCounters(epochs=4))
+    assert two["availability"] == 1.0  # without counters: the solutions are the epochs
+    assert run_summary(b.build())["epochs"] == 4
+
+
+def test_summary_words_for_what_is_missing():
+    from coopnav_mav.ui.summary import pdop_words, rms_words, summary_line
+
+    empty = run_summary(RecordBuilder().build(), RunCounters(epochs=0))
+    line = summary_line(empty)
+    assert "no epoch" in line and "3D RMS: no solution" in line and "n/a" not in line
+    assert rms_words({"rms_3d_m": None, "epochs_with_solution": 5}) == "3D RMS: no truth to score"
+    assert pdop_words(3.52, 0.0) == "3.52" and pdop_words(4.1, 0.125) == (
+        "4.10 (no fix on 12 % of epochs)")  # fmt: skip
+    assert pdop_words(None, None) == "no epoch"
