@@ -12,10 +12,13 @@ so every test module imports this one by name; fixtures built on it live in
 * :func:`free_udp_port`: a UDP port on 127.0.0.1 that nothing is bound to right now.
 * :func:`child`, :func:`sim_child`, :func:`stop`: child processes that are always stopped
   (SIGTERM, then SIGKILL after a grace period) when the test leaves them.
+* :func:`svg_text`: the characters of rich's exported SVG as the terminal shows them.
 """
 
 from __future__ import annotations
 
+import html
+import re
 import subprocess
 import sys
 from collections.abc import Iterator, Sequence
@@ -86,3 +89,10 @@ def child(argv: Sequence[str], **popen_kw) -> Iterator[subprocess.Popen]:
 def sim_child(*args: str, **popen_kw):
     """``coopnav-sim ARGS`` as a child (context manager, like :func:`child`)."""
     return child([sys.executable, "-m", "sitl_sim", *args], **popen_kw)
+
+
+def svg_text(svg: str) -> str:
+    """The characters of rich's ``export_svg`` as a terminal shows them (rich writes one
+    ``<text>`` run per style, spaces as no-break spaces)."""
+    runs = re.findall(r"<text[^>]*>([^<]*)</text>", svg)
+    return html.unescape("".join(runs)).replace("\xa0", " ")

@@ -545,11 +545,14 @@ class CompanionApp:
     def _view(self, now: float, stale: bool = False, solution: NavSolution | None = None):
         links = tuple(s.view(now) for s in self.stats.values())
         sup = self.sup
+        sol = solution if solution is not None else self.companion.last_solution
+        truth = self.feed.truth.get(self.vehicle)
+        if sol is not None:  # the truth at the solution's time, not the newest one
+            truth = self.feed.truth_near(self.vehicle, sol.t_gps_s)
         return self.views.build(
             self.companion, epoch=self.companion.epoch, links=links, ugv_mode=sup.mode or "",
             ugv_armed=sup.armed, status=self.status, elapsed_s=now - self._t0,
-            stale=stale or self.uav_lost, solution=solution, truth=self.feed.truth.get(self.vehicle),
-            site=self.opts.site,
+            stale=stale or self.uav_lost, solution=solution, truth=truth, site=self.opts.site,
         )  # fmt: skip
 
     def view(self):
@@ -563,7 +566,7 @@ class CompanionApp:
         if sol is None:
             return f"coopnav: epoch {self.epochs}: filter not started ({self.status})"
         sig = float(np.sqrt(max(np.trace(np.asarray(sol.pos_cov_enu_m2, float)), 0.0)))
-        tr = self.feed.truth.get(self.vehicle)
+        tr = self.feed.truth_near(self.vehicle, sol.t_gps_s)
         err = ""
         if tr is not None:
             err = f"error {np.linalg.norm(np.asarray(sol.pos_ecef_m) - tr.pos_ecef_m):6.2f} m, "

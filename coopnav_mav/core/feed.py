@@ -28,7 +28,7 @@ clock, no file."""
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -38,6 +38,8 @@ from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RollingRecord
 from coopnav_mav.core.types import GnssEpoch, SimStatus, Truth, UwbRange
+
+TRUTH_KEPT = 8  # truths kept per vehicle for :meth:`CompanionFeed.truth_near`
 
 
 def link_of(ev, vehicle: str = "uav") -> str:
@@ -69,6 +71,9 @@ class CompanionFeed:
         self.asm = EpochAssembler(self.vehicle, with_ugv=self.listens_ugv)
         self.record = RollingRecord(frame, mask=mask) if record else None
         self.truth: dict[str, Truth] = {}  # the simulator's, by vehicle: to score and show
+        # the last few, by vehicle: a lockstep simulator sends the next second's truth before
+        # the epoch it belongs to closes, so the shown solution's own is the one before
+        self.truth_recent: dict[str, deque[Truth]] = {}
         self.errors = 0
         self.last_error: str | None = None
 
@@ -99,6 +104,7 @@ class CompanionFeed:
         for ev in rel.events:
             if type(ev) is Truth:
                 self.truth[ev.vehicle] = ev
+                self.truth_recent.setdefault(ev.vehicle, deque(maxlen=TRUTH_KEPT)).append(ev)
             step(ev)
             if rec is not None:
                 rec.add(ev)
@@ -110,6 +116,13 @@ class CompanionFeed:
                 rec.add(o)
             rec.epoch_done()
         return outs
+
+    def truth_near(self, vehicle: str, t_gps_s: float) -> Truth | None:
+        """Of the last few truths of ``vehicle``, the one nearest to ``t_gps_s`` (GPS s)."""
+        kept = self.truth_recent.get(vehicle)
+        if not kept:
+            return None
+        return min(kept, key=lambda tr: abs(tr.t_gps_s - t_gps_s))
 
     def rejected(self) -> Counter:
         """What the assembler and the companion dropped, by reason (the link's own

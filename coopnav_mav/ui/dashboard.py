@@ -511,6 +511,13 @@ def _link_words(age: float) -> tuple[str, str]:
     return f"{age:.1f} s ago", S_WARN if age > LINK_SLOW_S else ""
 
 
+def _rate(hz: float) -> str:
+    """A link's rate in at most 7 cells (a lockstep run's thousands of frames a second)."""
+    if math.isfinite(hz) and hz >= 9999.5:
+        return f"{hz / 1e3:.0f}k Hz"
+    return fmt(hz, ".0f", "Hz")
+
+
 def _links_panel(v: DashboardView) -> Panel:
     if not v.links:
         return _panel("Links", Text("no links", S_DIM))
@@ -519,13 +526,13 @@ def _links_panel(v: DashboardView) -> Panel:
         rows.append(
             [
                 (_clean(k.name, 6), "bold"),
-                fmt(k.rate_hz, ".0f", "Hz"),
+                _rate(k.rate_hz),
                 _link_words(k.last_seen_age_s),
                 (f"{k.bad} bad", S_WARN if k.bad else S_DIM),
                 (f"{k.lost} lost", S_WARN if k.lost else S_DIM),
             ]
         )
-    return _panel("Links", text_grid(rows, (3, -6, 11, -6, -6)))
+    return _panel("Links", text_grid(rows, (3, -7, 11, -5, -6)))
 
 
 # ---------------------------------------------------------------- map

@@ -198,16 +198,19 @@ def test_links_in_words():
         LinkView("UAV", rate_hz=131.0, last_seen_age_s=0.01, bad=2, lost=0),
         LinkView("UGV", rate_hz=0.0, last_seen_age_s=12.0, bad=0, lost=7),
         LinkView("GCS"),
+        LinkView("SIM", rate_hz=23456.0, last_seen_age_s=0.0),  # a lockstep run's pace
     )
     out = text_of(DashboardView(links=links), 80, 24)
-    uav, ugv, gcs = (
-        line_with(out, "UAV 131 Hz"),
-        line_with(out, "UGV   0 Hz"),
+    uav, ugv, gcs, sim = (
+        line_with(out, "UAV  131 Hz"),
+        line_with(out, "UGV    0 Hz"),
         line_with(out, "GCS"),
+        line_with(out, "SIM  23k Hz"),
     )
     assert "0.0 s ago" in uav and "2 bad" in uav and "0 lost" in uav
     assert "lost 12 s" in ugv and "7 lost" in ugv
     assert "never heard" in gcs
+    assert "0.0 s ago" in sim and "0 bad" in sim
 
 
 @pytest.mark.parametrize(
@@ -312,7 +315,7 @@ def test_full_render_holds_the_map():
 # ------------------------------------------------------------------ sizes
 
 ESSENTIALS = ("Status", "UTC", "flight", "3D error", "σ", "err m", "1σ m", "GNSS", "UWB",
-              "range 78.31 m", "GUIDED", "UAV 131 Hz", "UGV   5 Hz", "6 used  3 gated")  # fmt: skip
+              "range 78.31 m", "GUIDED", "UAV  131 Hz", "UGV    5 Hz", "6 used  3 gated")  # fmt: skip
 
 
 @pytest.mark.parametrize("width, height", SIZES)

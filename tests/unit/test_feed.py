@@ -108,3 +108,16 @@ def test_truth_is_kept_for_scoring_and_never_reaches_the_companion(world):
     assert {type(e) for e in seen} >= {ImuSample, GnssEpoch, UwbRange, VehicleState}
     last = [e for g in inst for e in g if type(e) is Truth and e.vehicle == "uav"][-1]
     assert feed.truth["uav"] is last
+
+
+def test_the_truth_near_a_solution_is_its_own_time_not_the_newest(world):
+    sc, inst = world
+    feed = _feed(sc)
+    sols = [s for ep in drive(feed, inst) for s in _solutions(ep.outputs)]
+    truths = [e for g in inst for e in g if type(e) is Truth and e.vehicle == "uav"]
+    assert feed.truth_near("uav", truths[-1].t_gps_s) is truths[-1]
+    # the one before the newest, as a lockstep run's view sees it: the next truth already in
+    before = truths[-2]
+    assert feed.truth_near("uav", before.t_gps_s) is before
+    assert sols and abs(feed.truth_near("uav", sols[-1].t_gps_s).t_gps_s - sols[-1].t_gps_s) < 1e-6
+    assert feed.truth_near("ugv_none", 0.0) is None
