@@ -24,7 +24,7 @@ SITL = DATA_DIR / "mavlink" / "uavlogviewer_vtol_sitl.tlog"
 @pytest.fixture(scope="module")
 def own(tmp_path_factory):
     path = tmp_path_factory.mktemp("own") / "flight.tlog"
-    write_world_tlog(path, seconds=20.0)
+    write_world_tlog(path, seconds=20.0, announce=True)  # as the simulator's own log: named
     return path
 
 
