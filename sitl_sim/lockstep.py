@@ -1,4 +1,4 @@
-"""The lockstep handshake between coopnav-sim and the companion (docs/architecture.md, "Lockstep handshake").
+"""The lockstep handshake between coopnav-sim and the companion (docs/protocol.md, "Lockstep handshake").
 
 For every GNSS epoch ``k`` (the UAV receiver's ``GnssEpoch.epoch_seq``) the simulator
 

@@ -14,7 +14,7 @@ Clocks:
   and applied before the next step (:class:`WorldView`); the world applies them at its
   next GNSS epoch anyway.
 * ``--clock lockstep`` runs as fast as the CPU allows but steps past GNSS epoch ``k`` only
-  after the companion answered it (docs/architecture.md; :mod:`sitl_sim.lockstep`).  It
+  after the companion answered it (docs/protocol.md; :mod:`sitl_sim.lockstep`).  It
   first waits for the companion to appear on both links.  No answer within
   ``--lockstep-timeout`` -> one line on stderr, exit status 3.
 

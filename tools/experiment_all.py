@@ -13,7 +13,10 @@ step                                       JSON                                 
 building and urban canyon                  canyon}.json``                         (Figs. 9-13)
 =========================================  =====================================  ==============
 
-and ``all.json``: the options and each step's wall time.  ``--only`` runs a subset.
+and ``all.json``: the options and each step's wall time.  ``--only`` runs a subset.  Then
+``DIR/results.md`` (every table with its intervals) and the README's results table are
+written from the JSON (:mod:`coopnav_tools.results_md`); ``--from-json`` writes only those,
+from the JSON already in ``DIR/results`` (no run).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from coopnav_mav.cliutil import UserError, positive_int
+from coopnav_mav.cliutil import UserError, check_writable, positive_int
 
 from .outputs import check_dir_writable, make_dir, write_json
 
@@ -70,11 +73,37 @@ def add_args(p: argparse.ArgumentParser) -> None:
         help=f"a comma-separated subset of the steps (default {','.join(STEPS)})",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--from-json", action="store_true",
+                   help="run nothing: write DIR/results.md and the README's table from the "
+                        "JSON already in DIR/results (default: run the steps first)")  # fmt: skip
+    p.add_argument("--readme", metavar="FILE",
+                   help="the README whose results table to refresh (default README.md beside "
+                        "DIR, when it has the table's markers)")  # fmt: skip
+
+
+def write_documents(args: argparse.Namespace) -> None:
+    """``DIR/results.md`` and the README's results table from ``DIR/results/*.json``."""
+    from .results_md import ResultsError, write
+
+    readme = args.readme
+    if readme is None:
+        readme = os.path.join(os.path.dirname(os.path.abspath(args.out)), "README.md")
+    try:
+        for path in write(args.out, readme):
+            print(f"all: wrote {path}", flush=True)
+    except (ResultsError, OSError) as exc:
+        raise AllError(str(exc)) from None
 
 
 def run_all(args: argparse.Namespace) -> dict:
-    """Run the chosen steps (module docstring); returns what ``all.json`` holds."""
+    """Run the chosen steps (module docstring), then write the documents; returns what
+    ``all.json`` holds (None with ``--from-json``)."""
     check_dir_writable(args.out)
+    if args.readme is not None:
+        check_writable(args.readme)
+    if args.from_json:
+        write_documents(args)
+        return None
     if "uwb-indoor" in args.only and not Path(args.data, "Indoor_UWB_Input.txt").is_file():
         raise AllError(
             f"no indoor UWB data in {args.data} (give --data DIR, or --only without uwb-indoor)"
@@ -120,6 +149,7 @@ def run_all(args: argparse.Namespace) -> dict:
         "dask": args.dask,
     }
     write_json(os.path.join(res_dir, "all.json"), out)
+    write_documents(args)
     return out
 
 
