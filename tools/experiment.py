@@ -10,7 +10,7 @@ exit code; bad flags or values give one line on stderr and exit code 2.
   below a UAV can cut its PDOP, against the GNSS-only PDOP, over random places and times.
 * ``uwb-gain``, ``uwb-indoor``: the UWB range's gain with a parked UGV; the indoor data set.
 * ``table`` (Tables 1-2, Figs. 9-13): the strategies in closed loop (:mod:`coopnav_tools.table`).
-* ``all``: every table and figure of the README (:mod:`coopnav_tools.experiment_all`).
+* ``all``: every table and figure of docs/results.md (:mod:`coopnav_tools.experiment_all`).
 """
 
 from __future__ import annotations
@@ -444,7 +444,7 @@ EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Han
         _cmd_table,
     ),
     "all": (
-        "regenerate every table and figure of the README (JSON and PNG) into one folder",
+        "every table and figure of docs/results.md (JSON, PNG and the page), or the page alone",
         _add_all,
         _cmd_all,
     ),

@@ -1,7 +1,7 @@
-"""``coopnav experiment all --out DIR``: every table and figure of the README, regenerated.
+"""``coopnav experiment all --out DIR``: every table and figure of docs/results.md, regenerated.
 
-Writes ``DIR/results/*.json`` and ``DIR/img/*.png`` (``--out docs`` rewrites the README's
-own: ``docs/img`` is where it shows them from):
+Writes ``DIR/results/*.json`` and ``DIR/img/*.png`` (``--out docs`` rewrites the project's
+own: ``docs/results.md`` shows them from ``docs/img``):
 
 =========================================  =====================================  ==============
 step                                       JSON                                   figures
@@ -50,7 +50,12 @@ def _steps(text: str) -> tuple[str, ...]:
 def add_args(p: argparse.ArgumentParser) -> None:
     from .table import add_run_args
 
-    p.add_argument("--out", required=True, metavar="DIR", help="results/ and img/ go here")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="results/, img/ and results.md go here (required)",
+    )
     add_run_args(p)  # runs: per table, and uwb-gain's seeds
     p.add_argument(
         "--fig2-runs",

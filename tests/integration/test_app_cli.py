@@ -1,6 +1,6 @@
 """``coopnav run`` and ``coopnav demo`` as real child processes: a port in use is one line
 and exit 2; SIGTERM (status 0) and Ctrl-C (130) end a run cleanly, the summary written
-with exactly the issue's keys and the tlog readable; the service's lines ("listening on",
+with exactly the summary's keys and the tlog readable; the service's lines ("listening on",
 progress, the end reason); no vehicle within ``--wait`` is status 1; ``--duration`` counts
 from the first epoch; the demo starts the simulator, runs against it and leaves nothing
 behind, not even after a ``kill -9``."""

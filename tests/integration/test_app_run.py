@@ -1,8 +1,8 @@
 """The companion app against a real coopnav-sim child over real UDP on 127.0.0.1.
 
 * equivalence: a seeded lockstep run over UDP gives the very solutions of the same run
-  in-process through the wire's rounding (issue #12 item 7);
-* robustness (item 6): garbled, truncated, unknown, NaN, out-of-range, duplicated,
+  in-process through the wire's rounding;
+* robustness: garbled, truncated, unknown, NaN, out-of-range, duplicated,
   reordered and backward-in-time datagrams from the vehicle's address are dropped and
   counted and change nothing; datagrams from another address are dropped and never
   answered; with a signing key only signed telemetry is taken and everything sent is

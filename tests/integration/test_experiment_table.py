@@ -1,4 +1,4 @@
-"""``coopnav experiment table`` (issue #11): the JSON's keys on a tiny run, the figures, the
+"""``coopnav experiment table``: the JSON's keys on a tiny run, the figures, the
 same world seed through every strategy, the vectorised twin of a parked run, the Dask path
 on a LocalCluster, ``all`` and the one-line errors."""
 
@@ -111,6 +111,9 @@ def test_all_writes_its_results(tmp_path, capsys):
         assert (out / f).is_file(), f
     timing = json.loads((out / "results" / "all.json").read_text())
     assert set(timing["steps"]) == {"fig2", "uwb-indoor"}
+    page = (out / "results.md").read_text()  # the page, from the JSON just written
+    assert "## One ranging source's PDOP cut" in page and "## Real indoor UWB data" in page
+    assert "The UGV strategies" not in page  # no table was run
 
 
 @pytest.mark.parametrize(

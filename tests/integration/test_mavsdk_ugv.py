@@ -156,7 +156,7 @@ def _decode_tlog(path) -> tuple[list, list]:
 
 
 def test_one_goto_location_brings_the_ugv_there_and_it_holds(sim_ugv, tmp_path):
-    """Issue #12: one ``goto_location`` 20 m north (it moved the UGV 3.1 m in 12 s when the
+    """One ``goto_location`` 20 m north (it moved the UGV 3.1 m in 12 s when the
     simulator dropped targets after 3 s).  The UGV arrives within arrive_tol_m in its own
     reported frame and holds there, in GUIDED, with no further command."""
     port, proc, _ = sim_ugv

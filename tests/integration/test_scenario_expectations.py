@@ -1,4 +1,4 @@
-"""Each preset scenario's ``[expect]`` table holds (issue #11): the GNSS-only navigator (no
+"""Each preset scenario's ``[expect]`` table holds: the GNSS-only navigator (no
 UWB), run in-process on the table's runs (8 usable seeds x 300 s), gives a pooled 3D RMS
 inside the stated band, on the sky the band was derived for (its RMS PDOP inside the
 stated one), and the formula of sitl_sim/expect.py on that sky lies inside the band too."""

@@ -136,7 +136,7 @@ def test_unknown_name_and_missing_file():
 
 
 def test_every_preset_states_its_gnss_only_expectation():
-    """Each preset's [expect] table (issue #11; derivation in its file, check in
+    """Each preset's [expect] table (derivation in its file, check in
     tests/integration/test_scenario_expectations.py) is loaded, typed and round-trips; a
     scenario without one has none."""
     for name in PRESETS:

@@ -8,7 +8,7 @@ the best station positions we can establish.
 * ARL1 (ARL:UT, GPSTk's test data): GPSTk's test_tides reference ``ARL.2012.0000``
   (-740289.9049, -5457071.7352, 3207245.5544) m; the header's APPROX agrees to 1.9 cm.
 
-Measured (README): 0759 L1 (its code pair is C1/P2, so auto takes L1) 1.09 m; ARL1
+Measured (docs/commands.md): 0759 L1 (its code pair is C1/P2, so auto takes L1) 1.09 m; ARL1
 iono-free with its broadcast orbits 0.37 m, with NGA's SP3 0.87 m."""
 
 import json
