@@ -51,8 +51,12 @@ def check_dir_writable(path: str | None) -> None:
 
     if os.path.exists(path) and not os.path.isdir(path):
         raise OutputError(f"cannot write into {path}: not a directory")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+        # never makedirs: run as root it would make any path up, /nonexistent/... included
+        raise OutputError(f"cannot write into {path}: no such directory")
     try:
-        os.makedirs(path, exist_ok=True)
+        if not os.path.isdir(path):
+            os.mkdir(path)
         with tempfile.TemporaryFile(dir=path):
             pass
     except OSError as exc:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from coopnav_mav.cliutil import json_safe
+from coopnav_mav.cliutil import check_dir_writable, json_safe
 from coopnav_tools.outputs import OutputError, write_json
 
 
@@ -31,3 +31,15 @@ def test_a_failed_write_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(OutputError, match="cannot write"):
         write_json(str(tmp_path / "no" / "r.json"), {"x": 1})
+
+
+def test_an_output_directory_is_made_only_inside_one_that_exists(tmp_path):
+    check_dir_writable(str(tmp_path / "new"))  # its parent exists: made, and writable
+    assert (tmp_path / "new").is_dir()
+    check_dir_writable(str(tmp_path / "new"))  # there already: fine
+    with pytest.raises(OutputError, match="no such directory"):
+        check_dir_writable(str(tmp_path / "missing" / "x"))
+    assert not (tmp_path / "missing").exists()  # nothing made up on the way (even as root)
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OutputError, match="not a directory"):
+        check_dir_writable(str(tmp_path / "file"))
