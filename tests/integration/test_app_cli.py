@@ -144,7 +144,7 @@ def test_duration_counts_from_the_first_epoch(tmp_path):
                        stderr=subprocess.DEVNULL):  # fmt: skip
             assert app.wait(timeout=60) == 0
         err = app.stderr.read()
-    assert "coopnav run: 4 s of flight done (--duration); 5 epochs" in err, err
+    assert "coopnav run: 4 s of flight done (--duration); 5 of 5 epochs with a solution" in err, err
     assert json.loads(summary.read_text())["duration_s"] == pytest.approx(4.0)
 
 
@@ -177,11 +177,21 @@ def test_kill_9_of_the_demo_leaves_no_simulator():
         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     sims: list[int] = []
+
+    def serving() -> list[int]:  # the simulator that serves (the demo's --check came first)
+        found = []
+        for pid in _children(demo.pid):
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
+            except OSError:  # gone meanwhile (the check)
+                continue
+            if b"sitl_sim" in cmd and b"--parent-pid" in cmd:
+                found.append(pid)
+        return found
+
     try:
-        assert wait_until(lambda: bool(sims.extend(_children(demo.pid)) or sims), 30)
+        assert wait_until(lambda: bool(sims.extend(serving()) or sims), 30)
         (sim,) = set(sims)
-        cmd = open(f"/proc/{sim}/cmdline", "rb").read().split(b"\0")
-        assert b"sitl_sim" in cmd and b"--parent-pid" in cmd
         time.sleep(1.0)  # it is serving
         demo.kill()  # SIGKILL: no handler, no finally, nothing of the demo runs
         demo.wait(timeout=10)
