@@ -48,8 +48,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from coopnav_mav.core import dop
-from coopnav_mav.core.enums import NO_STRATEGY, UGV_ROLES, NavHealth
-from coopnav_mav.core.frames import LocalFrame, ecef2lla
+from coopnav_mav.core.enums import FIX_STATES, NO_STRATEGY, UGV_ROLES, NavHealth
+from coopnav_mav.core.frames import LocalFrame, R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav.config import NavConfig
 from coopnav_mav.core.navigator import Navigator, NavSnapshot
@@ -75,6 +75,8 @@ LOS_MEMORY_S = 120.0
 correlation time of the UGV's GNSS error (the paper's multipath tau)."""
 LOS_SPACING_M = 2.0
 """...one per this much of the UGV's travel (a parked UGV: one)."""
+STALE_FIX_S = 0.5
+"""The relative solution describes the epoch ending when it is this recent."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,6 +209,7 @@ class Companion:
             uwb_residual_m=s.uwb_residual_m if d.get("uwb", 0) else math.nan,
             uwb_test_ratio=s.uwb_test_ratio if d.get("uwb", 0) else math.nan,
             health=health,
+            **self._relative(s, end.t_gps_s),
         )
         self.last_solution = sol
         out: list[Output] = [sol]
@@ -216,6 +219,16 @@ class Companion:
         pos_mode, cov_mode = s.pos_mode
         out.extend(self._plan(end, pos_mode, cov_mode))
         return out
+
+    def _relative(self, s: NavSnapshot, t_gps_s: float) -> dict:
+        """The epoch's relative solution to the UGV (:meth:`Navigator.differential`) as
+        NavSolution's fields, the baseline in the ENU frame at the solution."""
+        d = self.nav.differential()
+        if d.fix_state == FIX_STATES[0] or not abs(d.t_gps_s - t_gps_s) < STALE_FIX_S:
+            return {}
+        R = R_enu2ecef(s.lat_rad, s.lon_rad)
+        return {"fix_state": d.fix_state, "fix_ratio": float(d.ratio),
+                "fixed_count": int(d.n_fixed), "baseline_enu_m": R.T @ d.baseline_ecef_m}  # fmt: skip
 
     def _ensure_frame(self, pos_uav_ecef_m: np.ndarray) -> LocalFrame:
         if self.frame is None:

@@ -53,6 +53,11 @@ UGV_MODES: Mapping[str, int] = MappingProxyType({"MANUAL": 0, "HOLD": 4, "GUIDED
 UGV_MODE_NAMES: Mapping[int, str] = MappingProxyType({v: k for k, v in UGV_MODES.items()})
 """``custom_mode`` number -> mode name (the inverse of :data:`UGV_MODES`)."""
 
+FIX_STATES = ("single", "float", "fixed")
+"""The relative solution between the vehicles at one epoch (COOPNAV_FIX_STATE): ``single``
+(no double differences: the UAV's receiver alone), ``float`` (double differences, the
+ambiguities real-valued), ``fixed`` (their integers accepted)."""
+
 UGV_BACKENDS = ("pymavlink", "mavsdk")
 """How the companion talks to the UGV (``coopnav run --ugv-backend``)."""
 

@@ -35,6 +35,7 @@ from coopnav_mav.core.nav.config import (
     PHASE_MULTIPATH_MODES,
     NavConfig,
 )
+from coopnav_mav.core.nav.differential import DifferentialStatus
 from coopnav_mav.core.nav.hypotheses import Hypothesis, HypothesisBank
 from coopnav_mav.core.nav.snapshot import NavSnapshot, empty_snapshot, snapshot_of
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
@@ -46,6 +47,7 @@ from coopnav_mav.core.types import (
     ImuSample,
     StandaloneFix,
     UwbRange,
+    VehicleState,
 )
 
 _OWN_COUNTERS = ("imu", "imu_stale", "gnss_epochs", "uwb", "inits")
@@ -89,8 +91,9 @@ class Navigator:
 
     # ----------------------------------------------------------------------------- events
     def on_event(self, ev) -> None:
-        """Dispatch one event (ImuSample first: it is 100 of every 106).  ``Truth`` and
-        ``VehicleState`` are not the filter's: ignored."""
+        """Dispatch one event (ImuSample first: it is 100 of every 106).  ``Truth`` is not
+        the filter's: ignored; the UGV's ``VehicleState`` (its report) is the base of the
+        double differences when no range carries it."""
         if isinstance(ev, ImuSample):
             self.on_imu(ev)
         elif isinstance(ev, GnssEpoch):
@@ -101,12 +104,16 @@ class Navigator:
             self.on_fix(ev)
         elif isinstance(ev, AttitudeReport):
             self.on_attitude(ev)
+        elif isinstance(ev, VehicleState) and ev.vehicle != self.cfg.vehicle:
+            self._bank.on_ugv_state(ev)
 
     def on_epoch_end(self, t_gps_s: float) -> None:
         """Every event of the epoch at ``t_gps_s`` is in (a driver's end-of-epoch signal):
         a held start-up epoch starts now rather than at the next event."""
         if self._pending is not None and t_gps_s >= self._pending.t_gps_s - 1e-9:
             self._try_start()
+        if self._bank.end_instant(t_gps_s):
+            self._version += 1
 
     def on_attitude(self, att: AttitudeReport) -> None:
         """The autopilot's attitude (MAVLink ATTITUDE): the start-up attitude when present."""
@@ -166,6 +173,8 @@ class Navigator:
         """An event of a later instant: the held epoch has all its events; start from it."""
         if self._pending is not None and t_gps_s > self._pending.t_gps_s + 1e-9:
             self._try_start()
+        if self._bank.end_instant(t_gps_s, before=True):  # the differential fusion's
+            self._version += 1
 
     def _try_start(self) -> None:
         """Hand the held epoch and its ranges to the start-up (:meth:`HypothesisBank.start`),
@@ -221,6 +230,15 @@ class Navigator:
     def init_source(self) -> str:
         """Where the start-up attitude came from (``attitude``, ``levelling``...)."""
         return self._init_source
+
+    def differential(self) -> DifferentialStatus:
+        """The running filter's relative solution to the UGV at its last epoch
+        (:mod:`coopnav_mav.core.nav.differential`; ``single`` when off or not started)."""
+        h = self._bank.running
+        if h is None or h.diff is None:
+            t = h.fs.motion.t if h is not None else math.nan
+            return DifferentialStatus.single(t)
+        return h.diff.status
 
     def hypothesis_weights(self) -> np.ndarray:
         """Posterior probabilities of the hypotheses, running filter first

@@ -207,7 +207,13 @@ class NavSolution:
     ``pos_cov_enu_m2`` is the 3x3 position covariance in the local ENU frame at the
     solution (the navigator's ``NavSnapshot.pos_cov_enu_m2``); ``num_sats_*`` count the
     satellites fused and gated this epoch; ``uwb_*`` and ``pdop_aug`` are NaN when no range
-    was fused or tested this epoch."""
+    was fused or tested this epoch.
+
+    The relative solution to the UGV (the navigator's differential fusion): ``fix_state``
+    one of :data:`~coopnav_mav.core.enums.FIX_STATES` (``single``: no double differences
+    this epoch), ``fix_ratio`` the ratio test's statistic (NaN when no search ran),
+    ``fixed_count`` the double-difference ambiguities fixed, ``baseline_enu_m`` the UAV's
+    position less the UGV's in the local ENU frame at the solution (NaN when single)."""
 
     t_gps_s: float
     epoch_seq: int
@@ -222,6 +228,10 @@ class NavSolution:
     uwb_residual_m: float = math.nan
     uwb_test_ratio: float = math.nan
     health: NavHealth = NavHealth(0)
+    fix_state: str = "single"
+    fix_ratio: float = math.nan
+    fixed_count: int = 0
+    baseline_enu_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

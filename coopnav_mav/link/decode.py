@@ -21,6 +21,7 @@ from coopnav_mav.core import frames
 from coopnav_mav.core import types as ct
 from coopnav_mav.core.enums import (
     EPOCH_ACTIONS,
+    FIX_STATES,
     SIM_CLOCKS,
     SIM_STATES,
     STRATEGIES,
@@ -317,6 +318,7 @@ class Decoder:
                 num_sats_used=v[19],
                 num_sats_gated=v[20],
                 health=NavHealth(v[21]),
+                **_relative(v[22:]),
             )
         ]
 
@@ -346,6 +348,17 @@ class Decoder:
         if clock >= len(SIM_CLOCKS) or state >= len(SIM_STATES):
             return self._bad("out_of_range")
         return [SimStatus(t, seq, SIM_CLOCKS[clock], SIM_STATES[state], timeout)]
+
+
+def _relative(v: tuple) -> dict:
+    """NavSolution's relative-solution fields from ``(fix_state, fixed_count, fix_ratio,
+    baseline E, N, U)``: none for a single solution (zeros on the wire), nor for a state
+    or baseline that cannot be."""
+    state, count, ratio, *b = v
+    if not 0 < state < len(FIX_STATES) or not cv.finite(*b):
+        return {}
+    return {"fix_state": FIX_STATES[state], "fixed_count": int(count),
+            "fix_ratio": float(ratio), "baseline_enu_m": np.array(b, dtype=float)}  # fmt: skip
 
 
 def _f2_ok(nums2: tuple) -> bool:

@@ -42,7 +42,14 @@ import numpy as np
 
 from coopnav_mav.core import frames
 from coopnav_mav.core import types as ct
-from coopnav_mav.core.enums import EPOCH_ACTIONS, SIM_CLOCKS, SIM_STATES, STRATEGIES, VEHICLES
+from coopnav_mav.core.enums import (
+    EPOCH_ACTIONS,
+    FIX_STATES,
+    SIM_CLOCKS,
+    SIM_STATES,
+    STRATEGIES,
+    VEHICLES,
+)
 from coopnav_mav.core.ins import body_rate_from_euler
 from coopnav_mav.core.types import SimStatus
 from coopnav_mav.link import convert as cv
@@ -304,7 +311,18 @@ class Encoder:
             min(e.num_sats_gated, cv.U8_MAX),
         )
         vals += (int(e.health) & cv.U8_MAX,)
+        vals += self._relative(e)
         return [self.lay.COOPNAV_NAV_SOLUTION.write(vals)]
+
+    @staticmethod
+    def _relative(e: ct.NavSolution) -> tuple:
+        """``(fix_state, fixed_count, fix_ratio, baseline E, N, U)``: zeros for a single
+        solution (so MAVLink 2 trims them: the bytes of a solution without them)."""
+        if e.fix_state not in FIX_STATES[1:] or not np.all(np.isfinite(e.baseline_enu_m)):
+            return (0, 0, 0.0, 0.0, 0.0, 0.0)
+        b = np.asarray(e.baseline_enu_m, dtype=float)
+        return (FIX_STATES.index(e.fix_state), min(int(e.fixed_count), cv.U8_MAX),
+                float(e.fix_ratio), float(b[0]), float(b[1]), float(b[2]))  # fmt: skip
 
     def _planner(self, e: ct.PlannerStatus) -> list[Part]:
         tgt = e.target_pos_ecef_m

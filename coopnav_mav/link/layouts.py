@@ -43,7 +43,8 @@ FIELDS: Mapping[str, str] = {
     "coordinate_frame type_mask lat_int[degE7] lon_int[degE7] alt",
     "COOPNAV_TRUTH": "t_gps vehicle x y z vx vy vz q clock_bias clock_drift",
     "COOPNAV_NAV_SOLUTION": "t_gps epoch_seq x y z vx vy vz covariance clock_bias pdop_gnss "
-    "pdop_aug uwb_residual uwb_test_ratio sats_used sats_gated health",
+    "pdop_aug uwb_residual uwb_test_ratio sats_used sats_gated health fix_state fixed_count "
+    "fix_ratio baseline",
     "COOPNAV_PLANNER_STATUS": "t_gps epoch_seq strategy flags target_x target_y target_z "
     "keepout_radius predicted_pdop",
     "COOPNAV_EPOCH_ACK": "t_gps epoch_seq target_system target_component action",

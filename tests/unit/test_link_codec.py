@@ -477,6 +477,36 @@ def test_nav_health_decodes_as_the_core_flag_type():
     assert isinstance(ns.health, NavHealth) and ns.health == health
 
 
+@pytest.mark.parametrize("state", ["float", "fixed"])
+def test_the_relative_solution_roundtrips_in_the_extension_fields(state):
+    pos = ORIGIN.enu2ecef([1.0, 2.0, 30.0])
+    base = np.array([-81.25, 40.5, 29.75])
+    sol = NavSolution(T0, 3, pos, np.zeros(3), np.eye(3), fix_state=state, fix_ratio=4.5,
+                      fixed_count=7, baseline_enu_m=base)  # fmt: skip
+    (ns,), _ = roundtrip(sol)
+    assert (ns.fix_state, ns.fixed_count, ns.fix_ratio) == (state, 7, 4.5)
+    np.testing.assert_allclose(ns.baseline_enu_m, base, rtol=0, atol=1e-5)  # float32
+    nan_ratio = dataclasses.replace(sol, fix_ratio=math.nan)
+    (ns,), _ = roundtrip(nan_ratio)
+    assert ns.fix_state == state and math.isnan(ns.fix_ratio)
+
+
+def test_a_single_solution_sends_the_bytes_it_sent_without_the_relative_fields():
+    """Zeros in the extension fields, so MAVLink 2 trims them: a receiver built before them
+    reads the same payload, and ours a single solution with NaN baseline."""
+    pos = ORIGIN.enu2ecef([1.0, 2.0, 30.0])
+    c = Codec()
+    single = NavSolution(T0, 3, pos, np.zeros(3), np.eye(3), health=NavHealth.INITIALISED)
+    fixed = dataclasses.replace(single, fix_state="fixed", baseline_enu_m=np.ones(3))
+    b = FrameBuilder(1, 1)
+    n_single = len(b.build(*c.encode(single)[0]))
+    n_fixed = len(b.build(*c.encode(fixed)[0]))
+    assert n_fixed - n_single >= 1 + 4 * 3  # the state and the baseline at least
+    (ns,), _ = roundtrip(single)
+    assert ns.fix_state == "single" and ns.fixed_count == 0
+    assert np.all(np.isnan(ns.baseline_enu_m)) and math.isnan(ns.fix_ratio)
+
+
 def test_goto_is_a_position_only_set_position_target_global_int():
     tgt = ORIGIN.enu2ecef([10.0, 20.0, 0.5])
     c = Codec()

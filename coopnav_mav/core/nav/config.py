@@ -25,6 +25,7 @@ MULTIPATH_MODES = ("gm", "inflate", "white")
 PHASE_MULTIPATH_MODES = ("gm", "inflate", "white")
 ORBIT_MODES = ("gm", "white", "off")
 ANCHOR_MODES = ("gm", "white", "off")
+DIFFERENTIAL_MODES = ("auto", "off")
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +54,17 @@ class NavConfig:
       four rows in all (satellites plus ranges);
     * ``code_sigma_scale``: factor on the receiver's code noise (3 for an iono-free
       combination of two codes).
+
+    Differential positioning between the vehicles (:mod:`coopnav_mav.core.nav.differential`):
+
+    * ``differential``: ``auto`` -- double differences with the UGV's raw GNSS as a moving
+      base at every epoch it arrives, integer ambiguities fixed -- or ``off`` (the
+      single-receiver filter alone; the library's default, the app's ``--differential``
+      defaults to ``auto``);
+    * ``ar_ratio``, ``ar_min_success_rate``: the fix's ratio test and bootstrapped success
+      rate (:mod:`coopnav_mav.core.rtk.ambiguity`); ``ar_hold``: fix-and-hold;
+      ``ar_range_check``: a fix the epoch's UWB range disagrees with by more than 3 sigma is
+      refused.
     """
 
     imu: ImuSpec = field(default_factory=ImuSpec)
@@ -98,6 +110,12 @@ class NavConfig:
     scale_factor_noise: bool = True
     max_code_rejects: int = 3
     code_sigma_scale: float = 1.0
+    # differential positioning between the vehicles (docstring; nav/differential.py)
+    differential: str = "off"
+    ar_ratio: float = 3.0
+    ar_min_success_rate: float = 0.99
+    ar_hold: bool = True
+    ar_range_check: bool = True
 
     def __post_init__(self) -> None:
         for name, val, allowed in (
@@ -106,6 +124,7 @@ class NavConfig:
             ("phase_multipath_mode", self.phase_multipath_mode, PHASE_MULTIPATH_MODES),
             ("orbit_mode", self.orbit_mode, ORBIT_MODES),
             ("uwb_anchor_mode", self.uwb_anchor_mode, ANCHOR_MODES),
+            ("differential", self.differential, DIFFERENTIAL_MODES),
         ):
             if val not in allowed:
                 raise ValueError(f"NavConfig.{name}: {val!r} is not one of {', '.join(allowed)}")
@@ -114,6 +133,12 @@ class NavConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.ar_ratio) and self.ar_ratio >= 1.0):
+            raise ValueError(f"NavConfig.ar_ratio: must be a number >= 1, got {self.ar_ratio!r}")
+        if not 0.0 <= self.ar_min_success_rate < 1.0:
+            raise ValueError(
+                f"NavConfig.ar_min_success_rate: must be in [0, 1), got {self.ar_min_success_rate!r}"
+            )
         if not (isinstance(self.min_sats_init, int) and self.min_sats_init >= 4):
             raise ValueError(
                 f"NavConfig.min_sats_init: must be an integer >= 4, got {self.min_sats_init!r}"

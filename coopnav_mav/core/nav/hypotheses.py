@@ -30,6 +30,7 @@ import numpy as np
 from coopnav_mav.core.ekf import ErrorState
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.nav import sphere
+from coopnav_mav.core.nav.differential import DifferentialFusion
 from coopnav_mav.core.nav.gnss import GnssFusion
 from coopnav_mav.core.nav.motion import InsMotion, PvMotion
 from coopnav_mav.core.nav.startup import (
@@ -41,7 +42,7 @@ from coopnav_mav.core.nav.startup import (
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
 from coopnav_mav.core.nav.uwb import UwbFusion
 from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS
-from coopnav_mav.core.types import AttitudeReport, GnssEpoch, StandaloneFix, UwbRange
+from coopnav_mav.core.types import AttitudeReport, GnssEpoch, StandaloneFix, UwbRange, VehicleState
 
 MAX_HYPOTHESES = 3
 """Start-up solutions followed at once after an ambiguous start."""
@@ -68,6 +69,7 @@ class Hypothesis:
     gnss: GnssFusion
     uwb: UwbFusion
     prior: float = 0.0  # a prior penalty on the score (log-likelihood ratio times -2)
+    diff: DifferentialFusion | None = None  # the double differences (NavConfig.differential)
 
     @classmethod
     def at_root(cls, cfg, t_gps_s: float, sol, att: InitAttitude) -> Hypothesis:
@@ -83,7 +85,9 @@ class Hypothesis:
         es = ErrorState(initial_covariance(cfg, sol, att), x0)
         fs = FilterState(cfg, es, motion, dict.fromkeys(COUNTERS, 0))
         gnss = GnssFusion(fs)
-        return cls(fs, gnss, UwbFusion(fs, gnss))
+        uwb = UwbFusion(fs, gnss)
+        diff = DifferentialFusion(fs, gnss, uwb) if cfg.differential == "auto" else None
+        return cls(fs, gnss, uwb, diff=diff)
 
     @property
     def score(self) -> float:
@@ -91,11 +95,25 @@ class Hypothesis:
 
     def fuse(self, ev: GnssEpoch | UwbRange) -> None:
         """The one sensor path: an event its fusion admits brings the motion and the
-        covariance to its time, then updates the filter (a refused one changes nothing)."""
+        covariance to its time, then updates the filter (a refused one changes nothing).
+        With the differential fusion on, the UAV's epoch and its instant's ranges wait for
+        the instant's end (:meth:`close_instant`)."""
+        if self.diff is not None and self.diff.holds(ev):
+            return
         fusion = self.gnss if isinstance(ev, GnssEpoch) else self.uwb
         if fusion.admits(ev):
             self.fs.propagate_to(ev.t_gps_s)
             fusion.update(ev)
+
+    def close_instant(self, t_gps_s: float) -> None:
+        """The instant held by the differential fusion is complete: fuse it (or what it
+        hands back, on the single-receiver path)."""
+        if self.diff is not None:
+            for ev in self.diff.close(t_gps_s):
+                fusion = self.gnss if isinstance(ev, GnssEpoch) else self.uwb
+                if fusion.admits(ev):
+                    self.fs.propagate_to(ev.t_gps_s)
+                    fusion.update(ev)
 
     def on_spheres(self) -> tuple[np.ndarray, np.ndarray, int]:
         """``(pos_ecef_m, P, failed)``: the position and covariance propagated to now with
@@ -107,7 +125,12 @@ class Hypothesis:
         pos, P = fs.motion.pos(), fs.P_now()
         dx = np.zeros(P.shape[0])
         failed = 0
-        for Hz, W, d_hat, c_bar, u, up in self.uwb.sphere_terms(fs.motion.t):
+        if self.diff is not None:  # a fixed epoch: conditioned on its integers
+            dx, P = self.diff.fixed_solution(P)
+        tracks = self.uwb.sphere_terms(fs.motion.t)
+        if self.diff is not None:
+            tracks += self.diff.sphere_terms(fs.motion.t)
+        for Hz, W, d_hat, c_bar, u, up in tracks:
             S = Hz @ P @ Hz.T
             S[:3, :3] += W
             z0 = Hz @ dx  # where an earlier track's sphere moved this one's mean
@@ -156,6 +179,8 @@ class Hypothesis:
             m.fs.es.x[CLK] -= float(np.mean(dr))
         m.gnss.restart_phases()
         m.uwb.reset()
+        if m.diff is not None:
+            m.diff.reset()
         return m
 
 
@@ -170,6 +195,7 @@ class HypothesisBank:
         self.counters = dict.fromkeys(BANK_COUNTERS, 0)
         self._ugv_epoch: GnssEpoch | None = None
         self._ugv_fix: StandaloneFix | None = None
+        self._ugv_state: VehicleState | None = None
 
     @property
     def running(self) -> Hypothesis | None:
@@ -180,11 +206,38 @@ class HypothesisBank:
         self._ugv_epoch = e
         for h in self.hyps:
             h.uwb.anchors.on_ugv_epoch(e)
+            if h.diff is not None:
+                h.diff.on_ugv_epoch(e)
 
     def on_ugv_fix(self, fix: StandaloneFix) -> None:
         self._ugv_fix = fix
         for h in self.hyps:
             h.uwb.anchors.on_ugv_fix(fix)
+            if h.diff is not None:
+                h.diff.on_ugv_fix(fix)
+
+    def on_ugv_state(self, s: VehicleState) -> None:
+        """The UGV's report (its navigation solution): the base of the double differences
+        in an instant without a range."""
+        self._ugv_state = s
+        for h in self.hyps:
+            if h.diff is not None:
+                h.diff.on_ugv_state(s)
+
+    def end_instant(self, t_gps_s: float, before: bool = False) -> bool:
+        """Close what the differential fusion holds up to ``t_gps_s`` (``before``: only
+        instants earlier than it), then rank; True when anything was held."""
+        t = t_gps_s - 1e-6 if before else t_gps_s + 1e-6
+        if not any(h.diff is not None and h.diff.due(t) for h in self.hyps):
+            return False
+        run = self.running
+        ranges = run.diff.held_ranges() if run.diff is not None and run.diff.due(t) else []
+        for h in self.hyps:
+            h.close_instant(t)
+        for u in ranges:
+            self.check_mirror(u)
+        self.rank(t_gps_s)
+        return True
 
     def imu(self, s) -> bool:
         """Mechanise one IMU sample in every hypothesis; False when it is stale."""
@@ -198,8 +251,9 @@ class HypothesisBank:
         a range's mirror check and the ranking."""
         for h in self.hyps:
             h.fuse(ev)
-        if isinstance(ev, UwbRange):
-            self.check_mirror(ev)
+        run = self.running
+        if isinstance(ev, UwbRange) and not (run.diff is not None and run.diff.holding(ev)):
+            self.check_mirror(ev)  # a held range's, once its instant is fused (end_instant)
         self.rank(ev.t_gps_s)
 
     # ------------------------------------------------------------------------ start-up
@@ -224,6 +278,12 @@ class HypothesisBank:
                 h.uwb.anchors.on_ugv_epoch(self._ugv_epoch)
             if self._ugv_fix is not None:
                 h.uwb.anchors.on_ugv_fix(self._ugv_fix)
+            if h.diff is not None:
+                for last, feed in ((self._ugv_epoch, h.diff.on_ugv_epoch),
+                                   (self._ugv_fix, h.diff.on_ugv_fix),
+                                   (self._ugv_state, h.diff.on_ugv_state)):  # fmt: skip
+                    if last is not None:
+                        feed(last)
             self.hyps.append(h)
         if not sols:
             return None
@@ -232,6 +292,7 @@ class HypothesisBank:
             h.fuse(e)
             for u in ranges:
                 h.fuse(u)
+            h.close_instant(e.t_gps_s)
         return att
 
     # --------------------------------------------------------------------- the ranking

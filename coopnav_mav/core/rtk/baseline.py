@@ -38,6 +38,7 @@ import numpy as np
 
 from coopnav_mav.core import spp
 from coopnav_mav.core.ekf import ErrorState, joseph_update
+from coopnav_mav.core.enums import FIX_STATES
 from coopnav_mav.core.masks import DEFAULT_EL_MASK_RAD
 from coopnav_mav.core.rtk import dd, dd_carrier, dd_pseudorange, slips
 from coopnav_mav.core.rtk.ambiguity import (
@@ -51,8 +52,7 @@ from coopnav_mav.core.rtk.observables import RtkEpoch
 
 POS = slice(0, 3)
 POS_COLS = np.arange(3)
-FIXED, FLOAT, SINGLE = "fixed", "float", "single"
-FIX_STATES = (FIXED, FLOAT, SINGLE)
+SINGLE, FLOAT, FIXED = FIX_STATES
 MIN_COMMON_SATS = 4
 """Fewer satellites in common cannot place the rover in 3-D: the epoch is "single"."""
 
@@ -89,16 +89,6 @@ class RtkSolution:
     n_sats: int  # satellites in common above the mask
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class _Previous:
-    """What the slip tests keep of a receiver's previous epoch."""
-
-    sat_ids: tuple[str, ...]
-    gf_m: np.ndarray  # (N,) geometry-free combination (NaN on one frequency)
-    phase_cycles: np.ndarray  # (N, F)
-    doppler_hz: np.ndarray  # (N, F)
-
-
 class BaselineFilter:
     """The RTK filter of the module docstring for one rover and one base.
 
@@ -113,7 +103,7 @@ class BaselineFilter:
         self.resolver = AmbiguityResolver(self.cfg.ar)
         self.counters: Counter[str] = Counter()
         self._t_prev: float | None = None
-        self._prev: dict[str, _Previous] = {}
+        self._detectors = {who: slips.SlipDetector(self.cfg.gf_slip_m) for who in ("rover", "base")}
 
     # ------------------------------------------------------------------ helpers
     def _prior_position(self, rover: RtkEpoch) -> np.ndarray | None:
@@ -127,33 +117,10 @@ class BaselineFilter:
 
     def _slips(self, who: str, ep: RtkEpoch, rows: np.ndarray, dt: float) -> np.ndarray:
         """``(n, F)`` slips of one receiver's rows (and remember this epoch for the next)."""
-        prev = self._prev.get(who)
-        nf = len(ep.freqs)
-        out = ep.lost_lock[rows].copy()
-        self.counters["slip_lli"] += int(np.count_nonzero(out))
-        phase = ep.phase_cycles[rows]
-        gf_all = (
-            slips.geometry_free_m(ep.phase_cycles[:, :2], ep.wavelength_m[:, :2])
-            if nf >= 2
-            else np.full(ep.n, np.nan)
-        )
-        if prev is not None:
-            j = dd.match_ids(prev.sat_ids, [ep.sat_ids[i] for i in rows])
-            seen = j >= 0
-            jj = np.maximum(j, 0)
-            if nf >= 2:
-                gf_prev = np.where(seen, prev.gf_m[jj], np.nan)
-                jump = slips.geometry_free_slips(gf_all[rows], gf_prev, self.cfg.gf_slip_m)
-                self.counters["slip_gf"] += int(np.count_nonzero(jump & ~out.any(axis=1)))
-                out |= jump[:, None]
-            dop = ep.doppler_hz[rows]
-            if dt > 0 and np.any(np.isfinite(dop)) and prev.phase_cycles.shape[1] == nf:
-                pp = np.where(seen[:, None], prev.phase_cycles[jj], np.nan)
-                dp = np.where(seen[:, None], prev.doppler_hz[jj], np.nan)
-                jump = slips.doppler_slips(phase, pp, dop, dp, dt)
-                self.counters["slip_doppler"] += int(np.count_nonzero(jump & ~out))
-                out |= jump
-        self._prev[who] = _Previous(ep.sat_ids, gf_all, ep.phase_cycles, ep.doppler_hz)
+        det = self._detectors[who]
+        before = Counter(det.counters)
+        out = det.step(ep, rows, dt)
+        self.counters.update(det.counters - before)
         return out
 
     def _ambiguities(self, keys: list, x0: np.ndarray, slipped: np.ndarray) -> None:

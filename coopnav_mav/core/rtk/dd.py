@@ -169,6 +169,46 @@ def sd_variance(
     return v[lay.sat] * k[lay.freq] ** 2
 
 
+BiasTerm = tuple[Sequence, np.ndarray]
+"""Per-signal states entering the single differences: ``(keys (S,), coef (S,))``, signal
+``s``'s single difference moved by ``coef[s] * x[keys[s]]`` (a receiver's multipath, say;
+an absent state adds nothing)."""
+
+
+def signal_rows(
+    lay: DdLayout, es, keys: Sequence, coef: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(A (M, es.n), cols)``: ``D coef`` on each signal's state ``keys[s]`` of the error
+    state ``es`` (a signal whose state is absent gets no column; each signal its own)."""
+    A = np.zeros((lay.n_rows, es.n))
+    idx = es.indices(keys)
+    ok = idx >= 0
+    c = np.broadcast_to(np.asarray(coef, dtype=float), idx.shape)
+    A[:, idx[ok]] = lay.D[:, ok] * c[ok]
+    return A, np.unique(idx[ok])
+
+
+def signal_bias(lay: DdLayout, es, x: np.ndarray, terms: Sequence[BiasTerm]) -> np.ndarray:
+    """``(S,)``: the single differences' shift by the :data:`BiasTerm` entries at the nominal
+    state ``x`` (0 where a state is absent)."""
+    xe = np.append(np.asarray(x, dtype=float), 0.0)
+    out = np.zeros(lay.n_signals)
+    for keys, coef in terms:
+        out += np.asarray(coef, dtype=float) * xe[es.indices(keys)]
+    return out
+
+
+def bias_rows(lay: DdLayout, es, terms: Sequence[BiasTerm]) -> tuple[np.ndarray, np.ndarray]:
+    """``(A (M, es.n), cols)``: the rows of every :data:`BiasTerm` (:func:`signal_rows`)."""
+    A = np.zeros((lay.n_rows, es.n))
+    cols = [np.zeros(0, np.int64)]
+    for keys, coef in terms:
+        a, c = signal_rows(lay, es, keys, coef)
+        A += a
+        cols.append(c)
+    return A, np.unique(np.concatenate(cols))
+
+
 def whiten(H: np.ndarray, y: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(L^-1 H, L^-1 y)`` with ``R = L L^T`` (Cholesky): rows of unit, independent noise,
     for an update that takes a diagonal noise (:func:`coopnav_mav.core.ekf.joseph_update`

@@ -24,8 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from coopnav_mav.core.rtk import dd_pseudorange
-from coopnav_mav.core.rtk.dd import DdLayout
+from coopnav_mav.core.rtk import dd, dd_pseudorange
+from coopnav_mav.core.rtk.dd import BiasTerm, DdLayout
 from coopnav_mav.core.rtk.dd_pseudorange import PairGeometry
 
 PHASE_SIGMA_A_M = 0.003
@@ -51,11 +51,14 @@ def predict(
     sat_clock_base_m: np.ndarray,
     wavelength_m: np.ndarray,
     sd_amb_cycles: np.ndarray,
+    sd_bias_m: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """Predicted double differences ``(M,)`` in metres; ``wavelength_m`` and
-    ``sd_amb_cycles`` per signal ``(S,)``."""
+    """Predicted double differences ``(M,)`` in metres; ``wavelength_m``,
+    ``sd_amb_cycles`` and the single differences' other terms ``sd_bias_m`` (m:
+    :func:`~.dd.signal_bias`) per signal ``(S,)``."""
     sd = dd_pseudorange.single_difference(pg, sat_clock_rover_m, sat_clock_base_m)[lay.sat]
-    return lay.D @ (sd + np.asarray(wavelength_m, float) * np.asarray(sd_amb_cycles, float))
+    amb = np.asarray(wavelength_m, float) * np.asarray(sd_amb_cycles, float)
+    return lay.D @ (sd + amb + sd_bias_m)
 
 
 def noise(
@@ -74,11 +77,7 @@ def noise(
 def ambiguity_rows(lay: DdLayout, es, wavelength_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(A (M, es.n), cols)``: ``D lambda`` on each signal's ambiguity state (absent states
     get no column)."""
-    A = np.zeros((lay.n_rows, es.n))
-    idx = es.indices(amb_keys(lay))
-    ok = idx >= 0  # each signal has its own state: distinct columns
-    A[:, idx[ok]] = lay.D[:, ok] * np.asarray(wavelength_m, dtype=float)[ok]
-    return A, np.unique(idx[ok])
+    return dd.signal_rows(lay, es, amb_keys(lay), wavelength_m)
 
 
 def rows(
@@ -89,11 +88,14 @@ def rows(
     rover_cols: Sequence[int] | np.ndarray,
     base_cols: Sequence[int] | np.ndarray | None = None,
     M: np.ndarray | None = None,
+    bias_terms: Sequence[BiasTerm] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(H (M, es.n), cols)``: positions as the code, plus the ambiguity states."""
+    """``(H (M, es.n), cols)``: positions as the code, plus the ambiguity states and the
+    ``bias_terms`` (:data:`~.dd.BiasTerm`: per-signal states such as phase multipath)."""
     H, c_pos = dd_pseudorange.position_rows(pg, lay, es.n, rover_cols, base_cols, M)
     A, c_amb = ambiguity_rows(lay, es, wavelength_m)
-    return H + A, np.unique(np.concatenate((c_pos, c_amb)))
+    Bt, c_b = dd.bias_rows(lay, es, bias_terms)
+    return H + A + Bt, np.unique(np.concatenate((c_pos, c_amb, c_b)))
 
 
 def predict_state(
@@ -109,11 +111,16 @@ def predict_state(
     es,
     base_cols: Sequence[int] | np.ndarray | None = None,
     M: np.ndarray | None = None,
+    bias_terms: Sequence[BiasTerm] = (),
+    rel_humidity: float | None = None,
 ) -> np.ndarray:
-    """The double differences predicted from a whole nominal state (positions and the
-    ambiguity nominals in ``x``; an absent ambiguity state reads 0)."""
+    """The double differences predicted from a whole nominal state (positions, the
+    ambiguity nominals and the ``bias_terms``' states in ``x``; an absent state reads 0)."""
     base = dd_pseudorange.true_base(base_pos_ecef_m, x, base_cols, M)
-    pg = dd_pseudorange.geometry(sat_pos_rover_ecef_m, sat_pos_base_ecef_m, rover_pos_ecef_m, base)
+    pg = dd_pseudorange.geometry(
+        sat_pos_rover_ecef_m, sat_pos_base_ecef_m, rover_pos_ecef_m, base, rel_humidity
+    )
     xe = np.append(np.asarray(x, dtype=float), 0.0)
     amb = xe[es.indices(amb_keys(lay))]
-    return predict(pg, lay, sat_clock_rover_m, sat_clock_base_m, wavelength_m, amb)
+    bias = dd.signal_bias(lay, es, x, bias_terms)
+    return predict(pg, lay, sat_clock_rover_m, sat_clock_base_m, wavelength_m, amb, bias)

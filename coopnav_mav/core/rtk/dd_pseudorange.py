@@ -34,10 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopnav_mav.core.atmosphere import STD_REL_HUMIDITY
 from coopnav_mav.core.models import pseudorange
 from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.rtk import dd
-from coopnav_mav.core.rtk.dd import DdLayout
+from coopnav_mav.core.rtk.dd import BiasTerm, DdLayout
 
 CODE_SIGMA_A_M = 0.3
 """Code noise of one receiver, ``sigma^2 = a^2 + b^2 / sin^2(el)``: RTKLIB's defaults
@@ -58,12 +59,15 @@ def geometry(
     sat_pos_base_ecef_m: np.ndarray,
     rover_pos_ecef_m: np.ndarray,
     base_pos_ecef_m: np.ndarray,
+    rel_humidity: float | None = None,
 ) -> PairGeometry:
     """Each receiver's :func:`~coopnav_mav.core.models.pseudorange.geometry` to the
-    satellite positions at its own transmit instants (``(N, 3)`` each, same rows)."""
+    satellite positions at its own transmit instants (``(N, 3)`` each, same rows), the
+    troposphere model at ``rel_humidity`` (the standard atmosphere's by default)."""
+    h = STD_REL_HUMIDITY if rel_humidity is None else rel_humidity
     return PairGeometry(
-        pseudorange.geometry(sat_pos_rover_ecef_m, rover_pos_ecef_m),
-        pseudorange.geometry(sat_pos_base_ecef_m, base_pos_ecef_m),
+        pseudorange.geometry(sat_pos_rover_ecef_m, rover_pos_ecef_m, h),
+        pseudorange.geometry(sat_pos_base_ecef_m, base_pos_ecef_m, h),
     )
 
 
@@ -77,11 +81,16 @@ def single_difference(
 
 
 def predict(
-    pg: PairGeometry, lay: DdLayout, sat_clock_rover_m: np.ndarray, sat_clock_base_m: np.ndarray
+    pg: PairGeometry,
+    lay: DdLayout,
+    sat_clock_rover_m: np.ndarray,
+    sat_clock_base_m: np.ndarray,
+    sd_bias_m: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """Predicted double differences ``(M,)`` (module docstring)."""
+    """Predicted double differences ``(M,)`` (module docstring), with the single
+    differences' other terms ``sd_bias_m`` per signal (m: :func:`~.dd.signal_bias`)."""
     sd = single_difference(pg, sat_clock_rover_m, sat_clock_base_m)
-    return lay.D @ sd[lay.sat]
+    return lay.D @ (sd[lay.sat] + sd_bias_m)
 
 
 def jacobian(pg: PairGeometry, lay: DdLayout) -> tuple[np.ndarray, np.ndarray]:
@@ -134,9 +143,15 @@ def rows(
     rover_cols: Sequence[int] | np.ndarray,
     base_cols: Sequence[int] | np.ndarray | None = None,
     M: np.ndarray | None = None,
+    bias_terms: Sequence[BiasTerm] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(H (M, es.n), cols)`` on the error state ``es`` (module docstring)."""
-    return position_rows(pg, lay, es.n, rover_cols, base_cols, M)
+    """``(H (M, es.n), cols)`` on the error state ``es`` (module docstring), with the
+    ``bias_terms``' per-signal states (:data:`~.dd.BiasTerm`: a receiver's multipath)."""
+    H, cols = position_rows(pg, lay, es.n, rover_cols, base_cols, M)
+    if not bias_terms:
+        return H, cols
+    Bt, c_b = dd.bias_rows(lay, es, bias_terms)
+    return H + Bt, np.unique(np.concatenate((cols, c_b)))
 
 
 def true_base(
@@ -163,9 +178,14 @@ def predict_state(
     x: np.ndarray,
     base_cols: Sequence[int] | np.ndarray | None = None,
     M: np.ndarray | None = None,
+    es=None,
+    bias_terms: Sequence[BiasTerm] = (),
+    rel_humidity: float | None = None,
 ) -> np.ndarray:
     """The double differences predicted from a whole nominal state (rover position, base
-    report and the states ``x``): what :func:`rows` differentiates."""
+    report and the states ``x``, the ``bias_terms``' states of ``es`` among them): what
+    :func:`rows` differentiates."""
     base = true_base(base_pos_ecef_m, x, base_cols, M)
-    pg = geometry(sat_pos_rover_ecef_m, sat_pos_base_ecef_m, rover_pos_ecef_m, base)
-    return predict(pg, lay, sat_clock_rover_m, sat_clock_base_m)
+    pg = geometry(sat_pos_rover_ecef_m, sat_pos_base_ecef_m, rover_pos_ecef_m, base, rel_humidity)
+    bias = dd.signal_bias(lay, es, x, bias_terms) if bias_terms else 0.0
+    return predict(pg, lay, sat_clock_rover_m, sat_clock_base_m, bias)

@@ -14,8 +14,8 @@ Built from
   transmit time, the L1 code and the standalone fix; the raw epoch the L2 code and both
   phases with their own LLI; the preparer's slip flag (flag-6 records, power failure, a
   gap) is added to both frequencies;
-* a :class:`~coopnav_mav.core.types.GnssEpoch` (:func:`from_gnss`): one frequency, as a
-  vehicle's raw GNSS arrives on its link.
+* a :class:`~coopnav_mav.core.types.GnssEpoch` (:func:`from_gnss`): as a vehicle's raw
+  GNSS arrives on its link, the second band when the receiver tracks one.
 """
 
 from __future__ import annotations
@@ -106,18 +106,37 @@ def from_rinex(prepared: PreparedEpoch, raw: ObsEpoch) -> RtkEpoch:
 
 
 def from_gnss(gnss: GnssEpoch, fix: StandaloneFix | None = None) -> RtkEpoch:
-    """One-frequency observables of a vehicle's raw GNSS (its ``slip`` flags lost lock)."""
+    """A vehicle's raw GNSS as it arrives on its link: the first band, and the second
+    (``FREQS[1]``, the epoch's ``*_f2*`` arrays) when the receiver tracks one.  A signal has
+    lost lock when the receiver says its phase was not tracked continuously since the
+    previous epoch (``lock`` False) or flags a slip."""
     n = gnss.n
-    col = lambda a: np.asarray(a, dtype=float).reshape(n, 1)  # noqa: E731
+    col = lambda a: np.asarray(a, dtype=float).reshape(n)  # noqa: E731
+    lost = lambda lock, slip: ~np.asarray(lock, bool).reshape(n) | np.asarray(slip, bool).reshape(n)  # noqa: E731
+    code = [col(gnss.pseudorange_m)]
+    phase = [col(gnss.carrier_cycles)]
+    dop = [col(gnss.doppler_hz)]
+    lost_lock = [lost(gnss.lock, gnss.slip)]
+    lam = [col(gnss.wavelength_m)]
+    if gnss.dual_frequency:
+        lam2 = col(gnss.wavelength_f2_m)
+        has2 = np.isfinite(lam2) & (lam2 > 0)  # a satellite without the band: NaN throughout
+        nan = lambda a: np.where(has2, col(a), np.nan)  # noqa: E731
+        code.append(nan(gnss.pseudorange_f2_m))
+        phase.append(nan(gnss.carrier_f2_cycles))
+        dop.append(nan(gnss.doppler_f2_hz))
+        lost_lock.append(lost(gnss.lock_f2, gnss.slip_f2) & has2)
+        lam.append(np.where(has2, lam2, np.nan))
+    stack = lambda cols: np.column_stack(cols) if n else np.zeros((0, len(cols)))  # noqa: E731
     return RtkEpoch(
         t_gps_s=gnss.t_gps_s,
         sat_ids=gnss.sat_ids,
-        freqs=FREQS[:1],
-        code_m=col(gnss.pseudorange_m),
-        phase_cycles=col(gnss.carrier_cycles),
-        doppler_hz=col(gnss.doppler_hz),
-        lost_lock=np.asarray(gnss.slip, dtype=bool).reshape(n, 1),
-        wavelength_m=col(gnss.wavelength_m),
+        freqs=FREQS[: len(code)],
+        code_m=stack(code),
+        phase_cycles=stack(phase),
+        doppler_hz=stack(dop),
+        lost_lock=stack(lost_lock).astype(bool),
+        wavelength_m=stack(lam),
         sat_pos_ecef_m=np.asarray(gnss.sat_pos_ecef_m, dtype=float).reshape(n, 3),
         sat_clock_m=np.asarray(gnss.sat_clock_m, dtype=float),
         fix=fix,

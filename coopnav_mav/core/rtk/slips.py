@@ -19,11 +19,20 @@ satellites; arrays ``(N,)`` or ``(N, F)``, one row a satellite, one column a fre
   at 1-10 Hz); at 30 s it only catches slips of tens of cycles.
 
 A missing value (NaN) never declares a slip: the caller treats a lost signal as lost lock.
+
+:class:`SlipDetector` runs the three on one receiver's epochs in turn (it keeps what the
+tests need of the previous epoch), for the RTK filter of a fixed base and the navigator's
+differential fusion alike.
 """
 
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass
+
 import numpy as np
+
+from coopnav_mav.core.rtk.dd import match_ids
 
 LLI_LOST_LOCK = 1
 """RINEX LLI bit 0: lost lock between the previous and this observation."""
@@ -95,3 +104,61 @@ def doppler_slips(
         threshold_cycles = DOPPLER_SLIP_CYCLES + DOPPLER_SLIP_CYCLES_PER_S * abs(dt_s)
     with np.errstate(invalid="ignore"):
         return np.abs(r) > threshold_cycles
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Previous:
+    """What the tests keep of a receiver's previous epoch."""
+
+    sat_ids: tuple[str, ...]
+    gf_m: np.ndarray  # (N,) geometry-free combination (NaN on one frequency)
+    phase_cycles: np.ndarray  # (N, F)
+    doppler_hz: np.ndarray  # (N, F)
+
+
+class SlipDetector:
+    """The three tests on one receiver's successive :class:`~.observables.RtkEpoch` epochs:
+    :meth:`step` gives the slips of the rows asked for and remembers the epoch.  Counts
+    (``counters``, over the rows asked for): ``slip_lli`` (the receiver's flag),
+    ``slip_gf`` and ``slip_doppler`` (signals only that test caught)."""
+
+    def __init__(self, gf_threshold_m: float = GF_SLIP_M) -> None:
+        self.gf_threshold_m = gf_threshold_m
+        self.counters: Counter[str] = Counter()
+        self._prev: _Previous | None = None
+
+    def reset(self) -> None:
+        self._prev = None
+
+    def step(self, ep, rows: np.ndarray, dt_s: float) -> np.ndarray:
+        """``(len(rows), F)`` bool: the slips of the epoch's ``rows`` since the previous
+        epoch (``dt_s`` before), by any of the three tests; a satellite the previous epoch
+        did not have is tested by its flag only (the caller gives it a new ambiguity)."""
+        prev = self._prev
+        nf = len(ep.freqs)
+        out = ep.lost_lock[rows].copy()
+        cnt = self.counters
+        cnt["slip_lli"] += int(np.count_nonzero(out))
+        gf_all = (
+            geometry_free_m(ep.phase_cycles[:, :2], ep.wavelength_m[:, :2])
+            if nf >= 2
+            else np.full(ep.n, np.nan)
+        )
+        if prev is not None:
+            j = match_ids(prev.sat_ids, [ep.sat_ids[i] for i in rows])
+            seen = j >= 0
+            jj = np.maximum(j, 0)
+            if nf >= 2:
+                gf_prev = np.where(seen, prev.gf_m[jj], np.nan)
+                jump = geometry_free_slips(gf_all[rows], gf_prev, self.gf_threshold_m)
+                cnt["slip_gf"] += int(np.count_nonzero(jump & ~out.any(axis=1)))
+                out |= jump[:, None]
+            dop = ep.doppler_hz[rows]
+            if dt_s > 0 and np.any(np.isfinite(dop)) and prev.phase_cycles.shape[1] == nf:
+                pp = np.where(seen[:, None], prev.phase_cycles[jj], np.nan)
+                dp = np.where(seen[:, None], prev.doppler_hz[jj], np.nan)
+                jump = doppler_slips(ep.phase_cycles[rows], pp, dop, dp, dt_s)
+                cnt["slip_doppler"] += int(np.count_nonzero(jump & ~out))
+                out |= jump
+        self._prev = _Previous(ep.sat_ids, gf_all, ep.phase_cycles, ep.doppler_hz)
+        return out

@@ -116,6 +116,18 @@
         <description>The scenario has ended; no more data will follow.</description>
       </entry>
     </enum>
+    <enum name="COOPNAV_FIX_STATE">
+      <description>The relative solution between the vehicles at one epoch (the companion's differential positioning).</description>
+      <entry value="0" name="COOPNAV_FIX_STATE_SINGLE">
+        <description>No double differences this epoch: the UAV's receiver alone.</description>
+      </entry>
+      <entry value="1" name="COOPNAV_FIX_STATE_FLOAT">
+        <description>Double differences with the UGV's receiver, ambiguities real-valued.</description>
+      </entry>
+      <entry value="2" name="COOPNAV_FIX_STATE_FIXED">
+        <description>Double differences with their integer ambiguities accepted.</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="44400" name="COOPNAV_GNSS_EPOCH">
@@ -174,6 +186,11 @@
       <field type="uint8_t" name="sats_used">Satellites fused this epoch.</field>
       <field type="uint8_t" name="sats_gated">Satellites rejected by the innovation gate this epoch.</field>
       <field type="uint8_t" name="health" enum="COOPNAV_NAV_HEALTH">Health flags.</field>
+      <extensions/>
+      <field type="uint8_t" name="fix_state" enum="COOPNAV_FIX_STATE">Relative solution to the UGV; SINGLE (0) leaves every following field zero and ignored.</field>
+      <field type="uint8_t" name="fixed_count">Double-difference ambiguities fixed.</field>
+      <field type="float" name="fix_ratio" invalid="NaN">Ratio test statistic of the integer search; NaN when no search ran.</field>
+      <field type="float[3]" name="baseline" units="m">UAV position minus the UGV's, local ENU at the solution: east, north, up.</field>
     </message>
     <message id="44403" name="COOPNAV_PLANNER_STATUS">
       <description>The UGV planner's decision at one GNSS epoch.</description>
