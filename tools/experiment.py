@@ -320,7 +320,9 @@ def _cmd_uwb_gain(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     seeds = range(args.seed, args.seed + args.runs)
-    res = uwb_gain.run_uwb_gain(seeds, args.duration, workers=args.workers, oracle=args.oracle)
+    over = {} if args.frequencies is None else {"frequencies": args.frequencies}
+    res = uwb_gain.run_uwb_gain(seeds, args.duration, workers=args.workers, oracle=args.oracle,
+                                overrides=over, filter=args.filter)  # fmt: skip
     uwb_gain.print_summary(res)
     if args.json:
         _write_json(args.json, res)
@@ -371,7 +373,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     _check_writable(args.json)
     check_dir_writable(args.plots)
     cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
-                            args.duration, args.strategies)  # fmt: skip
+                            args.duration, args.strategies, args.filter, not args.no_range,
+                            args.frequencies)  # fmt: skip
     res, results = table.run_table(
         cfg,
         workers=args.workers,

@@ -31,6 +31,14 @@ Per row (JSON)::
     per_run                               one dict per run (seed, origin, the figures above,
                                           epochs with a solution and compared, the UGV's
                                           path length and its closest true approach)
+    fix_rate, wrong_fix_share, ...        with ``--filter differential``: how often and how
+                                          wrongly the integers were fixed (coopnav_tools.
+                                          fixrate), pooled over the runs and per run
+
+``--filter differential`` flies the navigator with double differences against the UGV's
+raw GNSS (``NavConfig.differential = "auto"``); ``--no-range`` fuses no UWB range in any
+row (the UGV still drives as planned: the fix rate without the range);
+``--frequencies L1+L2`` gives both receivers the second band whatever the scenario says.
 
 Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
 strategy flown on that seed has a solution (:func:`common_epochs`).
@@ -55,6 +63,9 @@ from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_lengt
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
+FILTERS = ("single", "differential")
+"""The navigator flown: the single-receiver filter, or with double differences."""
+FREQUENCIES = ("L1", "L1+L2")
 SCENARIOS = ("building", "urban-canyon")
 DASK_CONNECT_S = 5.0
 """How long ``--dask`` waits for the scheduler."""
@@ -78,6 +89,9 @@ class Job:
     strategy: str
     record: bool = False
     world: bool = False
+    filter: str = "single"
+    use_range: bool = True
+    frequencies: str | None = None  # None: the scenario's
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,8 +102,15 @@ class TableConfig:
     seed: int = 0
     duration_s: float = 300.0
     strategies: tuple[str, ...] = STRATEGIES
+    filter: str = "single"
+    use_range: bool = True
+    frequencies: str | None = None
 
     def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise TableError(f"filter must be one of {', '.join(FILTERS)}")
+        if self.frequencies is not None and self.frequencies not in FREQUENCIES:
+            raise TableError(f"frequencies must be one of {', '.join(FREQUENCIES)}")
         if self.constellation not in CONSTELLATIONS:
             raise TableError(f"constellation must be one of {', '.join(CONSTELLATIONS)}")
         if self.scenario not in SCENARIOS:
@@ -114,10 +135,11 @@ class TableConfig:
         vectorised one: the workers then finish together); the run of ``record_seed``
         keeps its record."""
         jobs = [
-            Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed)
+            Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed,
+                filter=self.filter, use_range=self.use_range, frequencies=self.frequencies)
             for s in self.seeds
             for name in self.strategies
-        ]
+        ]  # fmt: skip
         return sorted(jobs, key=lambda j: (j.strategy not in MOVING, j.strategy == "absent"))
 
 
@@ -128,15 +150,17 @@ ROLES = {"absent": "absent", "parked": "parked"}
 """The rows that plan nothing, and the UGV's role in each (the others are ``planned``)."""
 
 
-def companion_config(sc, row: str):
+def companion_config(sc, row: str, filter: str = "single", use_range: bool = True):
     """The companion of a run: the scenario's sensors, the UGV's role of the row (``absent``:
-    no UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy."""
+    no UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy; the
+    navigator ``filter`` (module docstring) and whether it fuses the range."""
     from coopnav_mav.core.companion import CompanionConfig
     from coopnav_mav.core.nav.config import NavConfig
     from coopnav_mav.core.planner.config import PlannerConfig
 
     nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent")  # fmt: skip
+                    ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent" and use_range,
+                    differential="auto" if filter == "differential" else "off")  # fmt: skip
     if row in ROLES:
         return CompanionConfig(nav=nav, ugv_role=ROLES[row])
     return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row))
@@ -152,11 +176,12 @@ def fly(job: Job) -> dict:
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import World, generate
 
+    extra = {} if job.frequencies is None else {"frequencies": job.frequencies}
     sc = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s,
-                       constellation=job.constellation)  # fmt: skip
+                       constellation=job.constellation, **extra)  # fmt: skip
     frame = sc.frame
-    feed = CompanionFeed(companion_config(sc, job.strategy), record=job.record, frame=frame,
-                         mask=sc.mask)  # fmt: skip
+    feed = CompanionFeed(companion_config(sc, job.strategy, job.filter, job.use_range),
+                         record=job.record, frame=frame, mask=sc.mask)  # fmt: skip
     world = World(sc, job.seed) if job.strategy in MOVING or job.world else None
     if world is not None:
         source: Iterable = (world.step() for _ in range(world.n_ticks))
@@ -177,13 +202,21 @@ def fly(job: Job) -> dict:
 def _row(frame, sol, truth_uav, truth_ugv) -> tuple:
     from coopnav_mav.core.runrecord import solution_error
 
+    from .fixrate import baseline_error_m
+
     e = frame.vec_ecef2enu(np.asarray(sol.pos_ecef_m) - truth_uav.pos_ecef_m)
     nees = solution_error(sol, truth_uav.pos_ecef_m)[1]  # in the covariance's own frame
     P = np.asarray(sol.pos_cov_enu_m2, dtype=float)
     uav = frame.ecef2enu(truth_uav.pos_ecef_m)
     ugv = frame.ecef2enu(truth_ugv.pos_ecef_m) if truth_ugv is not None else np.full(3, np.nan)
     sigma = np.sqrt(np.clip(np.diag(P), 0.0, None))
-    return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugv, sigma)
+    b_err = (
+        baseline_error_m(sol, truth_uav.pos_ecef_m, truth_ugv.pos_ecef_m)
+        if truth_ugv is not None
+        else math.nan
+    )
+    return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugv, sigma,
+            sol.fix_state, b_err)  # fmt: skip
 
 
 def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
@@ -208,6 +241,8 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "uav_true_enu_m": col(5, 3),
         "ugv_true_enu_m": col(6, 3),
         "sigma_enu_m": col(7, 3),
+        "fix_state": np.array([r[8] for r in rows], dtype=str),
+        "baseline_err_m": col(9),
         "uwb_used": int(c["uwb_used"]),
         "uwb_rejected": int(c["uwb_rejected"]),
         "uwb_total": int(c["uwb"]),
@@ -227,7 +262,8 @@ def _on(r: dict, seqs: np.ndarray) -> dict:
     """The run's per-epoch arrays restricted to the epochs ``seqs`` (a subset of its own)."""
     i = np.searchsorted(r["seq"], seqs)
     return {k: r[k][i] for k in ("seq", "err_enu_m", "nees", "pdop_gnss", "pdop_aug",
-                                 "uav_true_enu_m", "ugv_true_enu_m", "sigma_enu_m")}  # fmt: skip
+                                 "uav_true_enu_m", "ugv_true_enu_m", "sigma_enu_m",
+                                 "fix_state", "baseline_err_m")}  # fmt: skip
 
 
 def _consistency_input(a: dict) -> tuple:
@@ -268,7 +304,17 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "ugv_min_distance_m": finite_or_none(float(horiz.min())) if horiz.size and moved else None,
         "ugv_final_distance_m": finite_or_none(float(horiz[-1])) if horiz.size and moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
+        **(_fix(r) if r["job"].filter == "differential" else {}),
     }  # fmt: skip
+
+
+def _fix(r: dict) -> dict:
+    """The run's fix figures (:mod:`coopnav_tools.fixrate`) over all its own epochs."""
+    from .fixrate import FIX_AFTER_S, fix_figures
+
+    hz = r["epochs"] / r["job"].duration_s
+    after = int(r["epochs"] - math.ceil(FIX_AFTER_S * hz))
+    return fix_figures((r["seq"] + 1) / hz, r["fix_state"], r["baseline_err_m"], max(after, 0))
 
 
 def _mean(values: list) -> float | None:
@@ -292,11 +338,16 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
     common = common_epochs(results)
     by = {name: sorted((r for r in results if r["strategy"] == name), key=lambda r: r["seed"])
           for name in cfg.strategies}  # fmt: skip
+    from .fixrate import pooled
+
     out: dict = {
         "constellation": cfg.constellation,
         "scenario": cfg.scenario,
         "runs": cfg.runs,
         "duration_s": cfg.duration_s,
+        "filter": cfg.filter,
+        "range_fused": cfg.use_range,
+        "frequencies": cfg.frequencies,
         "strategies": {},
     }
     for name, rr in by.items():
@@ -318,6 +369,7 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
             "pdop_gnss_median": median_finite(cat("pdop_gnss")),
             "pdop_aug_median": median_finite(cat("pdop_aug")),
+            **(pooled(per) if cfg.filter == "differential" and name != "absent" else {}),
             "per_run": per,
         }
     return out
@@ -433,6 +485,17 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
                        help="an existing Dask scheduler, e.g. tcp://host:8786")  # fmt: skip
 
 
+def add_filter_args(p: argparse.ArgumentParser) -> None:
+    """``--filter``, ``--no-range`` and ``--frequencies`` (shared with ``uwb-gain``)."""
+    p.add_argument("--filter", choices=FILTERS, default="single",
+                   help="the navigator: single receiver, or double differences with the "
+                        "UGV's raw GNSS (default single)")  # fmt: skip
+    p.add_argument("--no-range", action="store_true",
+                   help="fuse no UWB range (the UGV still drives as planned)")  # fmt: skip
+    p.add_argument("--frequencies", choices=FREQUENCIES, default=None,
+                   help="both receivers' bands, whatever the scenario says")  # fmt: skip
+
+
 def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps")
     p.add_argument("--scenario", choices=SCENARIOS, default="building")
@@ -444,6 +507,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
         metavar="LIST",
         help=f"comma-separated, from {','.join(STRATEGIES)} (default all)",
     )
+    add_filter_args(p)
     p.add_argument("--json", metavar="FILE", help="write the table as JSON")
     p.add_argument("--plots", metavar="DIR", help="write the figures (Figs. 9-13) of the first run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
@@ -453,10 +517,13 @@ def print_table(res: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    diff = res.get("filter") == "differential"
+    what = f", {res['filter']} filter" + ("" if res.get("range_fused", True) else ", no range")
     t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
-                    f"{res['duration_s']:g} s (mean of the runs' RMS)")  # fmt: skip
-    for c in ("row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
-              "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug"):  # fmt: skip
+                    f"{res['duration_s']:g} s (mean of the runs' RMS){what}")  # fmt: skip
+    cols = ["row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
+            "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug"]  # fmt: skip
+    for c in cols + (["fixed", "wrong"] if diff else []):
         t.add_column(c, justify="right")
     f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
     pc = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
@@ -466,5 +533,6 @@ def print_table(res: dict) -> None:
         t.add_row(name, f(s["rms_e_m"]), f(s["rms_n_m"]), f(s["rms_v_m"]), f(s["rms_3d_m"]),
                   f(s["median_3d_m"]), anees, pc(s["nees_ratio_in_range"]),
                   f"{pc(s['tail_low'])}/{pc(s['tail_high'])}",
-                  f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1))  # fmt: skip
+                  f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1),
+                  *((pc(s.get("fix_rate")), pc(s.get("wrong_fix_share"))) if diff else ()))  # fmt: skip
     Console().print(t)
