@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from coopnav_mav.cliutil import OneLineParser, UserError
-from coopnav_mav.core.enums import NO_STRATEGY, PLANNER_STRATEGIES, UGV_ROLES
+from coopnav_mav.core.enums import DIFFERENTIAL_MODES, NO_STRATEGY, PLANNER_STRATEGIES, UGV_ROLES
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RecordBuilder, RunCounters, RunRecord, run_summary
@@ -257,6 +257,9 @@ def _add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ugv-role", choices=UGV_ROLES, default=None,
                    help="planned, parked or absent (default: the log's own: parked when its "
                         "companion planned nothing, else planned)")  # fmt: skip
+    p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
+                   help="the filter's double differences with the UGV's raw GNSS, as "
+                        "coopnav run --differential (default: the config file's, else auto)")  # fmt: skip
     p.add_argument("--config", metavar="FILE.toml",
                    help="filter, planner, companion settings (as coopnav run --config)")  # fmt: skip
 
@@ -359,7 +362,7 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool)
     )
     on_epoch = dash.epoch if dash is not None else None
     # the file and the strategy through the app's own merge (the objective follows)
-    cfg = companion_config(args.config, strategy, ugv_role=role)
+    cfg = companion_config(args.config, strategy, ugv_role=role, differential=args.differential)
     res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch)
     rec = res.record
     if args.strategy:

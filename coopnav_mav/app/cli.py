@@ -22,7 +22,13 @@ import sys
 import tempfile
 
 from coopnav_mav.cliutil import UserError, check_writable, positive_float
-from coopnav_mav.core.enums import PLANNER_STRATEGIES, SIM_CLOCKS, UGV_BACKENDS, UGV_ROLES
+from coopnav_mav.core.enums import (
+    DIFFERENTIAL_MODES,
+    PLANNER_STRATEGIES,
+    SIM_CLOCKS,
+    UGV_BACKENDS,
+    UGV_ROLES,
+)
 
 EXIT_RUNTIME = 1
 
@@ -47,6 +53,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--strategy", choices=PLANNER_STRATEGIES, default=None,
                    help="how the planner moves the UGV (default: the config file's, else "
                         "feasible)")  # fmt: skip
+    p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
+                   help="auto: double differences with the UGV's raw GNSS whenever it "
+                        "arrives, integer ambiguities fixed with the range; off: the UAV's "
+                        "receiver alone (default: the config file's, else auto)")  # fmt: skip
     p.add_argument("--summary-json", metavar="FILE", help="write the run's summary here")
     p.add_argument("--headless", action="store_true", help="no dashboard (also when not a TTY)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="seconds of flight to run")
@@ -97,7 +107,8 @@ def _companion_config(path: str | None, args):
     from coopnav_mav.tomlconfig import ConfigError
 
     try:
-        return companion_config(path, args.strategy, ugv_role=args.ugv_role)
+        return companion_config(path, args.strategy, ugv_role=args.ugv_role,
+                                differential=args.differential)  # fmt: skip
     except ConfigError as exc:
         raise UserError(str(exc)) from None
 

@@ -38,6 +38,7 @@ from coopnav_mav.ui.view import (
     DopView,
     HealthView,
     LinkView,
+    RtkView,
     SatView,
     UavView,
     UgvView,
@@ -165,6 +166,7 @@ class ViewBuilder:
             ),  # fmt: skip
             ugv=ugv,
             links=links,
+            rtk=_rtk(sol),
             health=HealthView(
                 initialised=bool(health.get("initialised", False)),
                 predict_only=bool(health.get("predict_only", False)),
@@ -205,3 +207,12 @@ def _sats(snap, epoch: GnssEpoch | None) -> tuple[SatView, ...]:
         state = SAT_USED if sid in used else SAT_GATED if sid in gated else SAT_UNUSED
         out.append(SatView(sid, az[i], el[i], float(cn0.get(sid, math.nan)), state, ratio[i]))
     return tuple(out)
+
+
+def _rtk(sol: NavSolution | None) -> RtkView:
+    """The solution's relative solution to the UGV (a single one's has no baseline)."""
+    if sol is None or sol.fix_state == "single":
+        return RtkView()
+    b = np.asarray(sol.baseline_enu_m, dtype=float)
+    base = tuple(float(x) for x in b) if np.all(np.isfinite(b)) else None
+    return RtkView(sol.fix_state, float(sol.fix_ratio), int(sol.fixed_count), base)

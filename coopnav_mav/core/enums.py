@@ -58,6 +58,10 @@ FIX_STATES = ("single", "float", "fixed")
 (no double differences: the UAV's receiver alone), ``float`` (double differences, the
 ambiguities real-valued), ``fixed`` (their integers accepted)."""
 
+DIFFERENTIAL_MODES = ("auto", "off")
+"""Whether the navigator fuses double differences with the UGV's raw GNSS
+(``NavConfig.differential``, ``--differential``): ``auto`` whenever it arrives, or ``off``."""
+
 UGV_BACKENDS = ("pymavlink", "mavsdk")
 """How the companion talks to the UGV (``coopnav run --ugv-backend``)."""
 

@@ -334,7 +334,23 @@ def _uwb_panel(v: DashboardView) -> Panel:
         ("used", str(w.used)),
         ("rejected", str(w.rejected), S_WARN if w.rejected else ""),
     )
-    return _panel("UWB", line, counts)
+    return _panel("UWB", line, counts, _rtk_lines(v.rtk))
+
+
+RTK_STYLE = {"fixed": S_OK, "float": S_WARN, "single": S_DIM}
+
+
+def _rtk_lines(r) -> Group:
+    """The relative solution to the UGV: its state, the ratio test and the integers fixed;
+    the baseline (UAV minus UGV, ENU) below."""
+    pairs: list[Pair] = [("RTK", _clean(r.fix_state, 8), RTK_STYLE.get(r.fix_state, ""))]
+    lines: list[RenderableType] = []
+    if r.fix_state != "single":
+        pairs += [("ratio", fmt(r.ratio, ".1f")), ("fixed", str(r.fixed_count))]
+        if r.baseline_enu_m is not None:
+            e, n, u = _vec_cells(r.baseline_enu_m, "+.2f")
+            lines.append(_line(("baseline E", e), ("N", n), ("U", u + " m")))
+    return Group(_line(*pairs), *lines)
 
 
 def _ugv_panel(v: DashboardView) -> Panel:

@@ -99,6 +99,19 @@ class UwbView:
 
 
 @dataclass(frozen=True)
+class RtkView:
+    """The relative solution to the UGV at the last epoch: ``fix_state`` (``single``: no
+    double differences, ``float``, ``fixed``), the ratio test's ``ratio``, the
+    ``fixed_count`` of double-difference ambiguities fixed and the ``baseline_enu_m`` (m,
+    UAV minus UGV, local ENU; ``None`` when single)."""
+
+    fix_state: str = "single"
+    ratio: float = NAN
+    fixed_count: int = 0
+    baseline_enu_m: Vec3 | None = None
+
+
+@dataclass(frozen=True)
 class UgvView:
     """The UGV: ``pos_enu_m`` (m, local ENU), the commanded ``target_enu_m`` (``None``: no
     target, holding), its autopilot ``mode`` name ("GUIDED", "HOLD"... empty: unknown),
@@ -156,7 +169,8 @@ class DashboardView:
     * ``keepout_radius_m`` (m): the keep-out circle about the UAV (horizontal);
     * ``uav`` (:class:`UavView`), ``dop`` (:class:`DopView`), ``sats`` (a tuple of
       :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`), ``links``
-      (a tuple of :class:`LinkView`), ``health`` (:class:`HealthView`).
+      (a tuple of :class:`LinkView`), ``health`` (:class:`HealthView`), ``rtk``
+      (:class:`RtkView`).
     """
 
     t_gps_s: float = NAN
@@ -171,6 +185,7 @@ class DashboardView:
     ugv: UgvView = field(default_factory=UgvView)
     links: tuple[LinkView, ...] = ()
     health: HealthView = field(default_factory=HealthView)
+    rtk: RtkView = field(default_factory=RtkView)
 
 
 def decimate_path(points: Sequence[Vec3], max_points: int = PATH_POINTS_MAX) -> tuple[Vec3, ...]:

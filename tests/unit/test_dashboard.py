@@ -36,6 +36,7 @@ from coopnav_mav.ui.view import (
     DopView,
     HealthView,
     LinkView,
+    RtkView,
     SatView,
     UavView,
     UgvView,
@@ -93,6 +94,15 @@ def test_every_section_title_is_present():
     out = text_of(example_view())
     for title in TITLES:
         assert f" {title} " in out, title
+
+
+def test_the_uwb_panel_has_the_relative_solution_line():
+    fixed = RtkView("fixed", 12.345, 7, (-81.234, 40.5, 29.75))
+    out = text_of(dataclasses.replace(example_view(), rtk=fixed))
+    for s in ("RTK fixed", "ratio 12.3", "fixed 7", "baseline E -81.23  N +40.50  U +29.75 m"):
+        assert s in out, s
+    single = text_of(dataclasses.replace(example_view(), rtk=RtkView()))
+    assert "RTK single" in single and "baseline" not in single and "ratio 12" not in single
 
 
 def test_numbers_carry_their_units():
@@ -356,6 +366,13 @@ views = st.builds(
         pdop_aug_history=st.lists(num, max_size=80).map(tuple),
     ),
     sats=st.lists(sat, max_size=20).map(tuple),
+    rtk=st.builds(
+        RtkView,
+        fix_state=st.sampled_from(("single", "float", "fixed")) | name,
+        ratio=num,
+        fixed_count=count,
+        baseline_enu_m=st.none() | vec,
+    ),
     uwb=st.builds(
         UwbView,
         range_m=num,

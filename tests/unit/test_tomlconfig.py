@@ -74,6 +74,18 @@ def test_defaults_and_strategy_override():
     assert cfg.ugv_role == "parked" and cfg.strategy == "none"
 
 
+def test_the_app_runs_the_differential_filter_unless_told_otherwise():
+    assert companion_config().nav.differential == "auto"  # the library's default is off
+    assert CompanionConfig().nav.differential == "off"
+    off = {"nav": {"differential": "off"}}
+    assert companion_config(table=off).nav.differential == "off"  # the file's
+    assert companion_config(table=off, differential="auto").nav.differential == "auto"
+    with pytest.raises(ConfigError, match="differential"):
+        companion_config(differential="on")
+    with pytest.raises(ConfigError, match="differential"):
+        companion_config(table={"nav": {"differential": "yes"}})
+
+
 @pytest.mark.parametrize(
     "bad", [{"ugv_role": "none"}, {"plan": True}, {"planner": {"strategy": "none"}}]
 )

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from coopnav_mav.core.atmosphere import STD_REL_HUMIDITY
 from coopnav_mav.core.ekf import CHI2_1DOF_P999
+from coopnav_mav.core.enums import DIFFERENTIAL_MODES
 from coopnav_mav.core.sensor_specs import (
     OPEN_SKY_GNSS,
     ClockSpec,
@@ -25,7 +26,6 @@ MULTIPATH_MODES = ("gm", "inflate", "white")
 PHASE_MULTIPATH_MODES = ("gm", "inflate", "white")
 ORBIT_MODES = ("gm", "white", "off")
 ANCHOR_MODES = ("gm", "white", "off")
-DIFFERENTIAL_MODES = ("auto", "off")
 
 
 @dataclass(frozen=True, slots=True)
