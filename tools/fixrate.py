@@ -54,7 +54,9 @@ def fix_figures(
     return {
         "fix_rate": finite_or_none(share(int(np.count_nonzero(fixed & late)))),
         "float_share": finite_or_none(share(int(np.count_nonzero((st == "float") & late)))),
-        "single_share": finite_or_none(share(epochs_after - int(np.count_nonzero(late & (st != "single"))))),
+        "single_share": finite_or_none(
+            share(epochs_after - int(np.count_nonzero(late & (st != "single"))))
+        ),
         "fixed_epochs": n_fixed,
         "wrong_fixes": wrong,
         "wrong_fix_share": finite_or_none(wrong / n_fixed) if n_fixed else None,

@@ -103,6 +103,53 @@ def test_phase_rows_are_the_derivative_of_the_prediction(sky):
     assert es.index(keys[2]) is None
 
 
+def test_per_signal_states_and_a_white_report_error_are_the_derivative_too(sky):
+    """As the navigator's differential fusion composes them: the UAV's and the UGV's code
+    multipath (one signed elevation factor each), the single-differenced phase multipath,
+    and the report's white part ``w`` as three more anchor columns (``M = [M_a, I]``)."""
+    ids, sp_r, sp_b, clk_r, clk_b, lay = sky
+    code_lay = dd.layout(
+        ids, FREQS[:1], np.ones((len(ids), 1), bool), np.linspace(1, 0.2, len(ids))
+    )
+    W = [(("differential", f"w{i}")) for i in range(3)]
+    mp = [(s, "mp") for s in ids]
+    ugv_mp = [(s, "ugv_mp") for s in ids[1:]]  # the first satellite without one
+    pmp = lay.signal_keys("sdpmp")
+    es = layout_state(lay)
+    rng = np.random.default_rng(3)
+    extra = mp + ugv_mp + pmp + W
+    es.add(extra, rng.normal(0, 2, len(extra)), np.ones(len(extra)), np.inf, np.zeros(len(extra)))
+    cols_a = np.concatenate((es.indices(ANCHOR), es.indices(W)))
+    M = np.hstack((-FRAME.R_enu2ecef, np.eye(3)))
+    k_r, k_b = np.cos(np.linspace(0.2, 1.2, len(ids))), np.cos(np.linspace(0.25, 1.1, len(ids)))
+    code_terms = [(mp, k_r[code_lay.sat]), ([(s, "ugv_mp") for s in ids], -k_b[code_lay.sat])]
+    lam = np.array([WAVELENGTH_M[lay.freqs[f]] for f in lay.freq])
+    phase_terms = [(pmp, k_r[lay.sat] * lam / WAVELENGTH_M["L1"])]
+    pos = np.arange(POS.start, POS.stop)
+
+    def code(delta):
+        x = es.x + delta
+        return dd_pseudorange.predict_state(sp_r, sp_b, clk_r, clk_b, code_lay, ROVER + delta[POS],
+                                            BASE, x, cols_a, M, es, code_terms)  # fmt: skip
+
+    def phase(delta):
+        x = es.x + delta
+        return dd_carrier.predict_state(sp_r, sp_b, clk_r, clk_b, lay, lam, ROVER + delta[POS],
+                                        BASE, x, es, cols_a, M, phase_terms)  # fmt: skip
+
+    pg = dd_pseudorange.geometry(sp_r, sp_b, ROVER, dd_pseudorange.true_base(BASE, es.x, cols_a, M))
+    H, cols = dd_pseudorange.rows(pg, code_lay, es, pos, cols_a, M, code_terms)
+    np.testing.assert_allclose(H, fd_rows(code, es.n), rtol=0, atol=2e-5)
+    assert not np.any(H[:, np.setdiff1d(np.arange(es.n), cols)])
+    assert (ids[0], "ugv_mp") not in es  # an absent state reads 0 and has no column
+    H, cols = dd_carrier.rows(pg, lay, es, lam, pos, cols_a, M, phase_terms)
+    np.testing.assert_allclose(H, fd_rows(phase, es.n), rtol=0, atol=2e-5)
+    assert not np.any(H[:, np.setdiff1d(np.arange(es.n), cols)])
+    # the report's white error w: the true base is the report less w, so w moves the
+    # relative vector one for one, as the rover's position does
+    np.testing.assert_allclose(H[:, es.indices(W)], H[:, POS], rtol=0, atol=2e-4)
+
+
 def test_a_zero_baseline_has_zero_double_differences(sky):
     """Both receivers at one point and one instant: every DD is zero (whatever the clocks,
     the troposphere and the satellites' clocks), the ambiguities' D lambda N aside."""

@@ -40,3 +40,39 @@ def test_dual_frequency_observables_of_a_real_epoch():
     e2 = eps[40][0]
     assert e2.lost_lock[e2.sat_ids.index("G01")].tolist() == [False, True]
     assert e.fix is p.fix and e.t_gps_s == p.gnss.t_gps_s
+
+
+def test_a_vehicles_raw_gnss_gives_both_bands_and_their_own_lock():
+    """A simulated dual-frequency epoch (the open sky's receivers) as it arrives on the
+    link: each band's code, phase, Doppler and wavelength in its column; a phase not
+    tracked continuously (``lock`` False) or flagged is lost lock on that band only."""
+    import dataclasses
+
+    from coopnav_mav.core.types import GnssEpoch
+    from sitl_sim.scenario import load_scenario
+    from sitl_sim.world import generate
+
+    sc = load_scenario("open-sky", seed=2, duration_s=3.0)
+    g = [e for e in generate(sc, 2, 3.0).events() if isinstance(e, GnssEpoch)][-1]
+    assert g.dual_frequency and g.lock.all() and g.lock_f2.all()  # tracked since the last
+    lock2 = g.lock_f2.copy()
+    lock2[1] = False
+    slip = g.slip.copy()
+    slip[2] = True
+    g = dataclasses.replace(g, lock_f2=lock2, slip=slip)
+    e = observables.from_gnss(g)
+    assert e.freqs == ("L1", "L2") and e.code_m.shape == (g.n, 2)
+    for col, (code, phase, dop, lam) in enumerate(
+        ((g.pseudorange_m, g.carrier_cycles, g.doppler_hz, g.wavelength_m),
+         (g.pseudorange_f2_m, g.carrier_f2_cycles, g.doppler_f2_hz, g.wavelength_f2_m))
+    ):  # fmt: skip
+        np.testing.assert_array_equal(e.code_m[:, col], code)
+        np.testing.assert_array_equal(e.phase_cycles[:, col], phase)
+        np.testing.assert_array_equal(e.doppler_hz[:, col], dop)
+        np.testing.assert_array_equal(e.wavelength_m[:, col], lam)
+    assert np.argwhere(e.lost_lock).tolist() == [[1, 1], [2, 0]]
+    one = observables.from_gnss(dataclasses.replace(
+        g, pseudorange_f2_m=None, carrier_f2_cycles=None, doppler_f2_hz=None, cn0_f2_dbhz=None,
+        wavelength_f2_m=None, lock_f2=None, slip_f2=None))  # fmt: skip
+    assert one.freqs == ("L1",) and one.code_m.shape == (g.n, 1)
+    np.testing.assert_array_equal(one.phase_cycles[:, 0], e.phase_cycles[:, 0])

@@ -95,3 +95,40 @@ def test_real_unflagged_jumps_are_found_by_doppler_and_geometry_free():
     assert lli <= 2  # the receiver flagged almost nothing
     # and the Doppler test is quiet elsewhere: a few per cent of satellite-epochs at most
     assert len(found_dop) < 0.03 * total
+
+
+def test_the_detector_runs_the_three_tests_on_successive_epochs():
+    """A receiver's epochs in turn: a satellite acquired is a new signal (no slip), a
+    flagged one is the flag's, an unflagged jump on two bands the geometry-free test's, on
+    one band (the other missing) the Doppler's; each counted by the first test that saw it."""
+    from coopnav_mav.core.rtk.observables import RtkEpoch
+
+    n, dt = 5, 1.0
+    rng = np.random.default_rng(9)
+    d1 = rng.uniform(-2000.0, 2000.0, n)
+    dop = np.column_stack((d1, d1 * LAM[0] / LAM[1]))  # one range rate on both bands
+    phase = rng.uniform(-1e6, 1e6, (n, 2))
+
+    def epoch(ids, ph, lost):
+        k = len(ids)
+        return RtkEpoch(0.0, ids, ("L1", "L2"), np.zeros((k, 2)), ph, dop[:k], lost,
+                        np.tile(LAM, (k, 1)), np.zeros((k, 3)), np.zeros(k))  # fmt: skip
+
+    ids = tuple(f"G{i + 1:02d}" for i in range(n))
+    det = slips.SlipDetector()
+    rows = np.arange(n)
+    first = det.step(epoch(ids[:4], phase[:4], np.ones((4, 2), bool)), np.arange(4), dt)
+    assert first.all() and det.counters["slip_lli"] == 0  # all new: lost lock, no slip
+    nxt = phase - dop * dt
+    nxt[1] += (1.0, 1.0)  # unflagged on both bands
+    nxt[2, 0] += 4.0  # unflagged, L1 only...
+    nxt[2, 1] = np.nan  # ...its L2 not tracked: no geometry-free value
+    lost = np.zeros((n, 2), bool)
+    lost[0] = True  # flagged
+    lost[4] = True  # acquired now
+    got = det.step(epoch(ids, nxt, lost), rows, dt)
+    assert got[:, 0].tolist() == [True, True, True, False, True]
+    # the flag's count is of signals (both bands), the geometry-free test's of satellites
+    assert (det.counters["slip_lli"], det.counters["slip_gf"], det.counters["slip_doppler"]) == (
+        2, 1, 1,
+    )  # fmt: skip

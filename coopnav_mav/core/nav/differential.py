@@ -64,14 +64,15 @@ goes to the single-receiver filter as it came ("single").
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from coopnav_mav.core.ekf import joseph_update, scalar_update
 from coopnav_mav.core.enums import FIX_STATES
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
-from coopnav_mav.core.models import uwb_range
+from coopnav_mav.core.models import pseudorange, uwb_range
+from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.nav.anchor import ANCHOR_MATCH_M, AnchorTerms
 from coopnav_mav.core.nav.uwb import FREE_CURV_VAR_M2, MIN_CURV_VAR_M2
 from coopnav_mav.core.nav.uwb import _hessian_norm as hessian_norm
@@ -113,7 +114,7 @@ SD_PMP = "sdpmp"
 COUNTERS = (
     "dd_epochs", "dd_code_used", "dd_phase_used", "dd_phase_rejected", "dd_amb_new",
     "dd_amb_reset", "slip_lli", "slip_gf", "slip_doppler", "ar_fixed", "ar_float",
-    "ar_refused", "ar_hold", "dd_range_linear",
+    "ar_refused", "ar_hold", "dd_range_linear", "dd_range_inconsistent",
 )  # fmt: skip
 """The differential fusion's counters (in the hypothesis' ``fs.counters``)."""
 POS_COLS = np.arange(POS.start, POS.stop)
@@ -198,6 +199,12 @@ def _is_signal_state(key) -> bool:
         and isinstance(key[1], str)
         and (key[1] == UGV_MP or key[1].startswith((dd_carrier.AMB_KIND + "_", SD_PMP + "_")))
     )
+
+
+def _take(g: GnssGeometry, k: np.ndarray) -> GnssGeometry:
+    """The geometry of the satellites ``k`` (rows) only."""
+    per_sat = ("range_m", "u_ecef", "u_enu", "az_rad", "el_rad", "tropo_map", "tropo_model_m")
+    return replace(g, **{f: getattr(g, f)[k] for f in per_sat})
 
 
 def _blank_phase(e: GnssEpoch) -> GnssEpoch:
@@ -380,19 +387,20 @@ class DifferentialFusion:
                 if u.anchor_id == rep.anchor_id
                 and float(np.linalg.norm(np.asarray(u.anchor_pos_ecef_m) - a)) <= ANCHOR_MATCH_M]  # fmt: skip
         others = [u for u in inst.ranges if u not in mine]
-        slip_r = self.detectors["uav"].step(rover, ir, dt)
-        slip_b = self.detectors["ugv"].step(base, ib, dt)
+        slip_r = self._slips("uav", rover, ir, dt)
+        slip_b = self._slips("ugv", base, ib, dt)
         self._t_dd = t
         cnt["dd_epochs"] += 1
-        # the signals, from the geometry at the report (metres off: elevations only)
+        # the signals above the mask (the UAV's elevations: the UGV's differ by hundredths
+        # of a degree at these baselines)
         r = fs.motion.pos_at(t)
-        pg0 = dd_pseudorange.geometry(rover.sat_pos_ecef_m[ir], base.sat_pos_ecef_m[ib], r, a,
-                                      c.rel_humidity)  # fmt: skip
-        up = (pg0.rover.el_rad >= c.el_mask_rad) & (pg0.base.el_rad >= c.el_mask_rad)
-        k = np.flatnonzero(up)
+        g_r = pseudorange.geometry(rover.sat_pos_ecef_m[ir], r, c.rel_humidity)
+        k = np.flatnonzero(g_r.el_rad >= c.el_mask_rad)
+        if k.size < ir.size:
+            g_r = _take(g_r, k)
         ids = tuple(ids[i] for i in k)
         ir, ib, slip_r, slip_b = ir[k], ib[k], slip_r[k], slip_b[k]
-        el_r = pg0.rover.el_rad[k]
+        el_r = g_r.el_rad
         nf = min(len(rover.freqs), len(base.freqs))
         freqs = rover.freqs[:nf]
         code_sd = dd.single_difference(rover.code_m[ir, :nf], base.code_m[ib, :nf])
@@ -412,8 +420,8 @@ class DifferentialFusion:
         es = fs.es
         cols, M = self._with_white(terms)
         base_pos = dd_pseudorange.true_base(a, es.x, cols, M)
-        pg = dd_pseudorange.geometry(rover.sat_pos_ecef_m[ir], base.sat_pos_ecef_m[ib], r,
-                                     base_pos, c.rel_humidity)  # fmt: skip
+        g_b = pseudorange.geometry(base.sat_pos_ecef_m[ib], base_pos, c.rel_humidity)
+        pg = dd_pseudorange.PairGeometry(g_r, g_b)  # what dd_pseudorange.geometry gives
         clk_r, clk_b = rover.sat_clock_m[ir], base.sat_clock_m[ib]
         self._update(lay_c, lay_p, pg, clk_r, clk_b, code_sd, phase_sd, lam, cols, M)
         check = None
@@ -421,6 +429,15 @@ class DifferentialFusion:
             check = self._fuse_range(u, cols, M) or check
         self._resolve(t, lay_p, pg, cols, M, a, check if c.ar_range_check else None, len(ids))
         return others
+
+    def _slips(self, vehicle: str, ep: RtkEpoch, rows: np.ndarray, dt: float) -> np.ndarray:
+        """One receiver's slips (its detector's), counted in the hypothesis' counters."""
+        det = self.detectors[vehicle]
+        before = dict(det.counters)
+        out = det.step(ep, rows, dt)
+        for k, v in det.counters.items():
+            self.fs.counters[k] += v - before.get(k, 0)
+        return out
 
     # -------------------------------------------------------------------------- states
     def _sync_states(self, lay_c, lay_p, code_sd, phase_sd, lam, slipped) -> None:
@@ -666,8 +683,8 @@ class DifferentialFusion:
         as the radio's noise (its moments' variance below it), the track's identity
         ``c = |d| - u . d`` goes into the running filter, once, linearised at the estimate
         with its second-order moments (Gelb): ``x_c + dc = c_u(d) + grad . dd + b2 + v``,
-        ``v`` of variance ``v2``.  From then on the range's along-range information is the
-        filter's, which the ambiguities need; before, the identity is applied when a
+        ``v`` of variance ``v2``, gated.  From then on the range's along-range information
+        is the filter's, which the ambiguities need; before, the identity is applied when a
         solution is reported (the sphere, :meth:`sphere_terms`)."""
         fs = self.fs
         es = fs.es
@@ -682,7 +699,13 @@ class DifferentialFusion:
         h = -(grad @ B)
         h[i_c] += 1.0
         y = rho - float(u_ref @ d) + b2 - float(es.x[i_c])
-        res = scalar_update(es.P, h, y, max(v2, MIN_CURV_VAR_M2), math.inf)
+        # gated as the range is: through the curvature the range's along-range value meets
+        # the double differences' here, and a range they disagree with stays out of the
+        # running filter (the track stays free; the fix check still sees it)
+        res = scalar_update(es.P, h, y, max(v2, MIN_CURV_VAR_M2), fs.cfg.gate_uwb_chi2)
+        if not res.accepted[0]:
+            fs.counters["dd_range_inconsistent"] += 1
+            return
         es.P = res.P
         fs.feedback(res.dx)
         tr.linear = True

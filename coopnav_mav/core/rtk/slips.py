@@ -82,8 +82,12 @@ def doppler_residual_cycles(
     r = dphi - pred
     ok = np.isfinite(r)
     enough = np.sum(ok, axis=0) >= MIN_SATS_FOR_MEDIAN
-    with np.errstate(all="ignore"):
-        med = np.nanmedian(np.where(ok, r, np.nan), axis=0) if np.any(enough) else 0.0
+    # per frequency column (one or two): np.median of the finite values, several times
+    # faster than np.nanmedian's masked path at a few satellites
+    cols = r.reshape(r.shape[0], -1).T
+    okc = ok.reshape(ok.shape[0], -1).T
+    med = np.array([np.median(c[k]) if k.sum() >= MIN_SATS_FOR_MEDIAN else 0.0
+                    for c, k in zip(cols, okc, strict=True)]).reshape(r.shape[1:])  # fmt: skip
     return np.where(enough, r - med, np.nan)
 
 
@@ -119,8 +123,9 @@ class _Previous:
 class SlipDetector:
     """The three tests on one receiver's successive :class:`~.observables.RtkEpoch` epochs:
     :meth:`step` gives the slips of the rows asked for and remembers the epoch.  Counts
-    (``counters``, over the rows asked for): ``slip_lli`` (the receiver's flag),
-    ``slip_gf`` and ``slip_doppler`` (signals only that test caught)."""
+    (``counters``, over the rows asked for): ``slip_lli`` (the receiver's flag on a signal
+    the previous epoch had), ``slip_gf`` and ``slip_doppler`` (signals only that test
+    caught)."""
 
     def __init__(self, gf_threshold_m: float = GF_SLIP_M) -> None:
         self.gf_threshold_m = gf_threshold_m
@@ -138,7 +143,6 @@ class SlipDetector:
         nf = len(ep.freqs)
         out = ep.lost_lock[rows].copy()
         cnt = self.counters
-        cnt["slip_lli"] += int(np.count_nonzero(out))
         gf_all = (
             geometry_free_m(ep.phase_cycles[:, :2], ep.wavelength_m[:, :2])
             if nf >= 2
@@ -148,6 +152,8 @@ class SlipDetector:
             j = match_ids(prev.sat_ids, [ep.sat_ids[i] for i in rows])
             seen = j >= 0
             jj = np.maximum(j, 0)
+            # a satellite just acquired has lost lock too: a new signal, not a slip
+            cnt["slip_lli"] += int(np.count_nonzero(out & seen[:, None]))
             if nf >= 2:
                 gf_prev = np.where(seen, prev.gf_m[jj], np.nan)
                 jump = geometry_free_slips(gf_all[rows], gf_prev, self.gf_threshold_m)
