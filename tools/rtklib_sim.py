@@ -20,6 +20,8 @@ Figures: ``spp_rms_3d_m`` (per receiver), and per RTK mode ``fix_rate`` (epochs 
 ``Q = 1`` over the epochs after ``skip_s``), ``fixed_rms_3d_m``, ``fixed_max_m``,
 ``wrong_fixes`` (fixed epochs more than ``WRONG_FIX_M`` off), ``float_rms_3d_m`` and
 ``solved`` (epochs with any solution over the epochs after ``skip_s``).
+:func:`coopnav_figures` gives the same figures of our differential filter on the run's
+events (the files' source), with the UGV's range and without it, side by side.
 """
 
 from __future__ import annotations
@@ -230,6 +232,54 @@ def evaluate(run_dir: Path, scenario, skip_s: float = 60.0, work: Path | None = 
     return out
 
 
+OURS = ("coopnav", "coopnav_no_range")
+"""Our differential filter on the same run (:func:`coopnav_figures`): with the UGV's range
+fused, and without it."""
+
+
+def coopnav_figures(dataset, scenario, skip_s: float = 60.0, use_range: bool = True) -> dict:
+    """The navigator's differential filter (``NavConfig.differential = "auto"``, the UGV
+    parked as in ``generate``'s runs) over the run's events through the companion's feed,
+    in :func:`baseline_figures`'s terms: its relative solution against the true relative
+    vector (the same epochs, the same ``WRONG_FIX_M``)."""
+    from coopnav_mav.core.companion import CompanionConfig
+    from coopnav_mav.core.feed import CompanionFeed, drive, instants
+    from coopnav_mav.core.nav.config import NavConfig
+    from coopnav_mav.core.types import NavSolution
+
+    from .fixrate import baseline_error_m
+
+    sc = scenario
+    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
+                    ugv_gnss=sc.ugv_gnss, use_uwb=use_range, differential="auto")  # fmt: skip
+    feed = CompanionFeed(CompanionConfig(nav=nav, ugv_role="parked"), record=False)
+    err, q, epochs = [], [], 0
+    t0 = None
+    for ep in drive(feed, instants(dataset.events())):
+        t0 = ep.end.t_gps_s if t0 is None else t0
+        if ep.end.t_gps_s - t0 < skip_s - 1e-6:
+            continue
+        epochs += 1
+        sol = next((o for o in ep.outputs if type(o) is NavSolution), None)
+        if sol is None or sol.fix_state == "single":
+            continue
+        e = baseline_error_m(sol, feed.truth["uav"].pos_ecef_m, feed.truth["ugv"].pos_ecef_m)
+        err.append(e)
+        q.append(sol.fix_state == "fixed")
+    err, fixed = np.array(err), np.array(q, dtype=bool)
+    n = max(epochs, 1)
+    rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")  # noqa: E731
+    return {
+        "epochs": epochs,
+        "solved": len(err) / n,
+        "fix_rate": float(fixed.sum()) / n,
+        "fixed_rms_3d_m": rms(err[fixed]),
+        "fixed_max_m": float(err[fixed].max()) if fixed.any() else float("nan"),
+        "wrong_fixes": int((err[fixed] > WRONG_FIX_M).sum()),
+        "float_rms_3d_m": rms(err[~fixed]),
+    }
+
+
 def pool(runs: Sequence[dict]) -> dict:
     """One figure per key over several runs of :func:`evaluate`: RMS pooled over epochs,
     rates over all epochs, maxima and counts over all runs (``runs`` the number pooled)."""
@@ -240,7 +290,9 @@ def pool(runs: Sequence[dict]) -> dict:
         n = np.array([r[key]["epochs"] for r in runs], dtype=float)
         ms = np.array([r[key]["spp_rms_3d_m"] ** 2 if r[key]["epochs"] else 0.0 for r in runs])
         out[f"{key}_rms_3d_m"] = float(np.sqrt(np.sum(n * ms) / max(n.sum(), 1.0)))
-    for mode in ("kinematic", "movingbase"):
+    for mode in ("kinematic", "movingbase", *OURS):
+        if any(mode not in r for r in runs):
+            continue
         rs = [r[mode] for r in runs]
         n = np.array([r["epochs"] for r in rs], dtype=float)
         fr = np.array([r["fix_rate"] for r in rs])

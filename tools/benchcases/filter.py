@@ -9,6 +9,9 @@
   generated untimed) through a fresh companion feed (:mod:`coopnav_mav.core.feed`: the
   epoch assembler, the companion with its UGV parked, the navigator; goal: <= 3 s, i.e.
   >= 200x real time).
+* ``filter_600s_differential``: the same flight with the differential filter
+  (``NavConfig.differential = "auto"``: double differences with the UGV's raw GNSS, the
+  range on the relative vector, integer ambiguities; goal: <= 2x the single filter's time).
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ def _filterpy():
     return run
 
 
-def _flight():
+def _flight(differential: str = "off"):
     from coopnav_mav.core.companion import CompanionConfig
     from coopnav_mav.core.feed import CompanionFeed, drive, instants
     from sitl_sim.scenario import load_scenario
@@ -75,7 +78,8 @@ def _flight():
 
     sc = load_scenario("urban-canyon", seed=2, duration_s=600.0)
     events = list(instants(generate(sc, 2, 600.0).events()))
-    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss)
+    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb, ugv_gnss=sc.ugv_gnss,
+                    differential=differential)  # fmt: skip
     cfg = CompanionConfig(nav=nav, ugv_role="parked")
 
     def run():
@@ -91,5 +95,6 @@ CASES = {
     "filter_update_n40": _ours,
     "filterpy_update_n40": _filterpy,
     "filter_600s_inprocess": _flight,
+    "filter_600s_differential": lambda: _flight("auto"),
 }
-REPEATS = {"filter_600s_inprocess": 3}
+REPEATS = {"filter_600s_inprocess": 3, "filter_600s_differential": 3}

@@ -8,8 +8,10 @@ figure was tuned on; the building's first usable skies, median PDOP at most its
 each receiver, kinematic and moving-base RTK of the UAV against the UGV.  ``extra`` holds
 the pooled figures (:func:`coopnav_tools.rtklib_sim.pool`): SPP 3D RMS per receiver, and per
 RTK mode the fix rate after the first minute, the fixed baselines' 3D RMS and largest
-error against the true relative vector and the fixes more than 5 cm off.  Without
-``rnx2rtkp`` (Debian's ``rtklib``) ``extra`` is ``{"rnx2rtkp_missing": 1}``.
+error against the true relative vector and the fixes more than 5 cm off -- and the same
+figures of our differential filter on the same runs (the events the files were written
+from), with the UGV's range (``coopnav_*``) and without it (``coopnav_no_range_*``).
+Without ``rnx2rtkp`` (Debian's ``rtklib``) ``extra`` is ``{"rnx2rtkp_missing": 1}``.
 Goals (open sky): SPP <= 3 m each, moving-base fix rate >= 90 % with every fix within 5 cm.
 """
 
@@ -45,7 +47,10 @@ def _case(scenario: str, **overrides):
                     out = Path(tmp) / str(seed)
                     out.mkdir()
                     write_rinex(d, out)
-                    results.append(rtklib.evaluate(out, sc))
+                    r = rtklib.evaluate(out, sc)
+                    for name, use_range in zip(rtklib.OURS, (True, False), strict=True):
+                        r[name] = rtklib.coopnav_figures(d, sc, use_range=use_range)
+                    results.append(r)
                     seeds.append(seed)
                     if len(results) == RUNS:
                         break
@@ -63,5 +68,7 @@ CASES = {
     "rtklib_open_sky_l1": _case("open-sky", frequencies="L1"),
     "rtklib_building": _case("building"),
     "rtklib_building_l1l2": _case("building", frequencies="L1+L2"),
+    "rtklib_canyon": _case("urban-canyon"),
+    "rtklib_canyon_l1l2": _case("urban-canyon", frequencies="L1+L2"),
 }
 REPEATS = dict.fromkeys(CASES, 1)

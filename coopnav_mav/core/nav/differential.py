@@ -74,7 +74,7 @@ from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import pseudorange, uwb_range
 from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.nav.anchor import ANCHOR_MATCH_M, AnchorTerms
-from coopnav_mav.core.nav.uwb import FREE_CURV_VAR_M2, MIN_CURV_VAR_M2
+from coopnav_mav.core.nav.uwb import FREE_CURV_VAR_M2, MIN_CURV_VAR_M2, MIN_SATS_FREE
 from coopnav_mav.core.nav.uwb import _hessian_norm as hessian_norm
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.rtk import dd, dd_carrier, dd_pseudorange, slips
@@ -626,10 +626,16 @@ class DifferentialFusion:
             tr = None
         P_rel = self._relative(cols, M) @ es.P @ self._relative(cols, M).T
         if tr is None:
+            # as the range fusion's tracks: free while the UAV sees four satellites or
+            # more, else its moments from the start (the filter needs the range's along-
+            # range information to have a position at all)
+            moments = len(self.gnss.sats) < MIN_SATS_FREE
+            b2, v2 = uwb_range.curvature(u_new, rho, P_rel)
+            var0 = v2 * c.uwb_curv_sigma_scale**2 if moments else FREE_CURV_VAR_M2
             es.remove([key])
-            es.add([key], np.array([uwb_range.curvature(u_new, rho, P_rel)[0]]),
-                   np.array([FREE_CURV_VAR_M2]), np.array([math.inf]), np.zeros(1))  # fmt: skip
-            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t)
+            es.add([key], np.array([b2]), np.array([max(var0, MIN_CURV_VAR_M2)]),
+                   np.array([math.inf]), np.zeros(1))  # fmt: skip
+            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t, linear=moments)
         else:
             # the relative motion the filter propagated since the last range (not its
             # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry)
