@@ -64,7 +64,8 @@ class NavConfig:
     * ``ar_ratio``, ``ar_min_success_rate``: the fix's ratio test and bootstrapped success
       rate (:mod:`coopnav_mav.core.rtk.ambiguity`); ``ar_hold``: fix-and-hold;
       ``ar_range_check``: a fix the epoch's UWB range disagrees with by more than 3 sigma is
-      refused.
+      refused; ``ar_fixed_sigma_m``: a fixed baseline whose own 3-D sigma is larger is no
+      fixed solution (kept float).
     """
 
     imu: ImuSpec = field(default_factory=ImuSpec)
@@ -116,6 +117,7 @@ class NavConfig:
     ar_min_success_rate: float = 0.99
     ar_hold: bool = True
     ar_range_check: bool = True
+    ar_fixed_sigma_m: float = 0.05
 
     def __post_init__(self) -> None:
         for name, val, allowed in (
@@ -129,7 +131,7 @@ class NavConfig:
             if val not in allowed:
                 raise ValueError(f"NavConfig.{name}: {val!r} is not one of {', '.join(allowed)}")
         for name in ("cov_step_s", "uwb_curv_tau_s", "uwb_anchor_decorr_s",
-                     "pv_accel_psd_m2ps3", "code_sigma_scale"):  # fmt: skip
+                     "pv_accel_psd_m2ps3", "code_sigma_scale", "ar_fixed_sigma_m"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")

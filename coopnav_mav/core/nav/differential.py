@@ -48,7 +48,9 @@ Integer ambiguities (:mod:`coopnav_mav.core.rtk.ambiguity`): after the update th
 differences of the single-difference states are resolved by LAMBDA with the ratio test
 (``ar_ratio``) and the bootstrapped success rate (``ar_min_success_rate``), partial fixing by
 elevation, the fix refused when the epoch's range disagrees with the fixed baseline by
-more than 3 sigma (``ar_range_check``); after ten consecutive fixes they are held
+more than 3 sigma (``ar_range_check``) or when the fixed baseline's own 3-D sigma exceeds
+``ar_fixed_sigma_m`` (the integers right, the geometry too poor for centimetres: four
+satellites under a phase multipath of a centimetre); after ten consecutive fixes they are held
 (``ar_hold``: pseudo-observations fed back).  A fix is reported, not fed back: the reported
 solution is the running Gaussian conditioned on the accepted integers
 (:meth:`DifferentialFusion.fixed_solution`, applied like the range's sphere whenever the
@@ -114,7 +116,7 @@ SD_PMP = "sdpmp"
 COUNTERS = (
     "dd_epochs", "dd_code_used", "dd_phase_used", "dd_phase_rejected", "dd_amb_new",
     "dd_amb_reset", "slip_lli", "slip_gf", "slip_doppler", "ar_fixed", "ar_float",
-    "ar_refused", "ar_hold", "dd_range_linear", "dd_range_inconsistent",
+    "ar_refused", "ar_coarse", "ar_hold", "dd_range_linear", "dd_range_inconsistent",
 )  # fmt: skip
 """The differential fusion's counters (in the hypothesis' ``fs.counters``)."""
 POS_COLS = np.arange(POS.start, POS.stop)
@@ -175,6 +177,24 @@ def _carry_remainder_var(d_hat: np.ndarray, dd: np.ndarray, P_rel: np.ndarray) -
     DP = (hessian_norm(d_hat) - hessian_norm(d_hat - dd)) @ P_rel
     m = 0.5 * float(np.trace(DP))
     return m * m + 0.5 * float(np.sum(DP * DP.T))
+
+
+@dataclass(slots=True, eq=False)
+class _FixGate:
+    """What a fix must pass besides the ratio test (:data:`~coopnav_mav.core.rtk.ambiguity.
+    Check`): a fixed baseline whose own 3-D sigma exceeds ``max_sigma_m`` is no fixed
+    solution (too few satellites, or too poor a geometry, for the integers to give
+    centimetres: ``coarse``), and the range's constraint when there is one."""
+
+    max_sigma_m: float
+    range_check: RangeConstraint | None
+    coarse: bool = False
+
+    def __call__(self, b: np.ndarray, P_b: np.ndarray) -> bool:
+        self.coarse = not float(np.trace(P_b)) <= self.max_sigma_m**2
+        if self.coarse:
+            return False
+        return self.range_check is None or self.range_check(b, P_b)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -754,8 +774,11 @@ class DifferentialFusion:
         T, rows = T[keep], rows[keep]
         priority, labels = by_elevation(lay_p, rows, pg.rover.el_rad)
         b0 = fs.motion.pos_at(t) - a
-        out = self.resolver.step(es.x, es.P, T, priority, labels, B, b0, check)
+        gate = _FixGate(fs.cfg.ar_fixed_sigma_m, check)
+        out = self.resolver.step(es.x, es.P, T, priority, labels, B, b0, gate)
         cnt[f"ar_{out.status}"] += 1
+        if gate.coarse:
+            cnt["ar_coarse"] += 1
         keys = dd_carrier.amb_keys(lay_p)
         if out.status == FIXED:
             sel = np.flatnonzero(out.resolution.fixed)
