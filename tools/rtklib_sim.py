@@ -194,12 +194,16 @@ def baseline_figures(sol: Solutions, rover: Solutions, base: Solutions, skip_s: 
         true_enu = R_enu2ecef(float(lat), float(lon)).T @ (rover.xyz[ri[t]] - p_b)
         err.append(np.linalg.norm(sol.xyz[si[t]] - true_enu))
         q.append(sol.q[si[t]])
-    err, q = np.array(err), np.array(q)
-    n = max(len(keep), 1)
-    fixed = q == 1
+    return _figures(np.array(err), np.array(q) == 1, len(keep))
+
+
+def _figures(err: np.ndarray, fixed: np.ndarray, epochs: int) -> dict:
+    """The figures of one RTK solution (module docstring) from its baseline errors and fix
+    flags over the ``epochs`` compared (some without a solution)."""
+    n = max(epochs, 1)
     rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")  # noqa: E731
     return {
-        "epochs": len(keep),
+        "epochs": epochs,
         "solved": len(err) / n,
         "fix_rate": float(fixed.sum()) / n,
         "fixed_rms_3d_m": rms(err[fixed]),
@@ -266,18 +270,7 @@ def coopnav_figures(dataset, scenario, skip_s: float = 60.0, use_range: bool = T
         e = baseline_error_m(sol, feed.truth["uav"].pos_ecef_m, feed.truth["ugv"].pos_ecef_m)
         err.append(e)
         q.append(sol.fix_state == "fixed")
-    err, fixed = np.array(err), np.array(q, dtype=bool)
-    n = max(epochs, 1)
-    rms = lambda e: float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")  # noqa: E731
-    return {
-        "epochs": epochs,
-        "solved": len(err) / n,
-        "fix_rate": float(fixed.sum()) / n,
-        "fixed_rms_3d_m": rms(err[fixed]),
-        "fixed_max_m": float(err[fixed].max()) if fixed.any() else float("nan"),
-        "wrong_fixes": int((err[fixed] > WRONG_FIX_M).sum()),
-        "float_rms_3d_m": rms(err[~fixed]),
-    }
+    return _figures(np.array(err), np.array(q, dtype=bool), epochs)
 
 
 def pool(runs: Sequence[dict]) -> dict:

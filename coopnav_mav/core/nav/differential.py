@@ -76,7 +76,14 @@ from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import pseudorange, uwb_range
 from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.nav.anchor import ANCHOR_MATCH_M, AnchorTerms
-from coopnav_mav.core.nav.uwb import FREE_CURV_VAR_M2, MIN_CURV_VAR_M2, MIN_SATS_FREE
+from coopnav_mav.core.nav.uwb import (
+    FREE,
+    FREE_CURV_VAR_M2,
+    MIN_CURV_VAR_M2,
+    MIN_SATS_FREE,
+    MOMENTS,
+    CurvTrack,
+)
 from coopnav_mav.core.nav.uwb import _hessian_norm as hessian_norm
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.rtk import dd, dd_carrier, dd_pseudorange, slips
@@ -150,24 +157,15 @@ class _Instant:
 
 
 @dataclass(slots=True, eq=False)
-class _Track:
-    """One anchor's range track on the relative vector: the line of sight its curvature
-    state is defined against, the marks its relative motion is measured from, whether its
-    identity is in the filter yet, and the relative vector's columns for the sphere."""
-
-    u: np.ndarray
-    r_mark: np.ndarray
-    corr_mark: np.ndarray
-    a_mark: np.ndarray
-    t_gps_s: float
-    linear: bool = False
-    col_keys: tuple = ()
-    M: np.ndarray | None = None
-    up: np.ndarray | None = None
+class _Track(CurvTrack):
+    """A range track of the double differences (module docstring), kept among the range
+    fusion's own (``UwbFusion.tracks``, which report the free ones' spheres): ``mode`` is
+    ``free`` until the track's identity is in the filter, then ``moments``; the report's
+    white part is a state here, so ``W`` is zero."""
 
 
 def _curv_key(anchor_id: int) -> tuple:
-    return ("differential", "curv", anchor_id)
+    return (("anchor", anchor_id), "curv")  # the range fusion's key: one track an anchor
 
 
 def _carry_remainder_var(d_hat: np.ndarray, dd: np.ndarray, P_rel: np.ndarray) -> float:
@@ -258,7 +256,6 @@ class DifferentialFusion:
         self._ugv_state: VehicleState | None = None
         self._anchor_id = DEFAULT_ANCHOR_ID
         self._t_dd: float | None = None
-        self.tracks: dict[int, _Track] = {}
         for k in COUNTERS:
             fs.counters.setdefault(k, 0)
 
@@ -277,7 +274,7 @@ class DifferentialFusion:
         to the other point)."""
         es = self.fs.es
         es.remove([k for k in es.keys if _is_own(k)])
-        self.tracks.clear()
+        self._drop_tracks()
         for d in self.detectors.values():
             d.reset()
         self.resolver.reset()
@@ -373,9 +370,8 @@ class DifferentialFusion:
         self.fix = None
         self.resolver.reset()
         self.status = DifferentialStatus.single(t_gps_s)
-        es = self.fs.es
-        es.remove(list(W_KEYS) + [_curv_key(a) for a in self.tracks])
-        self.tracks.clear()
+        self.fs.es.remove(list(W_KEYS))
+        self._drop_tracks()
 
     def _enter(self) -> None:
         """From the single-receiver filter to double differences: its phases end (the
@@ -383,13 +379,24 @@ class DifferentialFusion:
         self.gnss.restart_phases()
         self.active = True
 
+    @property
+    def tracks(self) -> dict[int, _Track]:
+        """The double differences' range tracks, by anchor."""
+        return {a: tr for a, tr in self.uwb.tracks.items() if isinstance(tr, _Track)}
+
     def _end_tracks(self) -> None:
-        """The range fusion's curvature tracks end when a range is fused here (module
+        """The range fusion's own curvature tracks end when a range is fused here (module
         docstring): their spheres would count a range twice."""
-        uwb, es = self.uwb, self.fs.es
-        if uwb.tracks:
-            es.remove([(("anchor", a), "curv") for a in uwb.tracks])
-            uwb.tracks.clear()
+        self._drop_tracks(lambda tr: not isinstance(tr, _Track))
+
+    def _drop_tracks(self, which=lambda tr: isinstance(tr, _Track)) -> None:
+        """Forget the tracks ``which`` selects (the double differences' by default) and
+        their curvature states."""
+        uwb = self.uwb
+        gone = [a for a, tr in uwb.tracks.items() if which(tr)]
+        self.fs.es.remove([_curv_key(a) for a in gone])
+        for a in gone:
+            del uwb.tracks[a]
 
     def _differential(self, inst, rover, base, ids, ir, ib, rep) -> list:
         fs = self.fs
@@ -641,8 +648,8 @@ class DifferentialFusion:
         self._end_tracks()
         u_new = d_hat / rho
         key = _curv_key(u.anchor_id)
-        tr = self.tracks.get(u.anchor_id)
-        if tr is not None and (t - tr.t_gps_s > MAX_GAP_S or key not in es):
+        tr = self.uwb.tracks.get(u.anchor_id)
+        if not isinstance(tr, _Track) or t - tr.t_gps_s > MAX_GAP_S or key not in es:
             tr = None
         P_rel = self._relative(cols, M) @ es.P @ self._relative(cols, M).T
         if tr is None:
@@ -655,7 +662,8 @@ class DifferentialFusion:
             es.remove([key])
             es.add([key], np.array([b2]), np.array([max(var0, MIN_CURV_VAR_M2)]),
                    np.array([math.inf]), np.zeros(1))  # fmt: skip
-            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t, linear=moments)
+            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t,
+                        MOMENTS if moments else FREE)  # fmt: skip
         else:
             # the relative motion the filter propagated since the last range (not its
             # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry)
@@ -688,7 +696,7 @@ class DifferentialFusion:
             w.t_used = t
         else:
             cnt["uwb_rejected"] += 1
-        if not tr.linear:
+        if tr.mode == FREE:
             self._impose_identity(tr, key, u_new, t, a, cols, M, noise)
         tr.u = u_new
         tr.r_mark = fs.motion.pos_at(t)
@@ -698,8 +706,9 @@ class DifferentialFusion:
         nc = es.n_core
         tr.col_keys = tuple(int(i) if i < nc else es.keys[i - nc] for i in cols)
         tr.M = np.asarray(M, dtype=float).copy()
+        tr.W = np.zeros((3, 3))
         tr.up = R_enu2ecef(*(float(v) for v in ecef2lla(a)[:2]))[:, 2]
-        self.tracks[u.anchor_id] = tr
+        self.uwb.tracks[u.anchor_id] = tr
         off = 0.0 if i_b is None else float(es.x[i_b])
         var_b = 0.0 if i_b is None else float(es.P[i_b, i_b])
         return RangeConstraint(float(u.range_m) - beta - off, noise + var_b)
@@ -711,7 +720,7 @@ class DifferentialFusion:
         with its second-order moments (Gelb): ``x_c + dc = c_u(d) + grad . dd + b2 + v``,
         ``v`` of variance ``v2``, gated.  From then on the range's along-range information
         is the filter's, which the ambiguities need; before, the identity is applied when a
-        solution is reported (the sphere, :meth:`sphere_terms`)."""
+        solution is reported (the sphere of a free track, :meth:`.uwb.UwbFusion.sphere_terms`)."""
         fs = self.fs
         es = fs.es
         d = uwb_range.relative_ecef(fs.motion.pos_at(t), a, M, es.x[cols])
@@ -734,33 +743,8 @@ class DifferentialFusion:
             return
         es.P = res.P
         fs.feedback(res.dx)
-        tr.linear = True
+        tr.mode = MOMENTS
         fs.counters["dd_range_linear"] += 1
-
-    def sphere_terms(self, t_gps_s: float) -> list:
-        """For each live track whose identity is not yet in the filter: what
-        :mod:`.sphere` needs to apply it when a solution is reported (the terms of
-        :meth:`.uwb.UwbFusion.sphere_terms`; the report's white part is a state here)."""
-        fs = self.fs
-        es = fs.es
-        out = []
-        for anchor_id, tr in self.tracks.items():
-            key = _curv_key(anchor_id)
-            if tr.linear or tr.M is None or key not in es or t_gps_s - tr.t_gps_s > MAX_GAP_S:
-                continue
-            cols = [k if isinstance(k, int) else es.index(k) for k in tr.col_keys]
-            if any(i is None for i in cols):
-                continue
-            cols = np.asarray(cols, dtype=np.int64)
-            r_then = tr.r_mark + (fs.pos_corr_total_m - tr.corr_mark)
-            d_hat = uwb_range.relative_ecef(r_then, tr.a_mark, tr.M, es.x[cols])
-            i_c = es.index(key)
-            Hz = np.zeros((4, es.n))
-            Hz[:3, POS] = np.eye(3)
-            Hz[:3, cols] += tr.M
-            Hz[3, i_c] = 1.0
-            out.append((Hz, np.zeros((3, 3)), d_hat, float(es.x[i_c]), tr.u.copy(), tr.up))
-        return out
 
     # --------------------------------------------------------------------- ambiguities
     def _resolve(self, t, lay_p, pg, cols, M, a, check, n_sats: int) -> None:

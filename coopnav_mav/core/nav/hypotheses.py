@@ -127,10 +127,7 @@ class Hypothesis:
         failed = 0
         if self.diff is not None:  # a fixed epoch: conditioned on its integers
             dx, P = self.diff.fixed_solution(P)
-        tracks = self.uwb.sphere_terms(fs.motion.t)
-        if self.diff is not None:
-            tracks += self.diff.sphere_terms(fs.motion.t)
-        for Hz, W, d_hat, c_bar, u, up in tracks:
+        for Hz, W, d_hat, c_bar, u, up in self.uwb.sphere_terms(fs.motion.t):
             S = Hz @ P @ Hz.T
             S[:3, :3] += W
             z0 = Hz @ dx  # where an earlier track's sphere moved this one's mean
