@@ -685,17 +685,9 @@ class DifferentialFusion:
         h = uwb_range.rows(u_new, es.n, cols, M, i_c, i_b)
         pred = uwb_range.predict_state(r, a, es.x, cols, M, i_c, i_b, beta)
         noise = uwb_range.noise(c.uwb, u.range_sigma_m, u.los) + beta_var
-        res = scalar_update(es.P, h, u.range_m - pred, noise, c.gate_uwb_chi2)
-        w.residual_m = float(res.innovation[0])
-        w.test_ratio = float(res.test_ratio[0])
-        fs.score(res.innovation, res.s_diag.reshape(1, 1))
-        if res.accepted[0]:
-            es.P = res.P
-            fs.feedback(res.dx)
-            cnt["uwb_used"] += 1
-            w.t_used = t
-        else:
-            cnt["uwb_rejected"] += 1
+        # the range fusion's own scalar update (gate, score, counters, diagnostics); the
+        # report's white part is a state here, so no white anchor term
+        w._fuse(u, h, pred, beta_var, AnchorTerms(cols, M, np.zeros((3, 3)), "dd"))
         if tr.mode == FREE:
             self._impose_identity(tr, key, u_new, t, a, cols, M, noise)
         tr.u = u_new
