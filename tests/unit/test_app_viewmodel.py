@@ -87,3 +87,15 @@ def test_the_health_says_how_consistent_the_filter_is_against_the_truth(run):
     vb = ViewBuilder()  # no truth: nothing claimed
     v = vb.build(comp, epoch=None, links=(), ugv_mode="", ugv_armed=False, status="", elapsed_s=0.0)
     assert v.health.consistency == "" and math.isnan(v.health.nees_mean)
+
+
+def test_the_view_carries_the_solutions_relative_solution(run):
+    """The app flies the differential filter by default: the building's double differences
+    from the first epoch (float there), and the view shows the solution's own figures."""
+    comp, _, views, _ = run
+    sol = comp.last_solution
+    assert comp.cfg.nav.differential == "auto" and sol.fix_state in ("float", "fixed")
+    r = views[-1].rtk
+    assert (r.fix_state, r.fixed_count) == (sol.fix_state, sol.fixed_count)
+    np.testing.assert_array_equal(r.baseline_enu_m, sol.baseline_enu_m)
+    assert r.ratio == sol.fix_ratio or (math.isnan(r.ratio) and math.isnan(sol.fix_ratio))
