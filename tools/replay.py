@@ -6,7 +6,7 @@ chunks, which of the filter's inputs are missing and what can still be done).  A
 companion can run on (IMU and raw GNSS present: our own tlogs) is then replayed frame by
 frame, each file with a fresh receive session and a fresh companion, through the live
 app's own input path (:func:`run_companion`: the app's
-:class:`~coopnav_mav.app.feed.CompanionFeed`, its epoch assembler, ``Companion.step`` and
+:class:`~coopnav_mav.core.feed.CompanionFeed`, its epoch assembler, ``Companion.step`` and
 record) -- paced by ``--speed`` (default ``max``), with a progress bar over the bytes read
 when stderr is a terminal and the live dashboard with ``--dashboard`` -- into a
 :class:`~coopnav_mav.core.runrecord.RunRecord`, whose figures and summary go to
@@ -32,18 +32,20 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from coopnav_mav.cliutil import OneLineParser, UserError
 from coopnav_mav.core.enums import DIFFERENTIAL_MODES, NO_STRATEGY, PLANNER_STRATEGIES, UGV_ROLES
-from coopnav_mav.core.frames import LocalFrame
-from coopnav_mav.core.masks import Mask
-from coopnav_mav.core.runrecord import RecordBuilder, RunCounters, RunRecord, run_summary
-from coopnav_mav.core.types import PlannerStatus, UgvGoto
 
 from .logread import LogError, TlogReader, file_size
 from .logsummary import LogSummary, render, summarize
 from .outputs import check_dir_writable, check_writable, write_json
 from .progress import Pacer, paced, parse_speed, progress, track_bytes
+
+if TYPE_CHECKING:  # ``coopnav replay --help`` is built without numpy: imports are lazy
+    from coopnav_mav.core.frames import LocalFrame
+    from coopnav_mav.core.masks import Mask
+    from coopnav_mav.core.runrecord import RunCounters, RunRecord
 
 PROG = "coopnav replay"
 COMPANION_COMPID = 191
@@ -72,15 +74,17 @@ class ReplayResult:
 
 def _frames(records: Iterable[Record], signing_key: bytes | None = None):
     """A fresh codec (a fresh receive session: one per file) and the log's frames through
-    our framer (CRC, and the signature with ``signing_key``), counted in the codec's
-    counters."""
+    our framer (the signature with ``signing_key``; not the CRC again: the records come
+    from a :class:`~coopnav_tools.logread.TlogReader`, which accepts only frames whose CRC
+    it checked), counted in the codec's counters."""
     from coopnav_mav.link.codec import Codec
     from coopnav_mav.link.framing import FrameParser
     from coopnav_mav.link.signing import Verifier
 
     codec = Codec()
     verifier = Verifier(signing_key) if signing_key is not None else None
-    parser = FrameParser(codec.crc_extra, verifier=verifier, counters=codec.counters)
+    parser = FrameParser(codec.crc_extra, verifier=verifier, counters=codec.counters,
+                         check_crc=False)  # fmt: skip
     return codec, (fr for _t, raw in records for fr in parser.feed(raw))
 
 
@@ -103,6 +107,8 @@ def _source(fr, vehicles: dict[int, str]) -> str | None:
 def recorded_strategy(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAMES) -> str:
     """The strategy the log's first COOPNAV_PLANNER_STATUS reports ("" if none within the
     first ``limit`` frames): the strategy a replay runs by default, to reproduce the run."""
+    from coopnav_mav.core.types import PlannerStatus
+
     codec, frames = _frames(records)
     for n, fr in enumerate(frames, 1):
         if fr.compid == COMPANION_COMPID:
@@ -120,6 +126,9 @@ def recorded_run(
     """The run as the log recorded it: every decoded item, the live companion's outputs
     included, into a record in ``frame`` (default: at the first solution) with ``mask``
     for its sky plot.  Nothing is recomputed (``mode`` "recorded")."""
+    from coopnav_mav.core.runrecord import RecordBuilder, RunCounters
+    from coopnav_mav.core.types import PlannerStatus
+
     codec, frames = _frames(records)
     builder = RecordBuilder(frame, mask=mask)
     n_in = acks = targets = 0  # targets: the guided targets the live run sent
@@ -163,7 +172,8 @@ def run_companion(
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.epochs import EVENT_TYPES
     from coopnav_mav.core.feed import CompanionFeed
-    from coopnav_mav.core.types import SimStatus
+    from coopnav_mav.core.runrecord import RunCounters
+    from coopnav_mav.core.types import PlannerStatus, SimStatus, UgvGoto
 
     if config is None:
         cfg = companion_config(strategy=strategy)
@@ -191,10 +201,13 @@ def run_companion(
             if on_epoch is not None:
                 on_epoch(feed)
 
+    planner_id = codec.layouts.COOPNAV_PLANNER_STATUS.msgid
     for fr in frames:
         link = _source(fr, vehicles)
         if link is None:
             n_out += 1
+            if fr.msgid != planner_id:  # of what the live companion sent, only its strategy
+                continue
         else:
             n_in += 1
         for item in codec.decode(fr):
@@ -350,6 +363,7 @@ def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
 
 def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool) -> None:
     from coopnav_mav.app.config import companion_config
+    from coopnav_mav.core.runrecord import run_summary
 
     recorded = recorded_strategy(TlogReader(s.path))
     strategy = args.strategy or recorded or None

@@ -23,6 +23,8 @@ Per row (JSON)::
     rms_e_m, rms_n_m, rms_v_m, rms_3d_m   mean over runs of each run's RMS ("average RMS of
                                           10 data sets", the paper's Tables 1-2)
     median_3d_m                           median 3D error over the epochs of every run
+    rms_3d_ugv_m                          the UGV's own error (its last report less its
+                                          true position), mean over runs of each run's RMS
     anees, anees_band, anees_in_band,     two-sided consistency (coopnav_mav.core.consistency):
     anees_inside, tail_low, tail_high,    the ANEES over the runs and its 95 % band, the
     nees_ratio_median, _in_range          tails, the runs' mean|e|^2 / mean tr(P)
@@ -41,7 +43,9 @@ row (the UGV still drives as planned: the fix rate without the range);
 ``--frequencies L1+L2`` gives both receivers the second band whatever the scenario says.
 
 Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
-strategy flown on that seed has a solution (:func:`common_epochs`).
+strategy flown on that seed has a solution (:func:`common_epochs`).  The filter's noise
+models are ``--filter-model`` (:mod:`coopnav_tools.filter_model`; ``mismatched`` by default,
+``filter_model`` in the JSON).
 Local processes by default (``concurrent.futures``); ``--dask ADDRESS`` sends the runs to an
 existing Dask cluster (``pip install coopnav[cluster]``; its workers need coopnav installed).
 """
@@ -59,6 +63,9 @@ import numpy as np
 from coopnav_mav.cliutil import UserError, positive_float, positive_int
 from coopnav_mav.core import consistency
 from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_length_m
+
+from .filter_model import DEFAULT_FILTER_MODEL, FILTER_MODELS
+from .filter_model import nav_config as filter_nav_config
 
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
@@ -89,6 +96,7 @@ class Job:
     strategy: str
     record: bool = False
     world: bool = False
+    filter_model: str = DEFAULT_FILTER_MODEL
     filter: str = "single"
     use_range: bool = True
     frequencies: str | None = None  # None: the scenario's
@@ -102,6 +110,7 @@ class TableConfig:
     seed: int = 0
     duration_s: float = 300.0
     strategies: tuple[str, ...] = STRATEGIES
+    filter_model: str = DEFAULT_FILTER_MODEL
     filter: str = "single"
     use_range: bool = True
     frequencies: str | None = None
@@ -119,6 +128,8 @@ class TableConfig:
             raise TableError(f"runs must be an integer >= 1 (got {self.runs!r})")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 10.0):
             raise TableError(f"duration must be at least 10 s (got {self.duration_s!r})")
+        if self.filter_model not in FILTER_MODELS:
+            raise TableError(f"filter model must be one of {', '.join(FILTER_MODELS)}")
         bad = [s for s in self.strategies if s not in STRATEGIES]
         if bad or not self.strategies or len(set(self.strategies)) != len(self.strategies):
             raise TableError(
@@ -136,7 +147,8 @@ class TableConfig:
         keeps its record."""
         jobs = [
             Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed,
-                filter=self.filter, use_range=self.use_range, frequencies=self.frequencies)
+                filter_model=self.filter_model, filter=self.filter, use_range=self.use_range,
+                frequencies=self.frequencies)
             for s in self.seeds
             for name in self.strategies
         ]  # fmt: skip
@@ -150,17 +162,17 @@ ROLES = {"absent": "absent", "parked": "parked"}
 """The rows that plan nothing, and the UGV's role in each (the others are ``planned``)."""
 
 
-def companion_config(sc, row: str, filter: str = "single", use_range: bool = True):
-    """The companion of a run: the scenario's sensors, the UGV's role of the row (``absent``:
-    no UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy; the
+def companion_config(sc, row: str, model: str = DEFAULT_FILTER_MODEL, seed: int = 0,
+                     filter: str = "single", use_range: bool = True):  # fmt: skip
+    """The companion of a run: the filter's sensor models ``model`` for the scenario on run
+    ``seed`` (:mod:`coopnav_tools.filter_model`), the UGV's role of the row (``absent``: no
+    UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy; the
     navigator ``filter`` (module docstring) and whether it fuses the range."""
     from coopnav_mav.core.companion import CompanionConfig
-    from coopnav_mav.core.nav.config import NavConfig
     from coopnav_mav.core.planner.config import PlannerConfig
 
-    nav = NavConfig(imu=sc.imu, clock=sc.clock, gnss=sc.uav_gnss, uwb=sc.uwb,
-                    ugv_gnss=sc.ugv_gnss, use_uwb=row != "absent" and use_range,
-                    differential="auto" if filter == "differential" else "off")  # fmt: skip
+    nav = filter_nav_config(sc, model, seed, use_uwb=row != "absent" and use_range,
+                            differential="auto" if filter == "differential" else "off")  # fmt: skip
     if row in ROLES:
         return CompanionConfig(nav=nav, ugv_role=ROLES[row])
     return CompanionConfig(nav=nav, planner=PlannerConfig(strategy=row))
@@ -180,8 +192,9 @@ def fly(job: Job) -> dict:
     sc = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s,
                        constellation=job.constellation, **extra)  # fmt: skip
     frame = sc.frame
-    feed = CompanionFeed(companion_config(sc, job.strategy, job.filter, job.use_range),
-                         record=job.record, frame=frame, mask=sc.mask)  # fmt: skip
+    cfg = companion_config(sc, job.strategy, job.filter_model, job.seed, job.filter,
+                           job.use_range)  # fmt: skip
+    feed = CompanionFeed(cfg, record=job.record, frame=frame, mask=sc.mask)
     world = World(sc, job.seed) if job.strategy in MOVING or job.world else None
     if world is not None:
         source: Iterable = (world.step() for _ in range(world.n_ticks))
@@ -194,12 +207,13 @@ def fly(job: Job) -> dict:
             if isinstance(out, UgvGoto | UgvHold) and world is not None:
                 world.command(out)
             elif isinstance(out, NavSolution):
-                rows.append(_row(frame, out, truth["uav"], truth.get("ugv")))
+                rows.append(_row(frame, out, truth["uav"], truth.get("ugv"),
+                                 feed.companion.ugv_pos_ecef_m))  # fmt: skip
     record = feed.record.build() if feed.record is not None else None
     return _result(job, sc, feed.companion, rows, record)
 
 
-def _row(frame, sol, truth_uav, truth_ugv) -> tuple:
+def _row(frame, sol, truth_uav, truth_ugv, ugv_reported_ecef_m=None) -> tuple:
     from coopnav_mav.core.runrecord import solution_error
 
     from .fixrate import baseline_error_m
@@ -215,8 +229,14 @@ def _row(frame, sol, truth_uav, truth_ugv) -> tuple:
         if truth_ugv is not None
         else math.nan
     )
+    # the UGV's own error: where it last said it was (its report of the instant) less truth
+    ugv_err = (
+        float(np.linalg.norm(np.asarray(ugv_reported_ecef_m) - truth_ugv.pos_ecef_m))
+        if truth_ugv is not None and ugv_reported_ecef_m is not None
+        else math.nan
+    )
     return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugv, sigma,
-            sol.fix_state, b_err)  # fmt: skip
+            sol.fix_state, b_err, ugv_err)  # fmt: skip
 
 
 def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
@@ -243,6 +263,7 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "sigma_enu_m": col(7, 3),
         "fix_state": np.array([r[8] for r in rows], dtype=str),
         "baseline_err_m": col(9),
+        "ugv_err_m": col(10),
         "uwb_used": int(c["uwb_used"]),
         "uwb_rejected": int(c["uwb_rejected"]),
         "uwb_total": int(c["uwb"]),
@@ -263,7 +284,7 @@ def _on(r: dict, seqs: np.ndarray) -> dict:
     i = np.searchsorted(r["seq"], seqs)
     return {k: r[k][i] for k in ("seq", "err_enu_m", "nees", "pdop_gnss", "pdop_aug",
                                  "uav_true_enu_m", "ugv_true_enu_m", "sigma_enu_m",
-                                 "fix_state", "baseline_err_m")}  # fmt: skip
+                                 "fix_state", "baseline_err_m", "ugv_err_m")}  # fmt: skip
 
 
 def _consistency_input(a: dict) -> tuple:
@@ -295,6 +316,7 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "rms_v_m": finite_or_none(_rms(e[:, 2])),
         "rms_3d_m": finite_or_none(_rms(d3)),
         "median_3d_m": median_finite(d3),
+        "rms_3d_ugv_m": finite_or_none(_rms(a["ugv_err_m"][np.isfinite(a["ugv_err_m"])])),
         **consistency.run_figures(*_consistency_input(a)[2:], a["nees"]),
         "uwb_used": r["uwb_used"],
         "uwb_rejected": r["uwb_rejected"],
@@ -345,6 +367,7 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
         "scenario": cfg.scenario,
         "runs": cfg.runs,
         "duration_s": cfg.duration_s,
+        "filter_model": cfg.filter_model,
         "filter": cfg.filter,
         "range_fused": cfg.use_range,
         "frequencies": cfg.frequencies,
@@ -365,6 +388,7 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "rms_v_m": _mean([p["rms_v_m"] for p in per]),
             "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
             "median_3d_m": median_finite(np.linalg.norm(err, axis=1)),
+            "rms_3d_ugv_m": _mean([p["rms_3d_ugv_m"] for p in per]),
             **consistency.summary([_consistency_input(a) for a in on]),
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
             "pdop_gnss_median": median_finite(cat("pdop_gnss")),
@@ -457,8 +481,12 @@ def parse_strategies(text: str) -> tuple[str, ...]:
 
 
 def add_run_args(p: argparse.ArgumentParser) -> None:
-    """``--runs --seed --duration`` and ``--workers | --dask`` (shared with ``all``)."""
+    """``--runs --seed --duration --filter-model`` and ``--workers | --dask`` (shared with
+    ``all``)."""
+    from .filter_model import add_arg
+
     p.add_argument("--runs", type=positive_int, default=10, metavar="N", help="runs (default 10)")
+    add_arg(p)
     p.add_argument(
         "--seed",
         type=int,
@@ -520,10 +548,11 @@ def print_table(res: dict) -> None:
     diff = res.get("filter") == "differential"
     what = f", {res['filter']} filter" + ("" if res.get("range_fused", True) else ", no range")
     t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
-                    f"{res['duration_s']:g} s (mean of the runs' RMS){what}")  # fmt: skip
+                    f"{res['duration_s']:g} s (mean of the runs' RMS), filter model "
+                    f"{res['filter_model']}{what}")  # fmt: skip
     cols = ["row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
             "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug"]  # fmt: skip
-    for c in cols + (["fixed", "wrong"] if diff else []):
+    for c in cols + (["UGV 3D", "fixed", "wrong"] if diff else []):
         t.add_column(c, justify="right")
     f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
     pc = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
@@ -534,5 +563,6 @@ def print_table(res: dict) -> None:
                   f(s["median_3d_m"]), anees, pc(s["nees_ratio_in_range"]),
                   f"{pc(s['tail_low'])}/{pc(s['tail_high'])}",
                   f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1),
-                  *((pc(s.get("fix_rate")), pc(s.get("wrong_fix_share"))) if diff else ()))  # fmt: skip
+                  *((f(s.get("rms_3d_ugv_m")), pc(s.get("fix_rate")), pc(s.get("wrong_fix_share")))
+                    if diff else ()))  # fmt: skip
     Console().print(t)

@@ -11,24 +11,28 @@ One pass of the loop:
 
 1. HEARTBEATs as an onboard computer (component 191) on both links, at 1 Hz;
 2. every frame available on both links is decoded (``link.codec``); the core's events and
-   COOPNAV_SIM_STATUS go to the :class:`~coopnav_mav.app.feed.CompanionFeed` (the epoch
+   COOPNAV_SIM_STATUS go to the :class:`~coopnav_mav.core.feed.CompanionFeed` (the epoch
    assembler, ``Companion.step`` and the record: the input path the replay runs too), the
    UGV's HEARTBEAT / COMMAND_ACK / STATUSTEXT / POSITION_TARGET_GLOBAL_INT to the
    :class:`~coopnav_mav.app.ugvctl.UgvSupervisor`;
 3. what its assembler releases is fed to ``Companion.step`` in order, and each epoch's
    end (lockstep: WAITING on both links; realtime: both links past it, or a deadline)
    gives the epoch's outputs: COOPNAV_NAV_SOLUTION and COOPNAV_PLANNER_STATUS on the UAV
-   link (and GPS_INPUT with ``inject_gps_input``), the waypoint on the UGV link and, in
-   lockstep, COOPNAV_EPOCH_ACK after it;
+   link, the waypoint on the UGV link and, in lockstep, COOPNAV_EPOCH_ACK after it; the
+   autopilot's fused outputs (``outputs``: ODOMETRY, GPS_INPUT, GLOBAL_POSITION_SENSOR) go
+   at their own rate as the UAV's IMU samples pass their instants
+   (:class:`~coopnav_mav.app.outputs.NavOutputs`);
 4. the supervisor's retries and mode keeping; the links' health: a UAV link silent for
    :data:`UAV_LOST_S` makes the solution stale -- the app coasts on its last solution
    (published once a second, DEGRADED, its covariance growing), stops the UGV and sends
-   no GPS_INPUT until the UAV is back; a silent UGV link is reported (the UGV holds on
+   no autopilot output until the UAV is back; a silent UGV link is reported (the UGV holds on
    its own failsafe, and the supervisor restores GUIDED when it is back).
 
-It ends on ``duration_s`` (of the vehicles' time, from the first epoch; wall time until
-there is one), on :meth:`CompanionApp.stop`, or when the simulator says FINISHED; closing
-writes the summary (``run_summary``: exactly the keys of issue #12) and closes the tlog.
+It ends on ``duration_s`` (of the vehicles' time, from the first epoch), when no vehicle
+has been heard within ``wait_s`` (exit status 1), on :meth:`CompanionApp.stop` (a signal),
+or when the simulator says FINISHED; :attr:`CompanionApp.end_reason` says which.  Closing
+writes the summary (``run_summary``) and closes the tlog.  Headless with ``progress``, a
+line on stderr every :data:`PROGRESS_PERIOD_S` of wall time, waiting or flying.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopnav_mav.app.outputs import DEFAULT_RATE_HZ, NavOutputs
 from coopnav_mav.app.ugvctl import UgvSupervisor
 from coopnav_mav.app.viewmodel import ViewBuilder
 from coopnav_mav.cliutil import write_json
@@ -52,6 +57,7 @@ from coopnav_mav.core.epochs import EVENT_TYPES, Release
 from coopnav_mav.core.feed import CompanionFeed
 from coopnav_mav.core.runrecord import RunCounters, run_summary
 from coopnav_mav.core.types import (
+    ImuSample,
     NavSolution,
     PlannerStatus,
     SimStatus,
@@ -61,8 +67,8 @@ from coopnav_mav.core.types import (
     VehicleState,
 )
 from coopnav_mav.link.codec import Codec, rejections
-from coopnav_mav.link.gpsinput import gps_input_message, usable
 from coopnav_mav.link.messages import COMPANION_COMPID, COMPANION_SYSID, EpochAck
+from coopnav_mav.link.navmsgs import usable
 from coopnav_mav.link.tlog import TlogWriter
 from coopnav_mav.link.transports import Link, wait_any
 from coopnav_mav.ui.view import LinkView
@@ -78,7 +84,8 @@ ACK_WAIT_S = 3.0  # lockstep with MAVSDK: the ack goes at the latest this long a
 PLACEHOLDER_SIGMA_M = 1000.0
 RATE_WINDOW_S = 3.0  # the links' message rates: over the last few seconds
 RATE_SAMPLE_S = 0.1
-PROGRESS_EVERY = 30  # headless progress lines: one every this many epochs
+PROGRESS_PERIOD_S = 30.0  # headless progress lines: one every this many seconds
+EXIT_NO_VEHICLE = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,10 +97,13 @@ class AppOptions:
     ugv_backend: str = "pymavlink"
     tlog: str | None = None
     signing_key: bytes | None = None
-    inject_gps_input: bool = False
+    outputs: tuple[str, ...] = ()  # for the UAV's autopilot (app.outputs.parse_outputs)
+    output_hz: float = DEFAULT_RATE_HZ
+    arm: bool = False  # request GUIDED and arming (default: wait for the operator)
     summary_json: str | None = None
     duration_s: float | None = None
-    progress: bool = False  # headless: a line of progress now and then (the demo)
+    progress: bool = False  # headless: a line of progress every PROGRESS_PERIOD_S
+    wait_s: float | None = None  # no UAV heard within this: end, exit status 1
 
 
 class LinkStats:
@@ -178,11 +188,15 @@ class CompanionApp:
                     Link(url, sysid=COMPANION_SYSID, compid=COMPANION_COMPID,
                          codec=Codec(vehicles={1: "uav", 2: "ugv"}),
                          signing_key=options.signing_key, tlog=self.tlog, lock_peer=True,
-                         kernel_timestamps=record_latency)
+                         kernel_timestamps=record_latency, coalesce=True)
                 )  # fmt: skip
             self.uav_link, self.ugv_link = self.links
             self.sup = UgvSupervisor(self.ugv_link, backend=options.ugv_backend,
-                                     keep_guided=companion_config.ugv_role == "planned")  # fmt: skip
+                                     keep_guided=companion_config.ugv_role == "planned",
+                                     arm=options.arm,
+                                     ugv_state=lambda: self.companion.ugv)  # fmt: skip
+            self.navout = NavOutputs(self.uav_link, options.outputs, options.output_hz,
+                                     origin_lla_deg=companion_config.origin_lla)  # fmt: skip
         except BaseException:
             self._close_io()
             raise
@@ -201,32 +215,45 @@ class CompanionApp:
         self._first_epoch_t: float | None = None
         self._last_epoch_t: float | None = None
         self._last_fix_pos: np.ndarray | None = None
-        self._pending_ack: tuple[EpochAck, float] | None = None
+        self._pending_ack: tuple[EpochEnd, float, bool, int] | None = None
+        self._waiting_rx_ns = {"uav": 0, "ugv": 0}  # arrival of each link's last WAITING
+        self._notices_seen = 0
         self.uav_lost = False
         self.ugv_lost = False
         self._lost_since = 0.0
         self._next_coast = 0.0
         self.epochs = 0
         self.summary: dict | None = None
+        self.end_reason: str | None = None
+        self.exit_code = 0
+        self.stopped_by: str | None = None  # the signal's name that stopped the run
+        self._next_progress = self._t0 + PROGRESS_PERIOD_S
         self._closed = False
 
     # ------------------------------------------------------------------ lifecycle
-    def stop(self) -> None:
-        """Ask the loop to end (any thread, a signal handler included)."""
+    def stop(self, by: str | None = None) -> None:
+        """Ask the loop to end (any thread, a signal handler included); ``by``: the
+        signal's name, for the end reason."""
+        if by is not None and self.stopped_by is None:
+            self.stopped_by = by
         self._stop.set()
 
     def run(self) -> int:
-        """Run until told to stop, the duration is over or the simulator finished; close
-        (summary, tlog); exit status 0."""
+        """Run until told to stop, the duration is over, the simulator finished or no
+        vehicle came within ``wait_s``; close (summary, tlog); the exit status (0, or
+        :data:`EXIT_NO_VEHICLE`)."""
         try:
             if self.dashboard is not None:
                 self.dashboard.start()
             while not self._stop.is_set():
                 if self.step():
                     break
+            if self.end_reason is None:
+                self.end_reason = f"stopped by {self.stopped_by or 'request'}"
+                self.status = self.end_reason
         finally:
             self.close()
-        return 0
+        return self.exit_code
 
     def step(self) -> bool:
         """One pass of the loop (module docstring); True when the run is over."""
@@ -242,29 +269,37 @@ class CompanionApp:
             for rel in self.feed.releases(flush=self.uav_lost):
                 self._release(rel, now)
         self.sup.tick(now)
-        if self._pending_ack is not None:
-            ack, since = self._pending_ack
-            if self.sup.lockstep_ack_ready() or now - since > ACK_WAIT_S:
-                self.ugv_link.send(ack)
-                self._pending_ack = None
+        self.navout.tick()
+        self._flush_ack(now)
+        self._notices()
         self._watch_links(now)
-        return self._over(now)
+        self._flush()
+        if self.opts.progress and self.dashboard is None and now >= self._next_progress:
+            print(self._progress_line(), file=sys.stderr, flush=True)
+            self._next_progress = now + PROGRESS_PERIOD_S
+        reason = self._over(now)
+        if reason is None:
+            return False
+        self.end_reason = self.status = reason
+        return True
 
-    def _over(self, now: float) -> bool:
+    def _over(self, now: float) -> str | None:
+        """Why the run is over (None: it is not)."""
         if self.asm.finished:
             for rel in self.feed.releases(flush=True):  # realtime: the last epoch may be open
                 self._release(rel, now)
-            self.status = "the simulator finished"
-            return True
+            return "the simulator finished"
         if self.child is not None and self.child.poll() is not None:
-            self.status = "the simulator stopped"
-            return True
+            return "the simulator stopped"
+        w = self.opts.wait_s
+        if w is not None and not math.isfinite(self.stats["uav"].last_s) and now - self._t0 >= w:
+            self.exit_code = EXIT_NO_VEHICLE
+            return f"no vehicle on the UAV link within {w:g} s"
         d = self.opts.duration_s
-        if d is None:
-            return False
-        if self._first_epoch_t is not None:
-            return self._last_epoch_t - self._first_epoch_t >= d - 1e-6
-        return now - self._t0 >= d
+        if d is not None and self._first_epoch_t is not None:
+            if self._last_epoch_t - self._first_epoch_t >= d - 1e-6:
+                return f"{d:g} s of flight done (--duration)"
+        return None
 
     def close(self) -> None:
         """Stop the dashboard, write the summary, close MAVSDK, the links and the tlog."""
@@ -309,7 +344,7 @@ class CompanionApp:
         ugv = name == "ugv"
         sup = self.sup
         target_id = link.codec.layouts.POSITION_TARGET_GLOBAL_INT.msgid
-        for fr in frames:
+        for i, fr in enumerate(frames):
             if ugv:
                 sup.on_frame(fr)
             for it in decode(fr):
@@ -319,14 +354,22 @@ class CompanionApp:
                     push(name, it)
                 elif isinstance(it, SimStatus):
                     push(name, it)
+                    if it.state == "waiting" and link.rx_unix_ns:  # the epoch's last datagram
+                        self._waiting_rx_ns[name] = link.rx_unix_ns[i]
                 elif ugv and hasattr(it, "get_type"):
                     sup.on_message(it, now)
+                elif hasattr(it, "get_type"):
+                    self.navout.on_message(it)
             if ugv and fr.msgid == target_id:
                 tgt = link.codec.session.target(fr.sysid)
                 if tgt is not None:
                     sup.on_target_report(tgt)
 
     def _release(self, rel: Release, now: float) -> None:
+        if self.navout.active:  # its instants, on the last epoch's solution
+            for ev in rel.events:
+                if type(ev) is ImuSample and ev.vehicle == self.vehicle:
+                    self.navout.on_time(ev.t_gps_s)
         outs = self.feed.release(rel)
         if self.feed.last_error is not None:
             self.status = f"companion error: {self.feed.last_error}"[:120]
@@ -354,29 +397,59 @@ class CompanionApp:
         sent = False  # the UGV's command first: it is the output that moves something
         if cmd is not None:
             sent = self.sup.command(cmd, lockstep=lockstep)
-        if sent and self.latencies_s is not None:  # from the epoch's last datagram's arrival
-            last = max(lk.last_rx_unix_ns for lk in self.links)
-            self.latencies_s.append((time.time_ns() - last) * 1e-9)
         wire = sol if sol is not None else (self._placeholder(end) if lockstep else None)
         if wire is not None:
             self.uav_link.send(wire)
         if status is not None:
             self.uav_link.send(status)
-        if sol is not None and self.opts.inject_gps_input and usable(sol):
-            self.uav_link.send(gps_input_message(self.uav_link.codec.m, sol))
-            self.counters["gps_input"] += 1
+        if sol is not None and self.navout.active:
+            self.navout.on_solution(sol, self.companion.nav.snapshot() if usable(sol) else None)
         if lockstep:
-            ack = EpochAck(end.t_gps_s, end.epoch_seq, "goto" if sent else "hold")
-            if self.sup.lockstep_ack_ready():
-                self.ugv_link.send(ack)
+            self._pending_ack = (end, now, sent, self.sup.deferred_sent)
+            self._flush_ack(now)
+        self._flush()  # the epoch's answer: one datagram a link
+        if sent and self.latencies_s is not None:  # from the epoch's last datagram's arrival
+            if lockstep:  # the one that carried WAITING, the later of the two links'
+                last = max(self._waiting_rx_ns.values())
             else:
-                self._pending_ack = (ack, now)
+                last = max(lk.last_rx_unix_ns for lk in self.links)
+            self.latencies_s.append((time.time_ns() - last) * 1e-9)
         if not self.uav_lost:
             self.status = self._status_line(lockstep, sol)
         if self.dashboard is not None:
             self.dashboard.update(self._view(now))
-        elif self.opts.progress and self.epochs % PROGRESS_EVERY == 0:
-            print(self._progress_line(), file=sys.stderr, flush=True)
+
+    def _flush(self) -> None:
+        """What this pass sent, several frames to a datagram (``Link(coalesce=True)``)."""
+        for lk in self.links:
+            lk.flush()
+
+    def _flush_ack(self, now: float) -> None:
+        """Lockstep: the epoch's COOPNAV_EPOCH_ACK once the supervisor has nothing in
+        flight (:meth:`UgvSupervisor.lockstep_ack_ready`; at the latest after
+        :data:`ACK_WAIT_S`); GOTO when the epoch's waypoint went out, at once or held back
+        until the UGV was ready."""
+        if self._pending_ack is None:
+            return
+        end, since, sent, deferred = self._pending_ack
+        if not self.sup.lockstep_ack_ready(now) and now - since <= ACK_WAIT_S:
+            return
+        sent = sent or self.sup.deferred_sent > deferred
+        self.ugv_link.send(EpochAck(end.t_gps_s, end.epoch_seq, "goto" if sent else "hold"))
+        self._pending_ack = None
+
+    def _notices(self) -> None:
+        """The supervisor's one-line notices (a command given up): the status line, and
+        stderr when headless."""
+        notices = self.sup.notices
+        new = self.sup.counters["gave_up"] - self._notices_seen
+        if new <= 0:
+            return
+        self._notices_seen += new
+        for text in list(notices)[-new:]:
+            self.status = f"UGV: {text}"[:160]
+            if self.dashboard is None:
+                print(f"coopnav: UGV: {text}", file=sys.stderr, flush=True)
 
     def _placeholder(self, end: EpochEnd) -> NavSolution | None:
         """Lockstep before the filter has started: the handshake still wants a
@@ -399,8 +472,9 @@ class CompanionApp:
             self._lost_since = now
             self._next_coast = now
             self.counters["uav_link_lost"] += 1
+            self.navout.stop()
             self.status = "UAV link lost: coasting on the last solution"
-            if self.sup.state is not None and not self.asm.lockstep:
+            if self.companion.ugv is not None and not self.asm.lockstep:
                 self.sup.command(UgvHold(self._last_epoch_t or 0.0), lockstep=False)
         elif self.uav_lost and not uav_silent:
             self.uav_lost = False
@@ -417,7 +491,7 @@ class CompanionApp:
         elif self.ugv_lost and not ugv_silent:
             self.ugv_lost = False
             self.counters["ugv_link_restored"] += 1
-            self.status = "UGV link back: restoring GUIDED"
+            self.status = "UGV link back" + (": restoring GUIDED" if self.opts.arm else "")
 
     def _coast(self, now: float) -> None:
         """The last solution carried on by its velocity, DEGRADED, its sigma growing."""
@@ -443,8 +517,9 @@ class CompanionApp:
             return "starting the filter"
         if self.ugv_lost:
             return "UGV link lost: it holds on its failsafe"
-        if sup.mode is not None and not sup.ready and sup.keep_guided:
-            return f"UGV in {sup.mode}{'' if sup.armed else ', disarmed'}: restoring GUIDED"
+        waiting = sup.wait_reason()
+        if waiting is not None:
+            return waiting
         clock = "lockstep" if lockstep else "realtime"
         return f"running ({clock}), epoch {sol.epoch_seq}"
 
@@ -459,8 +534,10 @@ class CompanionApp:
 
     def _progress_line(self) -> str:
         sol = self.companion.last_solution
+        if not math.isfinite(self.stats["uav"].last_s):
+            return f"coopnav: {self.clock() - self._t0:.0f} s: waiting for the vehicles"
         if sol is None:
-            return f"coopnav: epoch {self.epochs}: filter not started"
+            return f"coopnav: epoch {self.epochs}: filter not started ({self.status})"
         sig = float(np.sqrt(max(np.trace(np.asarray(sol.pos_cov_enu_m2, float)), 0.0)))
         tr = self.feed.truth.get(self.vehicle)
         err = ""
@@ -469,7 +546,7 @@ class CompanionApp:
         return (
             f"coopnav: t+{sol.t_gps_s - (self._first_epoch_t or sol.t_gps_s):5.0f} s: {err}"
             f"sigma {sig:6.2f} m, PDOP {sol.pdop_gnss:5.2f} GNSS / {sol.pdop_aug:5.2f} with UWB, "
-            f"{self.sup.waypoints_sent} waypoints"
+            f"{self.sup.waypoints_sent} waypoints; {self.status}"
         )
 
     def make_summary(self) -> dict:

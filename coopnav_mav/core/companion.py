@@ -17,10 +17,10 @@ command:
   in the UGV's own navigation frame -- the frame it steers in) or ``UgvHold``.
 
 Planning happens only on ``EpochEnd``, so the planner never uses the previous epoch's UGV
-state: each driver decides when an epoch is complete -- lockstep from the simulator's
-handshake, realtime from the app's epoch assembler (``coopnav_mav.app.epochs``: every
-source of the instant in, or a deadline), replay the same, the experiment runner after the
-world's step.
+state; the feed's epoch assembler (:mod:`coopnav_mav.core.epochs`) alone decides when an
+epoch is complete, for every driver: lockstep from the simulator's handshake (or its word
+given in-process by :func:`coopnav_mav.core.feed.drive`), realtime when every source of the
+instant is in or a deadline passed, a replay by the same rules on the log's data.
 
 Keep-out: the paper's 70 m circle is centred on the UAV's *estimate*; with tens of metres
 of error the UGV could stand inside the real zone.  The radius in force is the configured

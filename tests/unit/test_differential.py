@@ -17,7 +17,14 @@ import pytest
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.nav import differential
 from coopnav_mav.core.navigator import Navigator
-from coopnav_mav.core.types import GnssEpoch, NavSolution, Truth, UwbRange, VehicleState
+from coopnav_mav.core.types import (
+    GnssEpoch,
+    ImuSample,
+    NavSolution,
+    Truth,
+    UwbRange,
+    VehicleState,
+)
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
@@ -93,7 +100,9 @@ def test_without_an_epoch_end_a_later_event_closes_the_instant(open_sky):
         nav.on_event(ev)
     epochs = sum(1 for e in evs if type(e) is GnssEpoch and e.vehicle == "uav")
     assert nav.counters["dd_epochs"] == epochs - 1  # the last waits for a later event
-    nav.on_epoch_end(evs[-1].t_gps_s)
+    # the next instant's first event (the IMU's next sample) closes the last
+    imu = next(e for e in reversed(evs) if type(e) is ImuSample)
+    nav.on_event(dataclasses.replace(imu, t_gps_s=max(e.t_gps_s for e in evs) + 0.01))
     assert nav.counters["dd_epochs"] == epochs
     assert nav.differential().fix_state == "fixed"
 

@@ -76,15 +76,7 @@ from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import pseudorange, uwb_range
 from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.nav.anchor import ANCHOR_MATCH_M, AnchorTerms
-from coopnav_mav.core.nav.uwb import (
-    FREE,
-    FREE_CURV_VAR_M2,
-    MIN_CURV_VAR_M2,
-    MIN_SATS_FREE,
-    MOMENTS,
-    CurvTrack,
-)
-from coopnav_mav.core.nav.uwb import _hessian_norm as hessian_norm
+from coopnav_mav.core.nav.uwb import FREE, MIN_CURV_VAR_M2, MIN_SATS_COUPLED, MOMENTS, CurvTrack
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.rtk import dd, dd_carrier, dd_pseudorange, slips
 from coopnav_mav.core.rtk.ambiguity import (
@@ -166,15 +158,6 @@ class _Track(CurvTrack):
 
 def _curv_key(anchor_id: int) -> tuple:
     return (("anchor", anchor_id), "curv")  # the range fusion's key: one track an anchor
-
-
-def _carry_remainder_var(d_hat: np.ndarray, dd: np.ndarray, P_rel: np.ndarray) -> float:
-    """The second-order remainder of the carried motion term ``|d'| - |d' - dd|`` (its
-    Hessian difference ``D`` under ``P_rel``: mean ``tr(D P) / 2``, variance
-    ``tr((D P)^2) / 2``, both taken as noise), as the range fusion's free track takes it."""
-    DP = (hessian_norm(d_hat) - hessian_norm(d_hat - dd)) @ P_rel
-    m = 0.5 * float(np.trace(DP))
-    return m * m + 0.5 * float(np.sum(DP * DP.T))
 
 
 @dataclass(slots=True, eq=False)
@@ -439,6 +422,9 @@ class DifferentialFusion:
         lay_c = dd.layout(ids, freqs[:1], code_ok[:, None], el_r)
         lay_p = dd.layout(ids, freqs, phase_ok, el_r)
         self._sync_states(lay_c, lay_p, code_sd, phase_sd, lam, slip_r | slip_b)
+        if mine:
+            # before any column is taken: removing their states moves the columns after
+            self._end_tracks()
         # the report's error states and the radios' offset (after the sync: the anchor
         # model may grow the state; only appending follows, so its columns hold)
         terms = self.uwb.anchors.terms(rep, a)
@@ -645,49 +631,56 @@ class DifferentialFusion:
         if rho < uwb_range.MIN_RANGE_M:
             cnt["uwb_refused"] += 1
             return None
-        self._end_tracks()
         u_new = d_hat / rho
         key = _curv_key(u.anchor_id)
         tr = self.uwb.tracks.get(u.anchor_id)
         if not isinstance(tr, _Track) or t - tr.t_gps_s > MAX_GAP_S or key not in es:
             tr = None
-        P_rel = self._relative(cols, M) @ es.P @ self._relative(cols, M).T
-        if tr is None:
-            # as the range fusion's tracks: free while the UAV sees four satellites or
-            # more, else its moments from the start (the filter needs the range's along-
-            # range information to have a position at all)
-            moments = len(self.gnss.sats) < MIN_SATS_FREE
-            b2, v2 = uwb_range.curvature(u_new, rho, P_rel)
-            var0 = v2 * c.uwb_curv_sigma_scale**2 if moments else FREE_CURV_VAR_M2
-            es.remove([key])
-            es.add([key], np.array([b2]), np.array([max(var0, MIN_CURV_VAR_M2)]),
-                   np.array([math.inf]), np.zeros(1))  # fmt: skip
-            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t,
-                        MOMENTS if moments else FREE)  # fmt: skip
+        B = self._relative(cols, M)
+        P_rel = B @ es.P @ B.T
+        p_nlos = uwb_range.nlos_probability(c.uwb, u.rx_power_dbm, u.fp_power_dbm)
+        rvar = uwb_range.noise(c.uwb, u.range_sigma_m)  # the report's white part: a state here
+        free_start = tr is None
+        if free_start:
+            # as the range fusion's tracks: free from its first range, which is spent on
+            # the curvature (:meth:`.uwb.UwbFusion._diffuse_curv`, below)
+            tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t, FREE)
         else:
             # the relative motion the filter propagated since the last range (not its
-            # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry)
+            # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry;
+            # a free track couples the motion's cross-range term under the range fusion's
+            # own condition)
             dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
-            self.uwb._carry(key, tr.u, u_new, d_hat, dd, rho, AnchorTerms(cols, M, None, "dd"))
+            couple = True
+            if tr.mode == FREE:
+                _, v_perp = uwb_range.split_variance(u_new, P_rel)
+                couple = (len(self.gnss.sats) >= MIN_SATS_COUPLED
+                          and v_perp < (c.uwb_couple_fraction * rho) ** 2)  # fmt: skip
+            w._carry(key, tr.u, u_new, d_hat, dd, AnchorTerms(cols, M, None, "dd"), couple)
             i_c = es.index(key)
-            # what the linear carry leaves out: its second-order remainder, and the
-            # curvature's own wander while the cross-range error it stands for is uncertain
-            # (a random walk of the present curvature's variance over uwb_curv_tau_s, as a
-            # moments track of the range fusion): far from the truth the carry informs
-            # little, near it the track keeps what the ranges told
-            _, v2 = uwb_range.curvature(u_new, rho, P_rel)
-            es.P[i_c, i_c] += _carry_remainder_var(d_hat, dd, P_rel)
-            es.P[i_c, i_c] += 2.0 * v2 * (t - tr.t_gps_s) / c.uwb_curv_tau_s
+            es.P[i_c, i_c] += w._motion_remainder(d_hat, dd, P_rel, couple)
+            if tr.mode != FREE:
+                # once in the filter, the curvature wanders like the range fusion's tied
+                # tracks: a random walk of the present curvature's variance
+                _, v2 = uwb_range.curvature(u_new, rho, P_rel)
+                es.P[i_c, i_c] += 2.0 * v2 * (t - tr.t_gps_s) / c.uwb_curv_tau_s
         w.last_range_m = float(u.range_m)
         i_b = w._bias_state(u.anchor_id)
-        i_c = es.index(key)
-        beta, beta_var = uwb_range.bias(c.uwb, u.los)
-        h = uwb_range.rows(u_new, es.n, cols, M, i_c, i_b)
-        pred = uwb_range.predict_state(r, a, es.x, cols, M, i_c, i_b, beta)
-        noise = uwb_range.noise(c.uwb, u.range_sigma_m, u.los) + beta_var
-        # the range fusion's own scalar update (gate, score, counters, diagnostics); the
-        # report's white part is a state here, so no white anchor term
-        w._fuse(u, h, pred, beta_var, AnchorTerms(cols, M, np.zeros((3, 3)), "dd"))
+        h_rest = uwb_range.rows(u_new, es.n, cols, M, None, i_b)
+        pred_rest = uwb_range.predict_state(r, a, es.x, cols, M, None, i_b, 0.0)
+        if free_start:
+            beta, beta_var = uwb_range.bias(c.uwb, p_nlos)
+            w._diffuse_curv(key, u.range_m - pred_rest - beta, h_rest, rvar + beta_var)
+            w.p_nlos = p_nlos
+        else:
+            # the range fusion's own scalar update (its blocked-path mixture, gate, score,
+            # counters, diagnostics)
+            i_c = es.index(key)
+            h = h_rest.copy()
+            h[i_c] = 1.0
+            p_nlos = w._fuse_mixture(u, h, pred_rest + float(es.x[i_c]), rvar, p_nlos)
+        beta, beta_var = uwb_range.bias(c.uwb, p_nlos)
+        noise = rvar + beta_var
         if tr.mode == FREE:
             self._impose_identity(tr, key, u_new, t, a, cols, M, noise)
         tr.u = u_new
