@@ -50,13 +50,14 @@ def fix_figures(
     fixed = st == "fixed"
     n_fixed = int(np.count_nonzero(fixed))
     wrong = int(np.count_nonzero(fixed & ~(err <= WRONG_FIX_M)))
-    share = (lambda k: k / epochs_after) if epochs_after > 0 else (lambda k: None)  # noqa: E731
+
+    def share(k: int) -> float | None:  # None for a run no longer than FIX_AFTER_S
+        return finite_or_none(k / epochs_after) if epochs_after > 0 else None
+
     return {
-        "fix_rate": finite_or_none(share(int(np.count_nonzero(fixed & late)))),
-        "float_share": finite_or_none(share(int(np.count_nonzero((st == "float") & late)))),
-        "single_share": finite_or_none(
-            share(epochs_after - int(np.count_nonzero(late & (st != "single"))))
-        ),
+        "fix_rate": share(int(np.count_nonzero(fixed & late))),
+        "float_share": share(int(np.count_nonzero((st == "float") & late))),
+        "single_share": share(epochs_after - int(np.count_nonzero(late & (st != "single")))),
         "fixed_epochs": n_fixed,
         "wrong_fixes": wrong,
         "wrong_fix_share": finite_or_none(wrong / n_fixed) if n_fixed else None,

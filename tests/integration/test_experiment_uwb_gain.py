@@ -32,7 +32,8 @@ def test_the_oracle_changes_only_the_runs_with_the_range_and_says_what_the_ancho
     for name in ("building", "urban-canyon"):
         a, b = (r["scenarios"][name] for r in (ours, anchor))
         assert a["absent"] == b["absent"]
-        assert set(a) == {"absent", "parked", "common_epochs", "ratio", "per_run"}
+        assert set(a) == {"absent", "parked", "common_epochs", "ratio", "ratio_own_epochs",
+                          "per_run"}  # fmt: skip
         assert a["parked"]["uwb_used"] == a["parked"]["uwb_total"] == 120
         assert a["absent"]["uwb_total"] == 0  # no UGV: no range reaches the companion
         # the UGV's true position as the anchor against its report
