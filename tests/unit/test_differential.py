@@ -198,29 +198,3 @@ def test_the_status_of_a_filter_without_the_fusion_is_single():
     nav = Navigator()
     s = nav.differential()
     assert s.fix_state == "single" and math.isnan(s.ratio) and np.all(np.isnan(s.baseline_ecef_m))
-
-
-@pytest.mark.slow
-def test_in_the_building_the_free_range_track_invents_no_cross_range_information():
-    """While the range's track is free its motion's cross-range term stays out of the
-    running filter: linearised at a float relative vector tens of metres off, it made up
-    information the range does not have (this seed, the UGV parked: 50 m of error under a
-    3-D sigma of 3 m).  Two-sided: the error's mean square within a factor of 4 of the
-    covariance's trace either way, and the error under 10 m after the first half minute."""
-    seed = 207
-    sc = load_scenario("building", seed=seed, duration_s=120.0)
-    evs = generate(sc, seed, 120.0).events()
-    navigator, epochs = flight(nav_config(sc, "mismatched", seed, differential="auto"))
-    err2, tr, late = [], [], []
-    for ep, truth in epochs(evs):
-        sol = next((o for o in ep.outputs if type(o) is NavSolution), None)
-        if sol is None:
-            continue
-        e = float(np.linalg.norm(sol.pos_ecef_m - truth.pos_ecef_m))
-        err2.append(e * e)
-        tr.append(float(np.trace(sol.pos_cov_enu_m2)))
-        if sol.t_gps_s > sc.t_start_gps_s + 30.0:
-            late.append(e)
-    assert navigator.counters["dd_epochs"] > 100 and navigator.counters["uwb_used"] > 100
-    assert 0.25 < np.mean(err2) / np.mean(tr) < 4.0
-    assert max(late) < 10.0

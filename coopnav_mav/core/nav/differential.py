@@ -76,7 +76,7 @@ from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import pseudorange, uwb_range
 from coopnav_mav.core.models.pseudorange import GnssGeometry
 from coopnav_mav.core.nav.anchor import ANCHOR_MATCH_M, AnchorTerms
-from coopnav_mav.core.nav.uwb import FREE, MIN_CURV_VAR_M2, MOMENTS, CurvTrack
+from coopnav_mav.core.nav.uwb import FREE, MIN_CURV_VAR_M2, MIN_SATS_COUPLED, MOMENTS, CurvTrack
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.rtk import dd, dd_carrier, dd_pseudorange, slips
 from coopnav_mav.core.rtk.ambiguity import (
@@ -647,14 +647,15 @@ class DifferentialFusion:
             tr = _Track(u_new, r, fs.pos_corr_total_m.copy(), a.copy(), t, FREE)
         else:
             # the relative motion the filter propagated since the last range (not its
-            # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry).
-            # The motion's cross-range term, linearised at the estimate, is coupled only
-            # once the identity is in the filter (the curvature Gaussian): while free, the
-            # float relative vector is metres to tens of metres off across the line of
-            # sight, and the coupled term invents cross-range information (in the building
-            # a 3-D sigma of 3 m for an error of 50 m); its variance is added instead
+            # corrections), carried exactly to the new line of sight (:mod:`.uwb`'s carry;
+            # a free track couples the motion's cross-range term under the range fusion's
+            # own condition)
             dd = (r - tr.r_mark) - (fs.pos_corr_total_m - tr.corr_mark) - (a - tr.a_mark)
-            couple = tr.mode != FREE
+            couple = True
+            if tr.mode == FREE:
+                _, v_perp = uwb_range.split_variance(u_new, P_rel)
+                couple = (len(self.gnss.sats) >= MIN_SATS_COUPLED
+                          and v_perp < (c.uwb_couple_fraction * rho) ** 2)  # fmt: skip
             w._carry(key, tr.u, u_new, d_hat, dd, AnchorTerms(cols, M, None, "dd"), couple)
             i_c = es.index(key)
             es.P[i_c, i_c] += w._motion_remainder(d_hat, dd, P_rel, couple)
