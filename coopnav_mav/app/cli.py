@@ -65,7 +65,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
                    help="auto: double differences with the UGV's raw GNSS whenever it "
                         "arrives, integer ambiguities fixed with the range; off: the UAV's "
-                        "receiver alone (default: the config file's, else auto)")  # fmt: skip
+                        "receiver alone (default: the config file's, else off)")  # fmt: skip
     p.add_argument("--summary-json", metavar="FILE", help="write the run's summary here")
     p.add_argument("--headless", action="store_true", help="no dashboard (also when not a TTY)")
     p.add_argument("--duration", type=positive_float, metavar="S",

@@ -26,7 +26,7 @@ def run():
     from sitl_sim.world import World
 
     sc = load_scenario("building", seed=4, duration_s=12.0)
-    w, feed, vb = World(sc, 4), CompanionFeed(companion_config()), ViewBuilder("feasible")
+    w, feed, vb = World(sc, 4), CompanionFeed(companion_config(differential="auto")), ViewBuilder("feasible")
     comp = feed.companion
     views = []
     for ep in drive(feed, (w.step() for _ in range(w.n_ticks))):
@@ -90,7 +90,7 @@ def test_the_health_says_how_consistent_the_filter_is_against_the_truth(run):
 
 
 def test_the_view_carries_the_solutions_relative_solution(run):
-    """The app flies the differential filter by default: the building's double differences
+    """With the differential filter on, the building's double differences
     from the first epoch (float there), and the view shows the solution's own figures."""
     comp, _, views, _ = run
     sol = comp.last_solution

@@ -74,9 +74,11 @@ def test_defaults_and_strategy_override():
     assert cfg.ugv_role == "parked" and cfg.strategy == "none"
 
 
-def test_the_app_runs_the_differential_filter_unless_told_otherwise():
-    assert companion_config().nav.differential == "auto"  # the library's default is off
+def test_the_app_runs_the_differential_filter_only_when_told():
+    assert companion_config().nav.differential == "off"  # as the library's default
     assert CompanionConfig().nav.differential == "off"
+    on = {"nav": {"differential": "auto"}}
+    assert companion_config(table=on).nav.differential == "auto"  # the file's
     off = {"nav": {"differential": "off"}}
     assert companion_config(table=off).nav.differential == "off"  # the file's
     assert companion_config(table=off, differential="auto").nav.differential == "auto"
