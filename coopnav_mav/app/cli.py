@@ -27,7 +27,14 @@ import sys
 import tempfile
 
 from coopnav_mav.cliutil import UserError, check_writable, positive_float
-from coopnav_mav.core.enums import OUTPUTS, PLANNER_STRATEGIES, SIM_CLOCKS, UGV_BACKENDS, UGV_ROLES
+from coopnav_mav.core.enums import (
+    DIFFERENTIAL_MODES,
+    OUTPUTS,
+    PLANNER_STRATEGIES,
+    SIM_CLOCKS,
+    UGV_BACKENDS,
+    UGV_ROLES,
+)
 
 EXIT_RUNTIME = 1
 EXIT_SIGINT = 130
@@ -66,6 +73,10 @@ BACKEND_HELP = (
 def _common(p: argparse.ArgumentParser, duration_help: str) -> None:
     p.add_argument("--ugv-role", choices=UGV_ROLES, default=None, help=ROLE_HELP)
     p.add_argument("--strategy", choices=PLANNER_STRATEGIES, default=None, help=STRATEGY_HELP)
+    p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
+                   help="auto: double differences with the UGV's raw GNSS whenever it "
+                        "arrives, integer ambiguities fixed with the range; off: the UAV's "
+                        "receiver alone (default: the config file's, else off)")  # fmt: skip
     p.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink", help=BACKEND_HELP)
     p.add_argument("--summary-json", metavar="FILE",
                    help="write the run's summary here (default: none)")  # fmt: skip
@@ -175,7 +186,8 @@ def _companion_config(path: str | None, args):
     from coopnav_mav.tomlconfig import ConfigError
 
     try:
-        return companion_config(path, args.strategy, ugv_role=args.ugv_role)
+        return companion_config(path, args.strategy, ugv_role=args.ugv_role,
+                                differential=args.differential)  # fmt: skip
     except ConfigError as exc:
         raise UserError(str(exc)) from None
 

@@ -101,6 +101,19 @@ class UwbView:
 
 
 @dataclass(frozen=True)
+class RtkView:
+    """The relative solution to the UGV at the last epoch: ``fix_state`` (``single``: no
+    double differences, ``float``, ``fixed``), the ratio test's ``ratio``, the
+    ``fixed_count`` of double-difference ambiguities fixed and the ``baseline_enu_m`` (m,
+    UAV minus UGV, local ENU; ``None`` when single)."""
+
+    fix_state: str = "single"
+    ratio: float = NAN
+    fixed_count: int = 0
+    baseline_enu_m: Vec3 | None = None
+
+
+@dataclass(frozen=True)
 class UgvView:
     """A UGV: ``name`` ("UGV", "UGV 2"...), ``pos_enu_m`` (m, local ENU), the commanded
     ``target_enu_m`` (``None``: no target, holding), its autopilot ``mode`` name ("GUIDED",
@@ -164,7 +177,7 @@ class DashboardView:
     * ``uav`` (:class:`UavView`), ``dop`` (:class:`DopView`), ``sats`` (a tuple of
       :class:`SatView`), ``uwb`` (:class:`UwbView`), ``ugv`` (:class:`UgvView`) and
       ``more_ugvs`` (any further UGVs), ``links`` (a tuple of :class:`LinkView`),
-      ``health`` (:class:`HealthView`).
+      ``health`` (:class:`HealthView`), ``rtk`` (:class:`RtkView`).
     """
 
     t_gps_s: float = NAN
@@ -181,6 +194,7 @@ class DashboardView:
     ugv: UgvView = field(default_factory=UgvView)
     links: tuple[LinkView, ...] = ()
     health: HealthView = field(default_factory=HealthView)
+    rtk: RtkView = field(default_factory=RtkView)
     more_ugvs: tuple[UgvView, ...] = ()
 
     @property

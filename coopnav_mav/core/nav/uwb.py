@@ -227,12 +227,7 @@ class UwbFusion:
             i_c = es.index(key)
             h = h_rest.copy()
             h[i_c] = 1.0
-            pred = pred_rest + float(es.x[i_c])
-            if c.uwb_nlos_innovation:
-                s0 = float(h @ es.P @ h) + rvar
-                p_nlos = uwb_range.nlos_posterior(c.uwb, p_nlos, u.range_m - pred, s0)
-            b, b_var = uwb_range.bias(c.uwb, p_nlos)
-            self._fuse(u, h, pred + b, rvar + b_var)
+            p_nlos = self._fuse_mixture(u, h, pred_rest + float(es.x[i_c]), rvar, p_nlos)
         self.p_nlos = p_nlos
         tr.u = u_new
         tr.r_mark = fs.motion.pos_at(u.t_gps_s)
@@ -408,6 +403,22 @@ class UwbFusion:
             self.t_used = u.t_gps_s
         else:
             cnt["uwb_rejected"] += 1
+
+    def _fuse_mixture(self, u: UwbRange, h: np.ndarray, pred_m: float, rvar: float,
+                      p_nlos: float) -> float:  # fmt: skip
+        """Fuse a range (row ``h``, prediction ``pred_m`` and white variance ``rvar`` without
+        the radio's bias) whose direct path was blocked with probability ``p_nlos``: that
+        probability updated by the range's own innovation (``uwb_nlos_innovation``), the
+        bias mixture's mean and spread added (:func:`~coopnav_mav.core.models.uwb_range.
+        bias`).  Returns the probability used."""
+        c = self.fs.cfg
+        if c.uwb_nlos_innovation:
+            s0 = float(h @ self.fs.es.P @ h) + rvar
+            p_nlos = uwb_range.nlos_posterior(c.uwb, p_nlos, u.range_m - pred_m, s0)
+        b, b_var = uwb_range.bias(c.uwb, p_nlos)
+        self._fuse(u, h, pred_m + b, rvar + b_var)
+        self.p_nlos = p_nlos
+        return p_nlos
 
     def _carry(self, key, u_old, u_new, d_hat, dd, terms, couple_motion: bool = True) -> None:
         """Carry ``c`` to the new line of sight through the relative motion ``dd``.
