@@ -26,7 +26,11 @@ def run():
     from sitl_sim.world import World
 
     sc = load_scenario("building", seed=4, duration_s=12.0)
-    w, feed, vb = World(sc, 4), CompanionFeed(companion_config(differential="auto")), ViewBuilder("feasible")
+    w, feed, vb = (
+        World(sc, 4),
+        CompanionFeed(companion_config(differential="auto")),
+        ViewBuilder("feasible"),
+    )
     comp = feed.companion
     views = []
     for ep in drive(feed, (w.step() for _ in range(w.n_ticks))):
