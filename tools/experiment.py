@@ -10,7 +10,7 @@ exit code; bad flags or values give one line on stderr and exit code 2.
   below a UAV can cut its PDOP, against the GNSS-only PDOP, over random places and times.
 * ``uwb-gain``, ``uwb-indoor``: the UWB range's gain with a parked UGV; the indoor data set.
 * ``table`` (Tables 1-2, Figs. 9-13): the strategies in closed loop (:mod:`coopnav_tools.table`).
-* ``all``: every table and figure of the README (:mod:`coopnav_tools.experiment_all`).
+* ``all``: every table and figure of docs/results.md (:mod:`coopnav_tools.experiment_all`).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # ``coopnav experiment --help`` is built without numpy: impor
     from coopnav_mav.core import masks
 
 Handler = Callable[[argparse.Namespace], int]
+HELP = "the paper's experiments and ours: pdop-reduction, uwb-gain, uwb-indoor, table, all"
 
 
 class ExperimentError(UserError):
@@ -275,7 +276,8 @@ def _print_binned(result: dict) -> None:
 
 
 def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runs", type=positive_int, default=1000, metavar="N")
+    p.add_argument("--runs", type=positive_int, default=1000, metavar="N",
+                   help="random places and times (default 1000)")  # fmt: skip
     p.add_argument(
         "--mask",
         choices=MASK_PRESETS,
@@ -300,7 +302,8 @@ def _add_pdop_reduction(p: argparse.ArgumentParser) -> None:
         metavar="M",
         help="UAV height above the ground grid (default 30)",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="draws the places, times and wall azimuths (default 0)")  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the samples and binned medians")
     p.add_argument("--plot", metavar="FILE.png", help="draw the paper's Fig. 2")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -337,8 +340,10 @@ def _cmd_uwb_gain(args: argparse.Namespace) -> int:
 
     _check_writable(args.json)
     seeds = range(args.seed, args.seed + args.runs)
+    over = {} if args.frequencies is None else {"frequencies": args.frequencies}
     res = uwb_gain.run_uwb_gain(seeds, args.duration, workers=args.workers, oracle=args.oracle,
-                                model=args.filter_model)  # fmt: skip
+                                overrides=over, model=args.filter_model,
+                                filter=args.filter)  # fmt: skip
     uwb_gain.print_summary(res)
     if args.json:
         _write_json(args.json, res)
@@ -390,7 +395,9 @@ def _cmd_table(args: argparse.Namespace) -> int:
     check_dir_writable(args.plots)
     other = table.read_table_json(args.against) if args.against else None
     cfg = table.TableConfig(args.constellation, args.scenario, args.runs, args.seed,
-                            args.duration, args.strategies, args.filter_model)  # fmt: skip
+                            args.duration, args.strategies, args.filter_model,
+                            filter=args.filter, use_range=not args.no_range,
+                            frequencies=args.frequencies)  # fmt: skip
     res, results = table.run_table(
         cfg,
         workers=args.workers,
@@ -444,7 +451,7 @@ EXPERIMENTS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Han
         _cmd_table,
     ),
     "all": (
-        "regenerate every table and figure of the README (JSON and PNG) into one folder",
+        "every table and figure of docs/results.md (JSON, PNG and the page), or the page alone",
         _add_all,
         _cmd_all,
     ),
@@ -479,7 +486,7 @@ def register(subparsers, only: str | None = "*") -> argparse.ArgumentParser:
     ``only``: the experiment whose flags to declare (``"*"`` all of them; None none, for
     the list alone): declaring one imports its module."""
     ep = subparsers.add_parser(
-        "experiment", help="the paper's experiments", description=__doc__.splitlines()[0]
+        "experiment", help=HELP, description=f"{HELP}: coopnav experiment NAME [options]."
     )
     ep.set_defaults(func=_no_experiment(ep))
     sub = ep.add_subparsers(dest="experiment", metavar="NAME", parser_class=OneLineParser)

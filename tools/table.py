@@ -23,6 +23,8 @@ Per row (JSON)::
     rms_e_m, rms_n_m, rms_v_m, rms_3d_m   mean over runs of each run's RMS ("average RMS of
                                           10 data sets", the paper's Tables 1-2)
     median_3d_m                           median 3D error over the epochs of every run
+    rms_3d_ugv_m                          the UGV's own error (its last report less its
+                                          true position), mean over runs of each run's RMS
     anees, anees_band, anees_in_band,     two-sided consistency (coopnav_mav.core.consistency):
     anees_inside, tail_low, tail_high,    the ANEES over the runs and its 95 % band, the
     nees_ratio_median, _in_range          tails, the runs' mean|e|^2 / mean tr(P)
@@ -36,10 +38,18 @@ Per row (JSON)::
                                           epochs with a solution and compared, the UGV's
                                           path length, its closest true approach and its
                                           seconds inside the keep-out)
+    fix_rate, wrong_fix_share, ...        with ``--filter differential``: how often and how
+                                          wrongly the integers were fixed (coopnav_tools.
+                                          fixrate), pooled over the runs and per run
 
 and ``comparisons``: each row against ``parked`` and against the better of ``greedy`` and
 ``regional`` (:func:`paired_comparison`: the paired bootstrap 95 % intervals of the
 difference and of the ratio of the 3D RMS over the seeds).
+
+``--filter differential`` flies the navigator with double differences against the UGV's
+raw GNSS (``NavConfig.differential = "auto"``); ``--no-range`` fuses no UWB range in any
+row (the UGV still drives as planned: the fix rate without the range);
+``--frequencies L1+L2`` gives both receivers the second band whatever the scenario says.
 
 Errors are solution minus truth in the scenario's ENU frame, over the epochs at which every
 strategy flown on that seed has a solution (:func:`common_epochs`).  The filter's noise
@@ -69,6 +79,9 @@ from .filter_model import nav_config as filter_nav_config
 STRATEGIES = ("absent", "parked", "greedy", "regional", "feasible")
 MOVING = ("greedy", "regional", "feasible")
 CONSTELLATIONS = ("gps", "gnss")
+FILTERS = ("single", "differential")
+"""The navigator flown: the single-receiver filter, or with double differences."""
+FREQUENCIES = ("L1", "L1+L2")
 SCENARIOS = (
     "building",
     "urban-canyon",
@@ -112,6 +125,9 @@ class Job:
     record: bool = False
     world: bool = False
     filter_model: str = DEFAULT_FILTER_MODEL
+    filter: str = "single"
+    use_range: bool = True
+    frequencies: str | None = None  # None: the scenario's
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,8 +139,15 @@ class TableConfig:
     duration_s: float = 300.0
     strategies: tuple[str, ...] = STRATEGIES
     filter_model: str = DEFAULT_FILTER_MODEL
+    filter: str = "single"
+    use_range: bool = True
+    frequencies: str | None = None
 
     def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise TableError(f"filter must be one of {', '.join(FILTERS)}")
+        if self.frequencies is not None and self.frequencies not in FREQUENCIES:
+            raise TableError(f"frequencies must be one of {', '.join(FREQUENCIES)}")
         if self.constellation not in CONSTELLATIONS:
             raise TableError(f"constellation must be one of {', '.join(CONSTELLATIONS)}")
         if self.scenario not in SCENARIOS:
@@ -151,18 +174,12 @@ class TableConfig:
         vectorised one: the workers then finish together); the run of ``record_seed``
         keeps its record."""
         jobs = [
-            Job(
-                self.scenario,
-                self.constellation,
-                s,
-                self.duration_s,
-                name,
-                s == record_seed,
-                filter_model=self.filter_model,
-            )
+            Job(self.scenario, self.constellation, s, self.duration_s, name, s == record_seed,
+                filter_model=self.filter_model, filter=self.filter, use_range=self.use_range,
+                frequencies=self.frequencies)
             for s in self.seeds
             for name in self.strategies
-        ]
+        ]  # fmt: skip
         return sorted(jobs, key=lambda j: (j.strategy not in MOVING, j.strategy == "absent"))
 
 
@@ -173,14 +190,17 @@ ROLES = {"absent": "absent", "parked": "parked"}
 """The rows that plan nothing, and the UGV's role in each (the others are ``planned``)."""
 
 
-def companion_config(sc, row: str, model: str = DEFAULT_FILTER_MODEL, seed: int = 0):
+def companion_config(sc, row: str, model: str = DEFAULT_FILTER_MODEL, seed: int = 0,
+                     filter: str = "single", use_range: bool = True):  # fmt: skip
     """The companion of a run: the filter's sensor models ``model`` for the scenario on run
     ``seed`` (:mod:`coopnav_tools.filter_model`), the UGV's role of the row (``absent``: no
-    UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy."""
+    UGV and no UWB; ``parked``: a ranging anchor) or the row's planner strategy; the
+    navigator ``filter`` (module docstring) and whether it fuses the range."""
     from coopnav_mav.core.companion import CompanionConfig
     from coopnav_mav.core.planner.config import PlannerConfig
 
-    nav = filter_nav_config(sc, model, seed, use_uwb=row != "absent")
+    nav = filter_nav_config(sc, model, seed, use_uwb=row != "absent" and use_range,
+                            differential="auto" if filter == "differential" else "off")  # fmt: skip
     kw: dict = {"ugvs": ("ugv", "ugv2"), "anchor_ids": (2, 3)} if sc.ugv2 is not None else {}
     if sc.ugv.geofence_buildings:  # the UGV cannot enter them: the planner's map
         from coopnav_mav.core.sitemap import SiteMap
@@ -203,12 +223,13 @@ def fly(job: Job) -> dict:
     from sitl_sim.scenario import load_scenario
     from sitl_sim.world import World, generate
 
+    extra = {} if job.frequencies is None else {"frequencies": job.frequencies}
     sc = load_scenario(job.scenario, seed=job.seed, duration_s=job.duration_s,
-                       constellation=job.constellation)  # fmt: skip
+                       constellation=job.constellation, **extra)  # fmt: skip
     frame = sc.frame
-    feed = CompanionFeed(companion_config(sc, job.strategy, job.filter_model, job.seed),
-                         record=job.record, frame=frame,
-                         mask=sc.mask)  # fmt: skip
+    cfg = companion_config(sc, job.strategy, job.filter_model, job.seed, job.filter,
+                           job.use_range)  # fmt: skip
+    feed = CompanionFeed(cfg, record=job.record, frame=frame, mask=sc.mask)
     stepped = job.strategy in MOVING or job.world or sc.ugv2 is not None
     world = World(sc, job.seed) if stepped else None
     if world is not None:
@@ -223,13 +244,16 @@ def fly(job: Job) -> dict:
             if isinstance(out, UgvGoto | UgvHold) and world is not None:
                 world.command(out)
             elif isinstance(out, NavSolution):
-                rows.append(_row(frame, out, truth["uav"], [truth.get(v) for v in ugvs]))
+                rows.append(_row(frame, out, truth["uav"], [truth.get(v) for v in ugvs],
+                                 feed.companion.ugv_pos_ecef_m))  # fmt: skip
     record = feed.record.build() if feed.record is not None else None
     return _result(job, sc, feed.companion, rows, record)
 
 
-def _row(frame, sol, truth_uav, truth_ugvs) -> tuple:
+def _row(frame, sol, truth_uav, truth_ugvs, ugv_reported_ecef_m=None) -> tuple:
     from coopnav_mav.core.runrecord import solution_error
+
+    from .fixrate import baseline_error_m
 
     e = frame.vec_ecef2enu(np.asarray(sol.pos_ecef_m) - truth_uav.pos_ecef_m)
     nees = solution_error(sol, truth_uav.pos_ecef_m)[1]  # in the covariance's own frame
@@ -238,8 +262,20 @@ def _row(frame, sol, truth_uav, truth_ugvs) -> tuple:
     ugvs = [frame.ecef2enu(t.pos_ecef_m) if t is not None else np.full(3, np.nan)
             for t in truth_ugvs]  # fmt: skip
     sigma = np.sqrt(np.clip(np.diag(P), 0.0, None))
+    truth_ugv = truth_ugvs[0]
+    b_err = (
+        baseline_error_m(sol, truth_uav.pos_ecef_m, truth_ugv.pos_ecef_m)
+        if truth_ugv is not None
+        else math.nan
+    )
+    # the UGV's own error: where it last said it was (its report of the instant) less truth
+    ugv_err = (
+        float(np.linalg.norm(np.asarray(ugv_reported_ecef_m) - truth_ugv.pos_ecef_m))
+        if truth_ugv is not None and ugv_reported_ecef_m is not None
+        else math.nan
+    )
     return (sol.epoch_seq, e, nees, sol.pdop_gnss, sol.pdop_aug, uav, ugvs[0], sigma,
-            np.array(ugvs))  # fmt: skip
+            sol.fix_state, b_err, ugv_err, np.array(ugvs))  # fmt: skip
 
 
 def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
@@ -264,7 +300,10 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "uav_true_enu_m": col(5, 3),
         "ugv_true_enu_m": col(6, 3),
         "sigma_enu_m": col(7, 3),
-        "ugvs_true_enu_m": np.array([r[8] for r in rows], dtype=float).reshape(k, -1, 3),
+        "fix_state": np.array([r[8] for r in rows], dtype=str),
+        "baseline_err_m": col(9),
+        "ugv_err_m": col(10),
+        "ugvs_true_enu_m": np.array([r[11] for r in rows], dtype=float).reshape(k, -1, 3),
         "keepout_radius_m": float(comp.cfg.planner.keepout_radius_m),
         "epoch_s": 1.0 / float(sc.gnss_hz),
         "uwb_used": int(c["uwb_used"]),
@@ -287,7 +326,8 @@ def _on(r: dict, seqs: np.ndarray) -> dict:
     """The run's per-epoch arrays restricted to the epochs ``seqs`` (a subset of its own)."""
     i = np.searchsorted(r["seq"], seqs)
     return {k: r[k][i] for k in ("seq", "err_enu_m", "nees", "pdop_gnss", "pdop_aug",
-                                 "uav_true_enu_m", "ugv_true_enu_m", "sigma_enu_m")}  # fmt: skip
+                                 "uav_true_enu_m", "ugv_true_enu_m", "sigma_enu_m",
+                                 "fix_state", "baseline_err_m", "ugv_err_m")}  # fmt: skip
 
 
 def _consistency_input(a: dict) -> tuple:
@@ -325,6 +365,7 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "rms_v_m": finite_or_none(_rms(e[:, 2])),
         "rms_3d_m": finite_or_none(_rms(d3)),
         "median_3d_m": median_finite(d3),
+        "rms_3d_ugv_m": finite_or_none(_rms(a["ugv_err_m"][np.isfinite(a["ugv_err_m"])])),
         **consistency.run_figures(*_consistency_input(a)[2:], a["nees"]),
         "uwb_used": r["uwb_used"],
         "uwb_rejected": r["uwb_rejected"],
@@ -337,7 +378,17 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "keepout_violation_s": inside * r["epoch_s"] if moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
         "keepout_steps": {str(k): int(v) for k, v in sorted(r["keepout_steps"].items())},
+        **(_fix(r) if r["job"].filter == "differential" else {}),
     }  # fmt: skip
+
+
+def _fix(r: dict) -> dict:
+    """The run's fix figures (:mod:`coopnav_tools.fixrate`) over all its own epochs."""
+    from .fixrate import FIX_AFTER_S, fix_figures
+
+    hz = r["epochs"] / r["job"].duration_s
+    after = int(r["epochs"] - math.ceil(FIX_AFTER_S * hz))
+    return fix_figures((r["seq"] + 1) / hz, r["fix_state"], r["baseline_err_m"], max(after, 0))
 
 
 def _mean(values: list) -> float | None:
@@ -465,12 +516,17 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
     common = common_epochs(results)
     by = {name: sorted((r for r in results if r["strategy"] == name), key=lambda r: r["seed"])
           for name in cfg.strategies}  # fmt: skip
+    from .fixrate import pooled
+
     out: dict = {
         "constellation": cfg.constellation,
         "scenario": cfg.scenario,
         "runs": cfg.runs,
         "duration_s": cfg.duration_s,
         "filter_model": cfg.filter_model,
+        "filter": cfg.filter,
+        "range_fused": cfg.use_range,
+        "frequencies": cfg.frequencies,
         "strategies": {},
     }
     for name, rr in by.items():
@@ -488,11 +544,13 @@ def summarise(cfg: TableConfig, results: Sequence[dict]) -> dict:
             "rms_v_m": _mean([p["rms_v_m"] for p in per]),
             "rms_3d_m": _mean([p["rms_3d_m"] for p in per]),
             "median_3d_m": median_finite(np.linalg.norm(err, axis=1)),
+            "rms_3d_ugv_m": _mean([p["rms_3d_ugv_m"] for p in per]),
             **consistency.summary([_consistency_input(a) for a in on]),
             "uwb_used": int(sum(r["uwb_used"] for r in rr)),
             **_keepout_summary(per),
             "pdop_gnss_median": median_finite(cat("pdop_gnss")),
             "pdop_aug_median": median_finite(cat("pdop_aug")),
+            **(pooled(per) if cfg.filter == "differential" and name != "absent" else {}),
             "per_run": per,
         }
     out["comparisons"] = comparisons(out["strategies"])
@@ -637,9 +695,22 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
                        help="an existing Dask scheduler, e.g. tcp://host:8786")  # fmt: skip
 
 
+def add_filter_args(p: argparse.ArgumentParser) -> None:
+    """``--filter``, ``--no-range`` and ``--frequencies`` (shared with ``uwb-gain``)."""
+    p.add_argument("--filter", choices=FILTERS, default="single",
+                   help="the navigator: single receiver, or double differences with the "
+                        "UGV's raw GNSS (default single)")  # fmt: skip
+    p.add_argument("--no-range", action="store_true",
+                   help="fuse no UWB range (the UGV still drives as planned)")  # fmt: skip
+    p.add_argument("--frequencies", choices=FREQUENCIES, default=None,
+                   help="both receivers' bands, whatever the scenario says")  # fmt: skip
+
+
 def add_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps")
-    p.add_argument("--scenario", choices=SCENARIOS, default="building")
+    p.add_argument("--constellation", choices=CONSTELLATIONS, default="gps",
+                   help="gps, or gnss: GPS, Galileo, GLONASS and BeiDou (default gps)")  # fmt: skip
+    p.add_argument("--scenario", choices=SCENARIOS, default="building",
+                   help="the UAV beside a building or in an urban canyon (default building)")  # fmt: skip
     add_run_args(p)
     p.add_argument(
         "--strategies",
@@ -648,6 +719,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
         metavar="LIST",
         help=f"comma-separated, from {','.join(STRATEGIES)} (default all)",
     )
+    add_filter_args(p)
     p.add_argument("--json", metavar="FILE", help="write the table as JSON")
     p.add_argument("--against", metavar="FILE",
                    help="also compare each row with the same row of this table's JSON "
@@ -660,12 +732,15 @@ def print_table(res: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    diff = res.get("filter") == "differential"
+    what = f", {res['filter']} filter" + ("" if res.get("range_fused", True) else ", no range")
     t = Table(title=f"{res['constellation']}, {res['scenario']}: {res['runs']} runs of "
                     f"{res['duration_s']:g} s (mean of the runs' RMS), filter model "
-                    f"{res['filter_model']}")  # fmt: skip
-    for c in ("row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
-              "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug", "closest (m)",
-              "inside (s)"):  # fmt: skip
+                    f"{res['filter_model']}{what}")  # fmt: skip
+    cols = ["row", "E (m)", "N (m)", "V (m)", "3D (m)", "median 3D", "ANEES [band]",
+            "ratio ok", "tails lo/hi", "PDOP gnss", "PDOP aug", "closest (m)",
+            "inside (s)"]  # fmt: skip
+    for c in cols + (["UGV 3D", "fixed", "wrong"] if diff else []):
         t.add_column(c, justify="right")
     f = lambda v, d=2: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
     pc = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
@@ -676,7 +751,9 @@ def print_table(res: dict) -> None:
                   f(s["median_3d_m"]), anees, pc(s["nees_ratio_in_range"]),
                   f"{pc(s['tail_low'])}/{pc(s['tail_high'])}",
                   f(s["pdop_gnss_median"], 1), f(s["pdop_aug_median"], 1),
-                  f(s["ugv_min_distance_m"], 1), f(s["keepout_violation_s"], 0))  # fmt: skip
+                  f(s["ugv_min_distance_m"], 1), f(s["keepout_violation_s"], 0),
+                  *((f(s.get("rms_3d_ugv_m")), pc(s.get("fix_rate")), pc(s.get("wrong_fix_share")))
+                    if diff else ()))  # fmt: skip
     con = Console()
     con.print(t)
     for line in comparison_lines(res):

@@ -38,6 +38,7 @@ from coopnav_mav.ui.view import (
     DopView,
     HealthView,
     LinkView,
+    RtkView,
     SatView,
     UavView,
     UgvView,
@@ -67,6 +68,7 @@ class ViewBuilder:
         self._last_ugv_t: dict[str, float] = {}
         self.scored: deque[tuple[float, float, float]] = deque(maxlen=CONSISTENCY_WINDOW)
         self._last_scored_t = -math.inf
+        self._t_first = math.nan  # the first solution's time: the flight's clock starts
 
     def _frame(self, companion, sol: NavSolution | None) -> LocalFrame | None:
         if companion.frame is not None:
@@ -85,18 +87,22 @@ class ViewBuilder:
         epoch: GnssEpoch | None,
         links: tuple[LinkView, ...],
         ugv_mode: str,
-        ugv_armed: bool,
+        ugv_armed: bool | None,
         status: str,
         elapsed_s: float,
         stale: bool = False,
         solution: NavSolution | None = None,
         truth: Truth | None = None,
         ugv_modes: dict[str, tuple[str, bool]] | None = None,
+        site: str = "",
     ) -> DashboardView:
         """``truth``: the simulator's UAV truth (the error shown), when there is one;
-        ``ugv_modes``: each UGV's (mode, armed) by name (the first's also as ``ugv_mode``,
-        ``ugv_armed``)."""
+        ``ugv_mode`` "" and ``ugv_armed`` None: not reported yet; ``ugv_modes``: each UGV's
+        (mode, armed) by name (the first's also as ``ugv_mode``, ``ugv_armed``); ``site``:
+        where the vehicles are, when the app knows."""
         sol = solution if solution is not None else companion.last_solution
+        if sol is not None and math.isnan(self._t_first):
+            self._t_first = float(sol.t_gps_s)
         frame = self._frame(companion, sol)
         snap = companion.last_snapshot
         if snap is None:  # no epoch has ended yet: the navigator's (empty) state
@@ -134,12 +140,14 @@ class ViewBuilder:
             st = companion.ugvs[name].state if hasattr(companion, "ugvs") else companion.ugv
             pstat = getattr(companion, "last_statuses", {}).get(name, ps if name == "ugv" else None)
             views[name] = self._ugv(name, st, pstat, frame, pos_uav, radius, mode, armed)
-        ugv = views.get("ugv", UgvView(mode=ugv_mode, armed=ugv_armed))
+        ugv = views.pop("ugv", UgvView(mode=ugv_mode, armed=ugv_armed))
         cnt = snap.counters
         health = snap.health
         return DashboardView(
             t_gps_s=float(sol.t_gps_s) if sol is not None else math.nan,
             elapsed_s=float(elapsed_s),
+            flight_s=float(sol.t_gps_s) - self._t_first if sol is not None else math.nan,
+            site=site,
             status=status,
             strategy=ps.strategy if ps is not None else self.strategy,
             keepout_radius_m=radius,
@@ -159,8 +167,9 @@ class ViewBuilder:
                 rejected=int(cnt.get("uwb_rejected", 0) + cnt.get("uwb_refused", 0)),
             ),  # fmt: skip
             ugv=ugv,
-            ugv2=views.get("ugv2"),
+            more_ugvs=tuple(views.values()),
             links=links,
+            rtk=_rtk(sol),
             health=HealthView(
                 initialised=bool(health.get("initialised", False)),
                 predict_only=bool(health.get("predict_only", False)),
@@ -172,9 +181,11 @@ class ViewBuilder:
         )
 
     def _ugv(self, name, st, ps, frame, pos_uav, radius, mode, armed) -> UgvView:
-        """One UGV's view: where it is, its target, its clearance, its recent path."""
+        """One UGV's view: where it is, its target, its clearance, its recent path; named
+        "UGV", "UGV 2"... after the companion's ``ugv``, ``ugv2``..."""
+        label = "UGV" if name == "ugv" else f"UGV {name.removeprefix('ugv')}"
         if st is None or frame is None or not np.all(np.isfinite(st.pos_ecef_m)):
-            return UgvView(mode=mode, armed=armed)
+            return UgvView(name=label, mode=mode, armed=armed)
         p = _vec(frame.ecef2enu(st.pos_ecef_m))
         path = self.paths.setdefault(name, deque(maxlen=PATH_KEEP))
         if st.t_gps_s > self._last_ugv_t.get(name, -math.inf):
@@ -187,7 +198,7 @@ class ViewBuilder:
         if pos_uav is not None and math.isfinite(radius):
             clear = math.hypot(p[0] - pos_uav[0], p[1] - pos_uav[1]) - radius
         return UgvView(
-            pos_enu_m=p, target_enu_m=target, mode=mode, armed=armed,
+            name=label, pos_enu_m=p, target_enu_m=target, mode=mode, armed=armed,
             keepout_clearance_m=clear, path_enu_m=decimate_path(list(path)),
         )  # fmt: skip
 
@@ -221,3 +232,12 @@ def _sats(snap, epoch: GnssEpoch | None) -> tuple[SatView, ...]:
         state = SAT_USED if sid in used else SAT_GATED if sid in gated else SAT_UNUSED
         out.append(SatView(sid, az[i], el[i], float(cn0.get(sid, math.nan)), state, ratio[i]))
     return tuple(out)
+
+
+def _rtk(sol: NavSolution | None) -> RtkView:
+    """The solution's relative solution to the UGV (a single one's has no baseline)."""
+    if sol is None or sol.fix_state == "single":
+        return RtkView()
+    b = np.asarray(sol.baseline_enu_m, dtype=float)
+    base = tuple(float(x) for x in b) if np.all(np.isfinite(b)) else None
+    return RtkView(sol.fix_state, float(sol.fix_ratio), int(sol.fixed_count), base)
