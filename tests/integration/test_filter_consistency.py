@@ -48,14 +48,7 @@ def run(name: str, seed: int) -> tuple:
     return np.array(seq), np.array(nees), np.array(err), np.array(tr)
 
 
-# The building's filter is over-confident under mismatched models (ANEES 8.7 on seeds 0-5
-# against the band [1.4, 5.3]): an open defect, kept visible; strict, so a fix shows.
-OVERCONFIDENT = pytest.mark.xfail(strict=True, reason="building: ANEES 8.7 outside [1.4, 5.3]")
-
-
-@pytest.mark.parametrize(
-    "name", ["open-sky", "urban-canyon", pytest.param("building", marks=OVERCONFIDENT)]
-)
+@pytest.mark.parametrize("name", ["open-sky", "urban-canyon", "building"])
 def test_the_reported_covariance_is_neither_too_small_nor_too_large(name):
     runs = [run(name, s) for s in SEEDS]
     assert all(r[0].size >= DURATION_S - 2 for r in runs)  # a solution from the first epochs

@@ -52,7 +52,10 @@ class NavConfig:
     * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
       four rows in all (satellites plus ranges);
     * ``code_sigma_scale``: factor on the receiver's code noise (3 for an iono-free
-      combination of two codes).
+      combination of two codes);
+    * ``mp_adapt_gain``: how fast the code innovations rescale the multipath sigma (a step
+      on its log variance per epoch; 0: the spec's sigma, fixed;
+      :mod:`coopnav_mav.core.nav.gnss`).
     """
 
     imu: ImuSpec = field(default_factory=ImuSpec)
@@ -102,6 +105,7 @@ class NavConfig:
     scale_factor_noise: bool = True
     max_code_rejects: int = 3
     code_sigma_scale: float = 1.0
+    mp_adapt_gain: float = 0.05
 
     def __post_init__(self) -> None:
         for name, val, allowed in (
@@ -118,6 +122,10 @@ class NavConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.mp_adapt_gain) and self.mp_adapt_gain >= 0):
+            raise ValueError(
+                f"NavConfig.mp_adapt_gain: must be a finite number >= 0, got {self.mp_adapt_gain!r}"
+            )
         if not (isinstance(self.min_sats_init, int) and self.min_sats_init >= 4):
             raise ValueError(
                 f"NavConfig.min_sats_init: must be an integer >= 4, got {self.min_sats_init!r}"

@@ -32,6 +32,21 @@ slip test's residual), :func:`~coopnav_mav.core.models.carrier.ambiguity` and
 :func:`~coopnav_mav.core.models.carrier.rows` for the phases.  The update is the gated
 Joseph update of :func:`coopnav_mav.core.ekf.joseph_update` (one gate per row, named
 constants).
+
+The multipath's size is the filter's to judge, not the datasheet's: the receiver spec's
+sigma is only a start (a real one is off by a factor of two either way).  Every epoch the
+code rows' normalised innovation ``r = y^T S^-1 y / m`` (its mean is one when the model is
+right) moves the multipath variance scale ``lambda`` (code and phase multipath together:
+the same reflections) by a Robbins-Monro step on its logarithm,
+``ln lambda += mp_adapt_gain (min(r, MP_ADAPT_R_MAX) - 1)``, within
+``[1/MP_ADAPT_MAX, MP_ADAPT_MAX]``.  The GM states' sigma follows, and the covariance is
+rescaled as if the new scale had held all along: the multipath states' block and their
+cross-covariances by ``s^2 = lambda_new / lambda_old``, and the part of every other
+state's covariance the multipath explains, ``P_om P_mm^-1 P_mo``, by ``s^2`` too (the
+other states' error regressed on the multipath, ``o = B m + rest``: only ``B m`` grows).
+Left fixed, a multipath sigma half the true one makes the building's filter three times
+over-confident (mean NEES 8.7 over seeds 0-5 against a band of 1.4-5.3); twice the true
+one, four times over-cautious.
 """
 
 from __future__ import annotations
@@ -50,6 +65,13 @@ from coopnav_mav.core.types import GnssEpoch
 
 CLOCK_JUMP_M = 1.0e4
 """A common code innovation beyond this (33 us) is a receiver clock step, not an error."""
+MP_ADAPT_MAX = 16.0
+"""The multipath variance scale stays within ``[1/16, 16]`` (sigma a quarter to four times
+the spec's)."""
+MP_ADAPT_R_MAX = 10.0
+"""One epoch's normalised code innovation counts at most this much (an outlier the gate
+rejects must not blow the scale up)."""
+MP_KINDS = ("mp", "pmp")
 
 
 @dataclass(slots=True, eq=False)
@@ -123,14 +145,25 @@ class GnssFusion:
         self.t_epoch: float | None = None
         self.predict_only = True
         self.few_sats = False
+        self.mp_scale = 1.0  # lambda: the multipath variance over the spec's (docstring)
         fs.on_feedback(self._move_phase_refs)
 
     # ------------------------------------------------------------------------- models
+    @property
+    def mp_sigma_m(self) -> float:
+        """The code multipath's zero-elevation sigma the filter believes now (m)."""
+        return self.fs.cfg.gnss.mp_sigma_m * math.sqrt(self.mp_scale)
+
+    @property
+    def mp_phase_sigma_m(self) -> float:
+        """The phase multipath's zero-elevation sigma the filter believes now (m)."""
+        return self.fs.cfg.gnss.mp_phase_sigma_m * math.sqrt(self.mp_scale)
+
     def _code_white_extra(self, k: np.ndarray) -> np.ndarray:
         g, mode = self.fs.cfg.gnss, self.fs.cfg.multipath_mode
         if mode == "gm":
             return np.zeros_like(k)
-        var = (g.mp_sigma_m * k) ** 2
+        var = (self.mp_sigma_m * k) ** 2
         if mode == "white":
             return var
         a = process.gm_decay(g.mp_tau_s, self.epoch_dt)
@@ -142,9 +175,9 @@ class GnssFusion:
         if mode == "gm":
             return np.zeros_like(k)
         if mode == "white":
-            return g.mp_phase_sigma_m * k
+            return self.mp_phase_sigma_m * k
         a = process.gm_decay(g.mp_tau_s, self.epoch_dt)
-        return g.mp_phase_sigma_m * k * math.sqrt((1.0 + a) / max(1.0 - a, 1e-9))
+        return self.mp_phase_sigma_m * k * math.sqrt((1.0 + a) / max(1.0 - a, 1e-9))
 
     # ------------------------------------------------------------------------- update
     def admits(self, e: GnssEpoch) -> bool:
@@ -226,9 +259,11 @@ class GnssFusion:
             rvar += c.gnss.sisre_m**2
         gate = np.concatenate((np.full(m_c, c.gate_code_chi2), np.full(m_p, c.gate_phase_chi2)))
         Hcc = Hc[:, cols_c]
-        fs.score(y_code, Hcc @ es.P[np.ix_(cols_c, cols_c)] @ Hcc.T + np.diag(rvar[:m_c]))
+        S_code = Hcc @ es.P[np.ix_(cols_c, cols_c)] @ Hcc.T + np.diag(rvar[:m_c])
+        fs.score(y_code, S_code)
         res = joseph_update(es.P, H, y, rvar, gate, cols)
         es.P = res.P
+        self._adapt_multipath(y_code, S_code)
         # ambiguity-free phase residuals for next epoch's slip test, kept at the latest
         # state: the feedback hook moves them with every correction (this one and any UWB)
         kref = kph[res.accepted[m_c:]]
@@ -238,6 +273,25 @@ class GnssFusion:
         )  # fmt: skip
         fs.feedback(res.dx)
         self._bookkeeping(res, ids, kph, m_c, diag, geom, phase, code, k_mp)
+
+    def _adapt_multipath(self, y_code: np.ndarray, S_code: np.ndarray) -> None:
+        """One step of the multipath scale from this epoch's code innovations (module
+        docstring), applied to the states' sigmas and the (posterior) covariance."""
+        gain = self.fs.cfg.mp_adapt_gain
+        ok = np.isfinite(y_code)
+        if gain <= 0.0 or not np.any(ok):
+            return
+        y, S = y_code[ok], S_code[np.ix_(ok, ok)]
+        r = min(float(y @ np.linalg.solve(S, y)) / y.size, MP_ADAPT_R_MAX)
+        new = float(np.clip(self.mp_scale * math.exp(gain * (r - 1.0)),
+                            1.0 / MP_ADAPT_MAX, MP_ADAPT_MAX))  # fmt: skip
+        s2, self.mp_scale = new / self.mp_scale, new
+        es = self.fs.es
+        keys = [k for k in es.keys if isinstance(k, tuple) and k[1] in MP_KINDS]
+        if not keys:
+            return
+        es.sigma[es.indices(keys) - es.n_core] *= math.sqrt(s2)
+        es.P = rescaled(es.P, es.indices(keys), s2)
 
     def _clock_jump(self, y_code: np.ndarray) -> bool:
         """A receiver clock step (a free-running clock re-steered by whole milliseconds is
@@ -302,7 +356,7 @@ class GnssFusion:
                 continue
             self.code_rejects[s] = self.code_rejects.get(s, 0) + 1
             if self.code_rejects[s] >= c.max_code_rejects and (s, "mp") in es:
-                es.reset((s, "mp"), 0.0, c.gnss.mp_sigma_m**2)
+                es.reset((s, "mp"), 0.0, self.mp_sigma_m**2)
                 self.code_rejects[s] = 0
 
     def _slip_test(self, ids, geom, phase, code, resid_phase, use_ph, lock, k_mp, mp) -> None:
@@ -348,14 +402,15 @@ class GnssFusion:
             tau.append(tau_s)
             sig.append(sigma)
 
-        pm = c.phase_multipath_mode == "gm" and g.mp_phase_sigma_m > 0
+        s_mp, s_pmp = self.mp_sigma_m, self.mp_phase_sigma_m
+        pm = c.phase_multipath_mode == "gm" and s_pmp > 0
         for k, s in enumerate(ids):
-            if c.multipath_mode == "gm" and (s, "mp") not in es and g.mp_sigma_m > 0:
-                add((s, "mp"), g.mp_sigma_m**2, g.mp_sigma_m, g.mp_tau_s)
+            if c.multipath_mode == "gm" and (s, "mp") not in es and s_mp > 0:
+                add((s, "mp"), s_mp**2, s_mp, g.mp_tau_s)
             if c.orbit_mode == "gm" and (s, "orb") not in es and g.sisre_m > 0:
                 add((s, "orb"), g.sisre_m**2, g.sisre_m, c.orbit_tau_s)
             if has_phase[k] and pm and (s, "pmp") not in es:
-                add((s, "pmp"), g.mp_phase_sigma_m**2, g.mp_phase_sigma_m, g.mp_tau_s)
+                add((s, "pmp"), s_pmp**2, s_pmp, g.mp_tau_s)
             if has_phase[k] and (s, "amb") not in es:
                 a0 = float(carrier.ambiguity_init(phase[k], code[k]))
                 add((s, "amb"), c.amb_init_sigma_m**2, 0.0, math.inf, a0)
@@ -404,3 +459,19 @@ class GnssFusion:
         pref.resid -= (
             -pref.u @ dx[process.POS] + dx[process.CLK] + pref.m * dx[process.TROPO] + d_sat
         )
+
+
+def rescaled(P: np.ndarray, idx: np.ndarray, s2: float) -> np.ndarray:
+    """``P`` with the states ``idx`` (``m``) scaled by ``s = sqrt(s2)`` and the rest (``o``)
+    regressed on them, ``o = B m + rest`` with ``B = P_om P_mm^-1``, only ``B m`` scaled:
+    ``P_mm s2``, ``P_om s2``, ``P_oo + (s2 - 1) P_om P_mm^-1 P_mo`` (the congruence
+    ``T P T^T`` with ``T = [[I, (s - 1) B], [0, s I]]``, so still a covariance)."""
+    o = np.setdiff1d(np.arange(P.shape[0]), idx)
+    P_mm = P[np.ix_(idx, idx)]
+    P_om = P[np.ix_(o, idx)]
+    out = P.copy()
+    out[np.ix_(o, o)] += (s2 - 1.0) * P_om @ np.linalg.solve(P_mm, P_om.T)
+    out[np.ix_(o, idx)] = s2 * P_om
+    out[np.ix_(idx, o)] = s2 * P_om.T
+    out[np.ix_(idx, idx)] = s2 * P_mm
+    return 0.5 * (out + out.T)
