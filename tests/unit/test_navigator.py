@@ -199,6 +199,8 @@ def test_config_is_validated():
         NavConfig(multipath_mode="bogus")
     with pytest.raises(ValueError, match="cov_step_s"):
         NavConfig(cov_step_s=0.0)
+    with pytest.raises(ValueError, match="mp_adapt_gain"):
+        NavConfig(mp_adapt_gain=-0.1)
 
 
 def test_hypothesis_score_is_the_gaussian_log_likelihood():
@@ -223,3 +225,50 @@ def test_hypothesis_score_is_the_gaussian_log_likelihood():
     tight.score(np.array([0.5]), np.array([[1.0]]))
     wide.score(np.array([0.5]), np.array([[100.0]]))
     assert tight.score_sum < wide.score_sum
+
+
+def test_multipath_rescale_is_the_congruence_of_the_regression():
+    """:func:`gnss.rescaled` is ``T P T^T`` with ``T = [[I, (s - 1) B], [0, s I]]``,
+    ``B = P_om P_mm^-1``: the multipath states scaled by ``s``, the rest's error part the
+    multipath explains with them, what it does not explain (the Schur complement) kept."""
+    from coopnav_mav.core.nav.gnss import rescaled
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(7, 7))
+    P = A @ A.T + 0.1 * np.eye(7)
+    m, o = np.array([2, 5, 6]), np.array([0, 1, 3, 4])
+    s2 = 2.7
+    B = P[np.ix_(o, m)] @ np.linalg.inv(P[np.ix_(m, m)])
+    T = np.eye(7)
+    T[np.ix_(o, m)] = (np.sqrt(s2) - 1.0) * B
+    T[np.ix_(m, m)] *= np.sqrt(s2)
+    out = rescaled(P, m, s2)
+    np.testing.assert_allclose(out, T @ P @ T.T, rtol=1e-12, atol=1e-12)
+
+    def schur(Q):
+        return Q[np.ix_(o, o)] - Q[np.ix_(o, m)] @ np.linalg.solve(Q[np.ix_(m, m)], Q[np.ix_(m, o)])
+
+    np.testing.assert_allclose(schur(out), schur(P), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rescaled(out, m, 1.0 / s2), P, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("factor", [0.5, 2.0])
+def test_the_code_innovations_size_the_multipath(factor):
+    """A filter told a multipath sigma ``factor`` times the building's true one scales it
+    back toward the truth from its code innovations (its variance scale toward
+    ``1 / factor^2``); with the scale frozen it keeps the wrong one."""
+    sc, evs = events("building", seed=0, duration_s=40.0)
+    gnss = dataclasses.replace(
+        sc.uav_gnss,
+        mp_sigma_m=sc.uav_gnss.mp_sigma_m * factor,
+        mp_phase_sigma_m=sc.uav_gnss.mp_phase_sigma_m * factor,
+    )
+    scales = []
+    for gain in (NavConfig().mp_adapt_gain, 0.0):
+        nav = Navigator(nav_config(sc, gnss=gnss, use_uwb=False, mp_adapt_gain=gain))
+        for ev in evs:
+            nav.on_event(ev)
+        scales.append(nav.hypotheses[0].gnss.mp_scale)
+    truth = 1.0 / factor**2
+    assert abs(np.log(scales[0] / truth)) < 0.5 * abs(np.log(truth)), scales  # over halfway
+    assert scales[1] == 1.0
