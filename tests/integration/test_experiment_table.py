@@ -19,7 +19,7 @@ STRATEGY_KEYS = {
     "ugv_role", "rms_e_m", "rms_n_m", "rms_v_m", "rms_3d_m", "median_3d_m", "uwb_used",
     "runs", "anees", "anees_band", "anees_in_band", "anees_inside", "tail_low", "tail_high",
     "nees_ratio_median", "nees_ratio_in_range",
-    "pdop_gnss_median", "pdop_aug_median", "per_run",
+    "pdop_gnss_median", "pdop_aug_median", "per_run", "rms_3d_ugv_m",
 }  # fmt: skip
 
 
@@ -36,8 +36,9 @@ def tiny(tmp_path_factory):
 
 def test_json_has_exactly_the_issues_keys(tiny):
     res, _ = tiny
-    assert set(res) == {"constellation", "scenario", "runs", "duration_s", "filter_model",
-                        "strategies"}  # fmt: skip
+    assert set(res) == {"constellation", "scenario", "runs", "duration_s", "strategies",
+                        "filter_model", "filter", "range_fused", "frequencies"}  # fmt: skip
+    assert (res["filter"], res["range_fused"], res["frequencies"]) == ("single", True, None)
     assert (res["constellation"], res["scenario"], res["runs"], res["duration_s"]) == (
         "gps", "building", 2, 30.0,
     )  # fmt: skip
@@ -66,6 +67,9 @@ def test_every_strategy_flies_the_same_worlds(tiny):
     assert none["uwb_used"] == 0 and none["pdop_aug_median"] == none["pdop_gnss_median"]
     assert all(p["ugv_path_m"] is None for p in none["per_run"])
     assert parked["uwb_used"] > 0 and all(p["ugv_path_m"] < 1.0 for p in parked["per_run"])
+    # the UGV's own error: its report against its truth, metres in the building
+    assert all(0.0 < p["rms_3d_ugv_m"] < 20.0 for p in parked["per_run"])
+    assert all(p["rms_3d_ugv_m"] is None for p in none["per_run"])  # no UGV, no report
     for name in PLANNED:
         assert all(p["ugv_path_m"] > 10.0 for p in s[name]["per_run"]), name
 
@@ -87,6 +91,25 @@ def test_the_vectorised_twin_of_a_parked_run_gives_the_same_numbers():
     np.testing.assert_array_equal(a["seq"], b["seq"])
     np.testing.assert_allclose(a["err_enu_m"], b["err_enu_m"], rtol=0, atol=1e-9)
     assert a["uwb_used"] == b["uwb_used"] > 0
+
+
+def test_the_differential_row_reports_its_fixes_and_the_range_can_be_left_out():
+    """``--filter differential``: each solution's fix state and baseline error per run, the
+    fix figures pooled; ``--no-range`` fuses no range (the same world otherwise)."""
+    cfg = table.TableConfig("gps", "building", 1, 6, 20.0, ("parked",), filter="differential")
+    with_range, results = table.run_table(cfg, workers=1)
+    r = results[0]
+    assert set(np.unique(r["fix_state"])) <= {"single", "float", "fixed"}
+    assert np.any(r["fix_state"] != "single")  # the UGV's raw GNSS is used
+    diff = r["fix_state"] != "single"
+    assert np.all(np.isfinite(r["baseline_err_m"][diff]))
+    row = with_range["strategies"]["parked"]
+    assert {"fix_rate", "wrong_fix_share", "fixed_epochs", "wrong_fixes"} <= set(row)
+    assert row["uwb_used"] > 0
+    cfg = table.TableConfig("gps", "building", 1, 6, 20.0, ("parked",), filter="differential",
+                            use_range=False)  # fmt: skip
+    without, _ = table.run_table(cfg, workers=1)
+    assert without["range_fused"] is False and without["strategies"]["parked"]["uwb_used"] == 0
 
 
 @pytest.mark.slow

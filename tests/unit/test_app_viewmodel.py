@@ -26,7 +26,7 @@ def run():
     from sitl_sim.world import World
 
     sc = load_scenario("building", seed=4, duration_s=12.0)
-    w, feed, vb = World(sc, 4), CompanionFeed(companion_config()), ViewBuilder("feasible")
+    w, feed, vb = World(sc, 4), CompanionFeed(companion_config(differential="auto")), ViewBuilder("feasible")
     comp = feed.companion
     views = []
     for ep in drive(feed, (w.step() for _ in range(w.n_ticks))):
@@ -87,3 +87,15 @@ def test_the_health_says_how_consistent_the_filter_is_against_the_truth(run):
     vb = ViewBuilder()  # no truth: nothing claimed
     v = vb.build(comp, epoch=None, links=(), ugv_mode="", ugv_armed=False, status="", elapsed_s=0.0)
     assert v.health.consistency == "" and math.isnan(v.health.nees_mean)
+
+
+def test_the_view_carries_the_solutions_relative_solution(run):
+    """With the differential filter on, the building's double differences
+    from the first epoch (float there), and the view shows the solution's own figures."""
+    comp, _, views, _ = run
+    sol = comp.last_solution
+    assert comp.cfg.nav.differential == "auto" and sol.fix_state in ("float", "fixed")
+    r = views[-1].rtk
+    assert (r.fix_state, r.fixed_count) == (sol.fix_state, sol.fixed_count)
+    np.testing.assert_array_equal(r.baseline_enu_m, sol.baseline_enu_m)
+    assert r.ratio == sol.fix_ratio or (math.isnan(r.ratio) and math.isnan(sol.fix_ratio))

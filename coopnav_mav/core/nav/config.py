@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from coopnav_mav.core.atmosphere import STD_REL_HUMIDITY
 from coopnav_mav.core.ekf import CHI2_1DOF_P999
+from coopnav_mav.core.enums import DIFFERENTIAL_MODES
 from coopnav_mav.core.sensor_specs import (
     OPEN_SKY_GNSS,
     ClockSpec,
@@ -56,6 +57,18 @@ class NavConfig:
     * ``mp_adapt_gain``: how fast the code innovations rescale the multipath sigma (a step
       on its log variance per epoch; 0: the spec's sigma, fixed;
       :mod:`coopnav_mav.core.nav.gnss`).
+
+    Differential positioning between the vehicles (:mod:`coopnav_mav.core.nav.differential`):
+
+    * ``differential``: ``auto`` -- double differences with the UGV's raw GNSS as a moving
+      base at every epoch it arrives, integer ambiguities fixed -- or ``off`` (the
+      single-receiver filter alone; the library's default, the app's ``--differential``
+      defaults to ``auto``);
+    * ``ar_ratio``, ``ar_min_success_rate``: the fix's ratio test and bootstrapped success
+      rate (:mod:`coopnav_mav.core.rtk.ambiguity`); ``ar_hold``: fix-and-hold;
+      ``ar_range_check``: a fix the epoch's UWB range disagrees with by more than 3 sigma is
+      refused; ``ar_fixed_sigma_m``: a fixed baseline whose own 3-D sigma is larger is no
+      fixed solution (kept float).
     """
 
     imu: ImuSpec = field(default_factory=ImuSpec)
@@ -106,6 +119,13 @@ class NavConfig:
     max_code_rejects: int = 3
     code_sigma_scale: float = 1.0
     mp_adapt_gain: float = 0.05
+    # differential positioning between the vehicles (docstring; nav/differential.py)
+    differential: str = "off"
+    ar_ratio: float = 3.0
+    ar_min_success_rate: float = 0.99
+    ar_hold: bool = True
+    ar_range_check: bool = True
+    ar_fixed_sigma_m: float = 0.05
 
     def __post_init__(self) -> None:
         for name, val, allowed in (
@@ -114,17 +134,24 @@ class NavConfig:
             ("phase_multipath_mode", self.phase_multipath_mode, PHASE_MULTIPATH_MODES),
             ("orbit_mode", self.orbit_mode, ORBIT_MODES),
             ("uwb_anchor_mode", self.uwb_anchor_mode, ANCHOR_MODES),
+            ("differential", self.differential, DIFFERENTIAL_MODES),
         ):
             if val not in allowed:
                 raise ValueError(f"NavConfig.{name}: {val!r} is not one of {', '.join(allowed)}")
         for name in ("cov_step_s", "uwb_curv_tau_s", "uwb_anchor_decorr_s",
-                     "pv_accel_psd_m2ps3", "code_sigma_scale"):  # fmt: skip
+                     "pv_accel_psd_m2ps3", "code_sigma_scale", "ar_fixed_sigma_m"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
         if not (math.isfinite(self.mp_adapt_gain) and self.mp_adapt_gain >= 0):
             raise ValueError(
                 f"NavConfig.mp_adapt_gain: must be a finite number >= 0, got {self.mp_adapt_gain!r}"
+            )
+        if not (math.isfinite(self.ar_ratio) and self.ar_ratio >= 1.0):
+            raise ValueError(f"NavConfig.ar_ratio: must be a number >= 1, got {self.ar_ratio!r}")
+        if not 0.0 <= self.ar_min_success_rate < 1.0:
+            raise ValueError(
+                f"NavConfig.ar_min_success_rate: must be in [0, 1), got {self.ar_min_success_rate!r}"
             )
         if not (isinstance(self.min_sats_init, int) and self.min_sats_init >= 4):
             raise ValueError(
