@@ -14,7 +14,7 @@ Clocks:
   and applied before the next step (:class:`WorldView`); the world applies them at its
   next GNSS epoch anyway.
 * ``--clock lockstep`` runs as fast as the CPU allows but steps past GNSS epoch ``k`` only
-  after the companion answered it (docs/architecture.md; :mod:`sitl_sim.lockstep`).  It
+  after the companion answered it (docs/protocol.md; :mod:`sitl_sim.lockstep`).  It
   first waits for the companion to appear on both links.  No answer within
   ``--lockstep-timeout`` -> one line on stderr, exit status 3.
 
@@ -46,6 +46,10 @@ EXIT_OK = 0
 EXIT_RUNTIME = 1
 EXIT_USAGE = 2
 HEARTBEAT_PERIOD_S = 1.0
+ANNOUNCE_PERIOD_S = 30.0  # the scenario's STATUSTEXT: at start, then this often (wall time)
+STATUSTEXT_MAX = 50  # MAVLink's STATUSTEXT text field
+SEVERITY_INFO = 6  # MAV_SEVERITY_INFO
+MASK_KEYS = ("site.", "site__", "uav.", "uav__")  # --set keys that change the sky's mask
 MAX_LAG_S = 0.5  # realtime: further behind than this, re-anchor the clock instead of bursting
 WAIT_SLICE_S = 0.2  # longest blocking wait, so SIGINT/SIGTERM are seen promptly
 LOOKAHEAD_TICKS = 5  # realtime: how far the world is computed ahead of the wall clock
@@ -56,22 +60,37 @@ YIELD_AFTER_IMU_S = 3e-4
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         prog="coopnav-sim",
+        usage="coopnav-sim [-h] --uav URL --ugv URL [options]\n"
+        "       coopnav-sim generate [-h] [options]   (a data set, no network: generate --help)",
         description="Serve the simulated UAV (system 1) and UGV (system 2) over MAVLink 2. "
         "To write a data set without any network instead: coopnav-sim generate --help.",
     )
     p.add_argument("--uav", required=True, metavar="URL", help="UAV link (mavutil string)")
     p.add_argument("--ugv", required=True, metavar="URL", help="UGV link (mavutil string)")
-    p.add_argument("--scenario", default="urban-canyon", help="preset name or .toml path")
+    p.add_argument("--scenario", default="urban-canyon", metavar="NAME|FILE.toml",
+                   help="a preset (urban-canyon, building, open-sky) or a scenario file "
+                   "(default urban-canyon)")  # fmt: skip
     p.add_argument("--constellation", default=None,
                    help="replace the scenario's: gps, gnss or system letters (G,E)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds to run")
-    p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X", help="realtime factor")
-    p.add_argument("--signing-key", default=None, metavar="HEX|FILE")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="draws the place, the time and every error (default 0)")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds to run (default: the scenario's duration_s)")  # fmt: skip
+    p.add_argument("--clock", choices=SIM_CLOCKS, default="realtime",
+                   help="realtime: paced by --speed; lockstep: each GNSS epoch waits for the "
+                   "companion's answer, as fast as the CPU allows (default realtime)")  # fmt: skip
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="times real time, with --clock realtime (default 1)")  # fmt: skip
+    p.add_argument("--signing-key", default=None, metavar="HEX|FILE",
+                   help="sign what it sends and take only signed commands: 64 hex digits or a "
+                   "file holding them (default: no signing)")  # fmt: skip
     p.add_argument("--tlog", default=None, metavar="FILE", help="record every frame in and out")
-    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S")
-    p.add_argument("--startup-timeout", type=float, default=None, metavar="S")
+    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S",
+                   help="lockstep: exit (status 3) when an epoch's answer takes longer "
+                   "(default 10)")  # fmt: skip
+    p.add_argument("--startup-timeout", type=float, default=None, metavar="S",
+                   help="exit (status 3) when no companion is heard on both links within S "
+                   "seconds (default 30)")  # fmt: skip
     p.add_argument("--stats", default=None, metavar="FILE", help="write link counters (JSON)")
     p.add_argument("--rinex", default=None, metavar="DIR",
                    help="write RINEX observations, navigation and truth files here")  # fmt: skip
@@ -79,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace one scenario value, e.g. ugv.initial_mode=GUIDED, "
                    "ugv.initial_armed=true (a TOML value; anything else is a string)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no summary line at exit")
+    p.add_argument("--check", action="store_true",
+                   help="only check the scenario and the options (exit 0, or 2 with one line)")  # fmt: skip
     p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
                    help="stop when process PID ends, however it ends (coopnav demo's)")  # fmt: skip
     return p
@@ -91,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.parent_pid is not None:
             exit_with_parent(args.parent_pid)
         sim = _setup(args)
+        if sim is None:  # --check: all is well
+            return EXIT_OK
     except SystemExit as exc:  # the parser has printed its one line (or --help)
         return int(exc.code or 0)
     except UserError as exc:
@@ -146,7 +169,7 @@ def _setting(text: str) -> tuple[str, object]:
         return key.strip(), value.strip()
 
 
-def _setup(args) -> Simulation:
+def _setup(args) -> Simulation | None:
     from coopnav_mav.link.signing import SigningKeyError, parse_key
     from coopnav_mav.link.transports import LinkError, parse_url
     from sitl_sim.lockstep import DEFAULT_TIMEOUT_S, STARTUP_TIMEOUT_S
@@ -173,6 +196,8 @@ def _setup(args) -> Simulation:
     overrides |= dict(_setting(s) for s in args.set)
     try:
         scenario = load_scenario(args.scenario, seed=args.seed, **overrides)
+        if args.check:
+            return None
         world = World(scenario, args.seed)
     except ValueError as exc:  # ScenarioError is a ValueError
         raise UserError(str(exc).splitlines()[0]) from None
@@ -191,6 +216,7 @@ def _setup(args) -> Simulation:
         world,
         args.uav,
         args.ugv,
+        announce=scenario_note(args.scenario, args.seed, overrides),
         clock=args.clock,
         speed=args.speed,
         signing_key=key,
@@ -201,6 +227,16 @@ def _setup(args) -> Simulation:
         quiet=args.quiet,
         rinex=rinex,
     )
+
+
+def scenario_note(scenario: str, seed: int, overrides: dict) -> str | None:
+    """The STATUSTEXT that names the scenario on the UAV link (a log's reader draws its sky
+    mask from it: ``coopnav replay``), or None when it cannot say it truly in 50
+    characters or an override changed the mask."""
+    text = f"coopnav-sim: scenario {scenario} seed {seed}"
+    if len(text) > STATUSTEXT_MAX or any(k.startswith(MASK_KEYS) for k in overrides):
+        return None
+    return text
 
 
 class WorldView:
@@ -344,6 +380,7 @@ class Simulation:
         stats_path: str | None = None,
         quiet: bool = False,
         rinex=None,
+        announce: str | None = None,
     ):
         from coopnav_mav.link.codec import Codec
         from coopnav_mav.link.tlog import TlogWriter
@@ -359,6 +396,8 @@ class Simulation:
         self.stats_path = stats_path
         self.quiet = quiet
         self.rinex = rinex  # a RinexRecorder (sitl_sim.rinex), closed with the simulation
+        self.announce = announce  # the scenario's STATUSTEXT (scenario_note)
+        self._next_announce = -math.inf
         self.stop_requested = False
         self.gate = EpochGate()
         self.epochs = 0
@@ -476,6 +515,10 @@ class Simulation:
         for ep in self.endpoints:
             ep.send_heartbeat()
             ep.send_system_time(t_gps_s)
+        now = time.monotonic()
+        if self.announce is not None and now >= self._next_announce:
+            self.uav.statustext(self.announce, severity=SEVERITY_INFO)
+            self._next_announce = now + ANNOUNCE_PERIOD_S
 
     def run(self) -> None:
         from coopnav_mav.core.types import SimStatus

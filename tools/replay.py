@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
@@ -120,6 +121,39 @@ def recorded_strategy(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAM
     return ""
 
 
+SCENARIO_NOTE = re.compile(r"^coopnav-sim: scenario (\S+) seed (-?\d+)$")
+"""The simulator's STATUSTEXT naming its scenario (``sitl_sim.mavsim.scenario_note``)."""
+
+
+def recorded_scenario(records: Iterable[Record], limit: int = RECORDED_SCAN_FRAMES):
+    """``(scenario, seed)`` as the simulator's STATUSTEXT names them in the log's first
+    ``limit`` frames, or None (a log of real vehicles, or a scenario it could not name)."""
+    codec, frames = _frames(records)
+    statustext = codec.m.MAVLINK_MSG_ID_STATUSTEXT
+    for n, fr in enumerate(frames, 1):
+        if fr.msgid == statustext and fr.compid != COMPANION_COMPID:
+            for item in codec.decode(fr):
+                text = getattr(item, "text", "")
+                text = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
+                m = SCENARIO_NOTE.match(text.rstrip("\x00").strip())
+                if m:
+                    return m.group(1), int(m.group(2))
+        if n >= limit:
+            break
+    return None
+
+
+def scenario_mask(scenario: str, seed: int):
+    """The sky mask of a simulated run: the scenario resolved with its seed (the wall's or
+    street's azimuth is drawn from it).  A :class:`UserError` when it cannot be loaded."""
+    from sitl_sim.scenario import load_scenario
+
+    try:
+        return load_scenario(scenario, seed=seed).mask
+    except ValueError as exc:  # ScenarioError
+        raise UserError(str(exc).splitlines()[0]) from None
+
+
 def recorded_run(
     records: Iterable[Record], *, frame: LocalFrame | None = None, mask: Mask | None = None
 ) -> ReplayResult:
@@ -155,6 +189,7 @@ def run_companion(
     signing_key: bytes | None = None,
     keep_outputs: bool = False,
     on_epoch: Callable[[object], None] | None = None,
+    mask=None,
 ) -> ReplayResult:
     """Replay one log's records through the live app's input path without its sockets.
 
@@ -168,7 +203,7 @@ def run_companion(
     otherwise), so our own lockstep log gives the live run's solution and summary exactly.
     What the live companion sent (component 191) is never an input.  ``on_epoch(feed)``
     after each epoch's end (the dashboard); ``keep_outputs``: every output in
-    :attr:`ReplayResult.outputs`."""
+    :attr:`ReplayResult.outputs`; ``mask``: the sky mask of the record (its sky plot)."""
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.epochs import EVENT_TYPES
     from coopnav_mav.core.feed import CompanionFeed
@@ -181,20 +216,21 @@ def run_companion(
         cfg = config
     else:
         cfg = replace(config, planner=replace(config.planner, strategy=strategy))
-    feed = CompanionFeed(cfg)
+    feed = CompanionFeed(cfg, mask=mask)
     codec, frames = _frames(records, signing_key)
     vehicles = codec.vehicles
     inputs = (*EVENT_TYPES, SimStatus)
-    n_in = n_out = acks = gotos = 0
+    n_in = n_out = acks = gotos = epochs = 0
     recorded = ""
     outputs: list | None = [] if keep_outputs else None
 
     def release(rels) -> None:
-        nonlocal gotos
+        nonlocal gotos, epochs
         for rel in rels:
             outs = feed.release(rel)
             if outs is None:
                 continue
+            epochs += 1
             gotos += sum(type(o) is UgvGoto for o in outs)
             if outputs is not None:
                 outputs.extend(outs)
@@ -228,6 +264,7 @@ def run_companion(
         rejected=dict(rejected),
         waypoints_sent=gotos,
         strategy=cfg.strategy,
+        epochs=epochs,
     )
     return ReplayResult(feed.record.build(), counters, "replayed", recorded,
                         Counter(codec.counters), outputs)  # fmt: skip
@@ -257,8 +294,13 @@ def _speed(text: str) -> float | None:
 
 def _add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG", help="tlog or DataFlash .bin file(s)")
-    p.add_argument("--report", metavar="DIR", help="write the figures and summary.json here")
-    p.add_argument("--json", metavar="FILE", help="write the log summaries and run summaries")
+    p.add_argument("--report", metavar="DIR",
+                   help="write the figures and summary.json here (default: none)")  # fmt: skip
+    p.add_argument("--export", metavar="DIR",
+                   help="write the replayed run for other viewers: MCAP (Foxglove, "
+                   "PlotJuggler), RTKLIB .pos, GeoJSON and CSV (default: none)")  # fmt: skip
+    p.add_argument("--json", metavar="FILE",
+                   help="write the log summaries and run summaries (default: none)")  # fmt: skip
     p.add_argument(
         "--speed", type=_speed, default=None, metavar="X|max",
         help="replay at X times real time, or max (default) as fast as the CPU allows",
@@ -274,7 +316,14 @@ def _add_args(p: argparse.ArgumentParser) -> None:
                    help="the filter's double differences with the UGV's raw GNSS, as "
                         "coopnav run --differential (default: the config file's, else auto)")  # fmt: skip
     p.add_argument("--config", metavar="FILE.toml",
-                   help="filter, planner, companion settings (as coopnav run --config)")  # fmt: skip
+                   help="filter, planner, companion settings (as coopnav run --config; "
+                   "default: the built-in defaults)")  # fmt: skip
+    p.add_argument("--scenario", metavar="NAME|FILE.toml",
+                   help="the simulated run's scenario, for the sky plot's mask (default: the "
+                   "one the simulator names in the log, if it does)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="with --scenario: its seed, which draws the wall's or street's azimuth "
+                   "(default 0)")  # fmt: skip
 
 
 DESCRIPTION = "Summarise logs and replay them through the companion."
@@ -308,6 +357,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_writable(args.json)
         check_dir_writable(args.report)
+        if args.export is not None:
+            from coopnav_mav.export import check_export
+
+            check_export(args.export)
         if args.config:
             try:
                 companion_config(args.config)  # a bad file: one line before any log is read
@@ -335,7 +388,7 @@ def _run(args: argparse.Namespace) -> int:
             continue
         out.print(render(s))
         entries.append({"path": s.path, "summary": s.to_json(), "mode": None, "run": None,
-                        "report": [], "notes": []})  # fmt: skip
+                        "report": [], "export": [], "notes": []})  # fmt: skip
         if s.companion_ready:
             ready.append(s)
     if ready:
@@ -352,20 +405,34 @@ def _replay_all(args, ready: list[LogSummary], by_path: dict, out) -> None:
         raise UserError(str(exc)) from None
     dash = _Dashboard(out) if args.dashboard else None
     bar = progress(sys.stderr.isatty() and dash is None, total, "replay", unit="bytes")
+    lines: list[str] = []  # printed once the bar (or the dashboard) is gone
     try:
         with bar as advance:
             for s in ready:
-                _replay_one(args, s, by_path[s.path], dash, advance, out, len(ready) > 1)
+                lines += _replay_one(args, s, by_path[s.path], dash, advance, len(ready) > 1)
     finally:
         if dash is not None:
             dash.stop()
+    for line in lines:
+        out.print(line, soft_wrap=True)
 
 
-def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool) -> None:
+def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> list[str]:
+    """Replay one log into its entry ``e``; the lines to print about it."""
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.runrecord import run_summary
 
     recorded = recorded_strategy(TlogReader(s.path))
+    mask, why = None, ""
+    named = (args.scenario, args.seed or 0) if args.scenario else recorded_scenario(
+        TlogReader(s.path))  # fmt: skip
+    if named is not None:
+        try:
+            mask = scenario_mask(*named)
+        except UserError as exc:
+            why = f"the mask of scenario {named[0]} (seed {named[1]}): {exc}"
+    else:
+        why = "the log does not name its scenario (give --scenario and --seed for the mask)"
     strategy = args.strategy or recorded or None
     role = args.ugv_role
     if strategy == NO_STRATEGY:  # the recorded companion planned nothing
@@ -377,8 +444,11 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool)
     on_epoch = dash.epoch if dash is not None else None
     # the file and the strategy through the app's own merge (the objective follows)
     cfg = companion_config(args.config, strategy, ugv_role=role, differential=args.differential)
-    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch)
+    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch,
+                        mask=mask)  # fmt: skip
     rec = res.record
+    if args.report and mask is None:
+        e["notes"].append(f"sky.png without a mask: {why}")
     if args.strategy:
         e["notes"].append(strategy_note(args.strategy, res.recorded_strategy))
     if rec.n_epochs == 0:
@@ -392,12 +462,21 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, out, several: bool)
         files = write_report(rec, d, summary=e["run"])
         e["report"] = list(files.written)
         e["notes"] += [f"{k} not drawn: {why}" for k, why in files.skipped.items()]
-    if e["run"] is not None:
-        out.print(f"{s.path}: {res.mode} run: {run_line(e['run'], rec.n_epochs)}", soft_wrap=True)
-    for note in e["notes"]:
-        out.print(f"{s.path}: {note}", soft_wrap=True)
+    if args.export and rec.n_epochs:
+        from coopnav_mav.export import write_export
+
+        d = os.path.join(args.export, Path(s.path).stem) if several else args.export
+        ex = write_export(rec, d)
+        e["export"] = list(ex.written)
+        e["notes"] += [f"{k} not exported: {why}" for k, why in ex.skipped.items()]
+    lines = [f"{s.path}: {note}" for note in e["notes"]]
     if e["report"]:
-        out.print(f"{s.path}: report in {os.path.dirname(e['report'][0])}", soft_wrap=True)
+        lines.append(f"{s.path}: report in {os.path.dirname(e['report'][0])}")
+    if e.get("export"):
+        lines.append(f"{s.path}: export in {os.path.dirname(e['export'][0])}")
+    if e["run"] is not None:
+        lines.append(f"{s.path}: {res.mode} run: {run_line(e['run'])}")
+    return lines
 
 
 class _Dashboard:
@@ -415,7 +494,7 @@ class _Dashboard:
     def epoch(self, feed) -> None:
         self.epochs += 1
         view = self.views.build(
-            feed.companion, epoch=None, links=(), ugv_mode="(recorded)", ugv_armed=True,
+            feed.companion, epoch=None, links=(), ugv_mode="as recorded", ugv_armed=None,
             status=f"replay: epoch {self.epochs}", elapsed_s=0.0,
             truth=feed.truth.get(feed.vehicle),
         )  # fmt: skip
@@ -425,21 +504,11 @@ class _Dashboard:
         self.live.stop()
 
 
-def run_line(summary: dict, n_epochs: int) -> str:
-    """One line of a run summary (the JSON's numbers, rounded for reading)."""
+def run_line(summary: dict) -> str:
+    """One line of a run summary, in words (:func:`coopnav_mav.ui.summary.summary_line`)."""
+    from coopnav_mav.ui.summary import summary_line
 
-    def f(x, fmt=".2f"):
-        return "-" if x is None else format(x, fmt)
-
-    rms = summary["rms_enu_m"]
-    return (
-        f"{n_epochs} epochs over {summary['duration_s']:.0f} s, strategy {summary['strategy']}; "
-        f"RMS E/N/U {'/'.join(f(v) for v in rms) if rms else '- (no truth)'} m; "
-        f"PDOP median GNSS {f(summary['pdop_gnss_median'])}, "
-        f"augmented {f(summary['pdop_aug_median'])}; "
-        f"UWB used {summary['uwb_used']}, rejected {summary['uwb_rejected']}; "
-        f"UGV path {summary['ugv_path_m']:.1f} m"
-    )
+    return summary_line(summary)
 
 
 if __name__ == "__main__":
