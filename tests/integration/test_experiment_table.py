@@ -73,8 +73,12 @@ def test_every_strategy_flies_the_same_worlds(tiny):
     # the UGV's own error: its report against its truth, metres in the building
     assert all(0.0 < p["rms_3d_ugv_m"] < 20.0 for p in parked["per_run"])
     assert all(p["rms_3d_ugv_m"] is None for p in none["per_run"])  # no UGV, no report
-    for name in PLANNED:
-        assert all(p["ugv_path_m"] > 10.0 for p in s[name]["per_run"]), name
+    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (seed 4: the
+        # UAV's track sweeps past the UGV's start for most of the 30 s)
+        for p in s[name]["per_run"]:
+            held = p["keepout_steps"].get("holding", 0)
+            assert p["ugv_path_m"] > 10.0 or held >= 10, (name, p["seed"], held)
+            assert p["keepout_violation_s"] == 0.0, (name, p["seed"])
 
 
 def test_figures_are_written(tiny):
@@ -170,8 +174,10 @@ def test_bad_flags_give_one_line_and_exit_2(flags, capsys, tmp_path):
 
 def test_regional_drives_toward_its_target_in_closed_loop():
     """Eq. 19-20 as printed step away from the grid's best point; ours toward it: over 20
-    epochs the UGV's reported position closes on the planner's target by about 1 m each
-    (seed 0 starts the UGV ~110 m out, clear of the ~80 m keep-out radius in force). The
+    epochs the UGV's reported position closes on the planner's target (seed 0 starts the UGV
+    ~110 m out, clear of the ~80 m keep-out radius in force). It drives at 1 m/s, its route
+    bending round the building in its way, so the straight-line distance closes by about
+    0.7 m an epoch: the sign is the test (Eq. 19-20 as printed would open it). The
     filter is given the scenario's models: this is a test of the planner's step, and with
     mismatched models the filter's first solutions hold the UGV still for two epochs."""
     job = table.Job("building", "gps", 0, 21.0, "regional", record=True, filter_model="matched")
@@ -179,7 +185,7 @@ def test_regional_drives_toward_its_target_in_closed_loop():
     ok = np.isfinite(r.planner_target_enu_m).all(axis=1) & np.isfinite(r.ugv_pos_enu_m).all(axis=1)
     d = np.hypot(*(r.planner_target_enu_m[ok, :2] - r.ugv_pos_enu_m[ok, :2]).T)
     assert ok.sum() >= 15
-    assert d[-1] < d[0] - 0.7 * (ok.sum() - 1)
+    assert d[-1] < d[0] - 0.5 * (ok.sum() - 1)
 
 
 def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
@@ -195,7 +201,9 @@ def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(planning, "plan_steps", spy)
-    table.fly(table.Job("building", "gps", 4, 15.0, "feasible"))
+    # seed 5: the UGV drives from the start (on seed 4 the keep-out holds it while the UAV
+    # passes, and there is no travel to space the lines of sight by)
+    table.fly(table.Job("building", "gps", 5, 15.0, "feasible"))
     assert len(seen) >= 10
     last = seen[-1]
     assert last["P_pos_enu_m2"].shape == (3, 3)
