@@ -30,7 +30,7 @@ from testkit import sim_child
 pytestmark = pytest.mark.integration
 
 BACKENDS = ["pymavlink", "mavsdk"]
-LOCKSTEP = ("--scenario", "building", "--seed", "4", "--clock", "lockstep")
+LOCKSTEP = ("--scenario", "building", "--seed", "7", "--clock", "lockstep")
 SET_MODE, ARM, REPOSITION = 176, 400, 192
 MAVSDK_RETRIES = 3  # MavlinkCommandSender::DEFAULT_RETRIES
 
