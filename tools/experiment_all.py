@@ -9,8 +9,10 @@ step                                       JSON                                 
 ``fig2``: pdop-reduction, 1000 runs        ``fig2_pdop_reduction.json``           ``fig2_pdop_reduction.png``
 ``uwb-gain``: parked UGV, with/without     ``uwb_gain.json``                      --
 ``uwb-indoor``: the TU Chemnitz data       ``uwb_indoor.json``                    ``uwb_indoor.png``
-``tables``: Tables 1-2, GPS and GNSS,      ``table_{gps,gnss}_{building,urban-    ``table_<c>_<s>_<figure>.png``
-building and urban canyon                  canyon}.json``                         (Figs. 9-13)
+``tables``: :data:`TABLES`: Tables 1-2,    ``table_<c>_<s>.json``                 ``table_<c>_<s>_<figure>.png``
+GPS and GNSS, building and urban canyon;                                          (Figs. 9-13)
+GPS also the paper's regime, two UGVs and
+the mapped street
 =========================================  =====================================  ==============
 
 and ``all.json``: the options and each step's wall time.  ``--only`` runs a subset.  Then
@@ -32,6 +34,15 @@ from coopnav_mav.cliutil import UserError, check_writable, positive_int
 from .outputs import check_dir_writable, make_dir, write_json
 
 STEPS = ("fig2", "uwb-gain", "uwb-indoor", "tables")
+TABLES = (
+    *(("gps", s) for s in ("building", "urban-canyon", "paper-building", "paper-canyon",
+                           "building-two-ugvs", "map-street")),
+    ("gnss", "building"),
+    ("gnss", "urban-canyon"),
+)  # fmt: skip
+"""(constellation, scenario) of each table ``all`` flies: the paper's Tables 1 (GPS) and 2
+(multi-GNSS) in both scenarios; with GPS, the paper's regime, two UGVs and the mapped
+street too (the multi-GNSS of those would double the run for little news)."""
 DEFAULT_DATA = os.path.join("tests", "data", "uwb")
 
 
@@ -138,11 +149,8 @@ def run_all(args: argparse.Namespace) -> dict:
     if "uwb-indoor" in args.only:
         step("uwb-indoor", lambda: _uwb_indoor(args, res_dir, img_dir))
     if "tables" in args.only:
-        from .table import CONSTELLATIONS, SCENARIOS
-
-        for c in CONSTELLATIONS:
-            for s in SCENARIOS:
-                step(f"table_{c}_{s}", lambda c=c, s=s: _table(args, c, s, res_dir, img_dir, prog))
+        for c, s in TABLES:
+            step(f"table_{c}_{s}", lambda c=c, s=s: _table(args, c, s, res_dir, img_dir, prog))
     out = {
         "steps": timing,
         "total_s": round(sum(timing.values()), 1),

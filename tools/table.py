@@ -303,7 +303,11 @@ def _result(job: Job, sc, comp, rows: list[tuple], record) -> dict:
         "fix_state": np.array([r[8] for r in rows], dtype=str),
         "baseline_err_m": col(9),
         "ugv_err_m": col(10),
-        "ugvs_true_enu_m": np.array([r[11] for r in rows], dtype=float).reshape(k, -1, 3),
+        "ugvs_true_enu_m": np.array([r[11] for r in rows], dtype=float).reshape(
+            k,
+            len(comp.cfg.ugvs),
+            3,  # (k, -1, 3) cannot shape a run without a solution
+        ),
         "keepout_radius_m": float(comp.cfg.planner.keepout_radius_m),
         "epoch_s": 1.0 / float(sc.gnss_hz),
         "uwb_used": int(c["uwb_used"]),
