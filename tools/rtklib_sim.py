@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coopnav_mav.core import atmosphere
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_tools.rtklib import Option, find_rnx2rtkp, options_text  # noqa: F401 (re-exported)
 from coopnav_tools.rtklib import rnx2rtkp as run  # the one runner
@@ -47,8 +48,9 @@ COMMON = (
     Option("pos1-dynamics", "off", "the rover solved afresh each epoch; RTKLIB's constant-"
            "acceleration model drew tens-of-metre innovations and wrong fixes on the UAV"),
     Option("pos1-tidecorr", "off", "the simulated Earth has no tides"),
-    Option("pos1-tropopt", "saas", "Saastamoinen, the simulator's model (RTKLIB's humidity "
-           "and mapping differ slightly)"),
+    Option("pos1-tropopt", "saas", "Saastamoinen, the simulator's model, in single point "
+           "(RTKLIB's humidity and mapping differ slightly); the relative modes of 2.4.3 "
+           "apply only the hydrostatic delay whatever this says (relative_error_enu_m)"),
     Option("pos1-sateph", "brdc", "nav.rnx: the true orbits and clocks as broadcast records"),
     Option("pos2-armode", "continuous", "RTKLIB's default: no fix fed back into the filter"),
     Option("pos2-gloarmode", "on", "GLONASS integers too: the simulator has no inter-channel "
@@ -147,21 +149,30 @@ def spp_figures(sol: Solutions, truth: Solutions) -> dict:
             "spp_max_m": float(err.max())}  # fmt: skip
 
 
-def baseline_figures(sol: Solutions, rover: Solutions, base: Solutions, skip_s: float) -> dict:
-    """An RTK run (ENU baselines) against the true relative vector, after ``skip_s``."""
-    ri, bi = rover.index(), base.index()
-    keep = [t for t in base.times if t in ri][int(round(skip_s)) :]
-    si = sol.index()
-    err, q = [], []
-    for t in keep:
+def baseline_errors_enu_m(sol: Solutions, rover: Solutions, base: Solutions, skip_s: float):
+    """An RTK run's (ENU baselines) epochs after ``skip_s`` that have a solution: their
+    indices among the base's epochs, the solution minus the true relative vector ``(n, 3)``
+    m in the base's local ENU frame, and RTKLIB's Q."""
+    ri, bi, si = rover.index(), base.index(), sol.index()
+    skip = int(round(skip_s))
+    rows = [(k, t) for k, t in enumerate(base.times) if t in ri][skip:]
+    ks, err, q = [], [], []
+    for k, t in rows:
         if t not in si:
             continue
         p_b = base.xyz[bi[t]]
         lat, lon, _ = ecef2lla(p_b)
         true_enu = R_enu2ecef(float(lat), float(lon)).T @ (rover.xyz[ri[t]] - p_b)
-        err.append(np.linalg.norm(sol.xyz[si[t]] - true_enu))
+        ks.append(k)
+        err.append(sol.xyz[si[t]] - true_enu)
         q.append(sol.q[si[t]])
-    return _figures(np.array(err), np.array(q) == 1, len(keep))
+    return np.array(ks, dtype=int), np.array(err).reshape(-1, 3), np.array(q), len(rows)
+
+
+def baseline_figures(sol: Solutions, rover: Solutions, base: Solutions, skip_s: float) -> dict:
+    """An RTK run (ENU baselines) against the true relative vector, after ``skip_s``."""
+    _, err, q, epochs = baseline_errors_enu_m(sol, rover, base, skip_s)
+    return _figures(np.linalg.norm(err, axis=1), q == 1, epochs)
 
 
 def _figures(err: np.ndarray, fixed: np.ndarray, epochs: int) -> dict:
@@ -201,6 +212,86 @@ def evaluate(run_dir: Path, scenario, skip_s: float = 60.0, work: Path | None = 
         pos = run(options_text(opts), [d / "uav.obs", d / "ugv.obs", nav], work / f"{mode}.pos")
         out[mode] = baseline_figures(read_pos(pos), truth["uav"], truth["ugv"], skip_s)
     return out
+
+
+RTKLIB_PHASE_SIGMA_M = (0.003, 0.003)
+"""``stats-errphase``, ``stats-errphaseel`` of :data:`COMMON`: RTKLIB's undifferenced phase
+variance ``a^2 + b^2 / sin^2(el)`` (rtkpos.c ``varerr``), the weights of
+:func:`relative_error_enu_m`."""
+
+
+def relative_error_enu_m(dataset, epochs, el_mask_rad: float) -> np.ndarray:
+    """The error a fixed relative solution of RTKLIB 2.4.3 must have on a simulated run, from
+    the run's own error terms, per epoch of ``epochs`` (indices of the UGV's GNSS epochs):
+    ``(len(epochs), 3)`` metres in the UGV's local ENU frame (NaN where fewer than four
+    satellites are common).
+
+    With the integers right, the fixed position solves the double-differenced carriers
+    ``DD(Phi) = DD(r) + DD(e)`` by weighted least squares, so its error is
+    ``dx = (G' W G)^-1 G' W DD(e)`` with ``G`` the double-differenced line-of-sight rows of
+    the UAV, ``W`` the inverse double-difference covariance of :data:`RTKLIB_PHASE_SIGMA_M`
+    and, per satellite and receiver, ``e`` the mean over the bands of the carrier's
+    multipath and noise plus the troposphere RTKLIB does not model: its relative modes apply
+    only the hydrostatic zenith delay (humidity 0) mapped to the satellite (rtkpos.c
+    ``zdres``), so the wet delay is left in ``e`` -- forty metres of height between the
+    vehicles make that a centimetre or more in humid air.  The hydrostatic mapping here is
+    the simulator's Black & Eisner, not RTKLIB's Niell: they differ by well under a
+    millimetre on these short baselines.  A fixed baseline off by more than this (by a
+    wavelength's combination) is a wrong fix; one off by this is the sky's.
+    """
+    lla = {}
+    out = np.full((len(epochs), 3), np.nan)
+    g = {v: dataset.section(f"gnss.{v}") for v in ("uav", "ugv")}
+    truth = {v: dataset[f"truth.{v}.pos_ecef_m"] for v in ("uav", "ugv")}
+    bands = [""] + (["_f2"] if "mp_phase_f2_m" in g["uav"] else [])
+    a2, b2 = (s**2 for s in RTKLIB_PHASE_SIGMA_M)
+    for row, k in enumerate(epochs):
+        sl = {v: slice(g[v]["start"][k], g[v]["start"][k + 1]) for v in g}
+        ids, ia, ib = np.intersect1d(g["uav"]["sat_id"][sl["uav"]], g["ugv"]["sat_id"][sl["ugv"]],
+                                     return_indices=True)  # fmt: skip
+        ia, ib = ia + sl["uav"].start, ib + sl["ugv"].start
+        el = {"uav": g["uav"]["el_rad"][ia], "ugv": g["ugv"]["el_rad"][ib]}
+        keep = (el["uav"] >= el_mask_rad) & (el["ugv"] >= el_mask_rad)
+        if keep.sum() < 4:
+            continue
+        idx = {"uav": ia[keep], "ugv": ib[keep]}
+        e = {}
+        for v in g:
+            lla[v] = ecef2lla(truth[v][k])
+            i = idx[v]
+            zhd, _ = atmosphere.tropo_zenith_m(lla[v][0], lla[v][2], 0.0)
+            wet = g[v]["tropo_m"][i] - zhd * atmosphere.tropo_mapping(g[v]["el_rad"][i])
+            carrier = np.mean([g[v][f"mp_phase{b}_m"][i] + g[v][f"noise_phase{b}_m"][i]
+                               for b in bands], axis=0)  # fmt: skip
+            e[v] = carrier + wet
+        sat = g["uav"]["sat_pos_ecef_m"][idx["uav"]] - g["uav"]["orbit_err_m"][idx["uav"]]
+        los = truth["uav"][k] - sat
+        los /= np.linalg.norm(los, axis=1)[:, None]
+        sin_el = np.sin(el["ugv"][keep])
+        ref = int(np.argmax(sin_el))
+        D = np.delete(np.eye(len(sin_el)) - np.eye(len(sin_el))[ref], ref, axis=0)
+        W = np.linalg.inv(D @ np.diag(2.0 * (a2 + b2 / sin_el**2)) @ D.T)
+        G = D @ los
+        dx = np.linalg.solve(G.T @ W @ G, G.T @ W @ (D @ (e["uav"] - e["ugv"])))
+        lat, lon, _ = lla["ugv"]
+        out[row] = R_enu2ecef(float(lat), float(lon)).T @ dx
+    return out
+
+
+def unexplained_max_m(dataset, run_dir: Path, mode: str, skip_s: float = 60.0) -> float:
+    """The largest 3-D difference between an RTK run's fixed baselines (``mode``'s solution
+    in ``run_dir``, written by :func:`evaluate`) and :func:`relative_error_enu_m`'s
+    prediction (NaN without a fix): millimetres when every fix is right."""
+    d = Path(run_dir)
+    truth = {v: read_pos(d / f"truth_{v}.pos") for v in ("uav", "ugv")}
+    ks, err, q, _ = baseline_errors_enu_m(read_pos(d / f"{mode}.pos"), truth["uav"],
+                                          truth["ugv"], skip_s)  # fmt: skip
+    fixed = q == 1
+    if not fixed.any():
+        return float("nan")
+    mask = np.radians(float(next(o.value for o in COMMON if o.key == "pos1-elmask")))
+    res = err[fixed] - relative_error_enu_m(dataset, ks[fixed], mask)
+    return float(np.nanmax(np.linalg.norm(res, axis=1)))
 
 
 OURS = ("coopnav", "coopnav_no_range")
@@ -266,6 +357,10 @@ def pool(runs: Sequence[dict]) -> dict:
         )
         out[f"{mode}_fixed_max_m"] = float(np.nanmax([r["fixed_max_m"] for r in rs] + [np.nan]))
         out[f"{mode}_wrong_fixes"] = int(sum(r["wrong_fixes"] for r in rs))
+        if all("unexplained_max_m" in r for r in rs):
+            out[f"{mode}_unexplained_max_m"] = float(
+                np.nanmax([r["unexplained_max_m"] for r in rs] + [np.nan])
+            )
         out[f"{mode}_solved"] = float(
             np.sum(n * np.array([r["solved"] for r in rs])) / max(n.sum(), 1.0)
         )

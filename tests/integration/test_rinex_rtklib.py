@@ -147,3 +147,28 @@ def test_building_figures_are_reported(tmp_path):
     uav = res["spp_uav"]
     assert uav["epochs"] >= 0.5 * uav["of"] and 3.0 < uav["spp_rms_3d_m"] < 100.0
     assert res["movingbase"]["solved"] > 0.5
+
+
+def test_rtklib_fixed_baselines_err_by_the_simulated_carrier_errors(tmp_path):
+    """Open sky as it ships (GPS, L1 + L2, carrier multipath and noise, humid air), a seed
+    no figure was tuned on: each fixed baseline of RTKLIB's kinematic RTK differs from the
+    true relative vector by what the run's own error terms predict (the carriers' multipath
+    and noise, and the wet troposphere between the heights that RTKLIB's relative mode does
+    not model; rtklib_sim.relative_error_enu_m) to within 2 mm, while the errors themselves
+    are centimetres: the files carry the simulated errors, nothing more and nothing less."""
+    sc, d, out = _files(tmp_path, "open-sky", 107, 180.0)
+    res = rtklib.evaluate(out, sc)
+    truth = {v: rtklib.read_pos(out / f"truth_{v}.pos") for v in ("uav", "ugv")}
+    sol = rtklib.read_pos(out / "kinematic.pos")
+    ks, err, q, _ = rtklib.baseline_errors_enu_m(sol, truth["uav"], truth["ugv"], 60.0)
+    fixed = q == 1
+    assert fixed.sum() >= 100, res["kinematic"]
+    mask_rad = np.radians(float(next(o.value for o in rtklib.COMMON if o.key == "pos1-elmask")))
+    predicted = rtklib.relative_error_enu_m(d, ks[fixed], mask_rad)
+    assert rtklib.unexplained_max_m(d, out, "kinematic") < 0.002
+    assert np.isfinite(predicted).all()
+    residual = err[fixed] - predicted
+    print("error rms mm", np.sqrt(np.mean(err[fixed] ** 2, axis=0)) * 1e3,
+          "residual rms mm", np.sqrt(np.mean(residual**2, axis=0)) * 1e3)  # fmt: skip
+    assert np.abs(residual).max() < 0.002
+    assert np.sqrt(np.mean(err[fixed] ** 2)) > 3 * np.sqrt(np.mean(residual**2))

@@ -48,6 +48,8 @@ def _case(scenario: str, **overrides):
                     out.mkdir()
                     write_rinex(d, out)
                     r = rtklib.evaluate(out, sc)
+                    for mode in ("kinematic", "movingbase"):
+                        r[mode]["unexplained_max_m"] = rtklib.unexplained_max_m(d, out, mode)
                     for name, use_range in zip(rtklib.OURS, (True, False), strict=True):
                         r[name] = rtklib.coopnav_figures(d, sc, use_range=use_range)
                     results.append(r)
