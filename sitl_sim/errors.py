@@ -37,6 +37,7 @@ STREAM_IDS: dict[str, int] = {
     "ugv": 6,
     "ahrs": 7,
     "sat_clock": 8,  # the nominal constellation's satellite clocks (sitl_sim.orbits)
+    "nav_origin": 9,  # an origin under a station's navigation file (sitl_sim.scenario)
 }
 """Child-stream ids.  Append new names; never renumber (it would change old data sets)."""
 

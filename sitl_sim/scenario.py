@@ -58,7 +58,7 @@ from coopnav_mav.core.types import Mission
 from coopnav_mav.tomlconfig import ConfigError, coerce, from_dict, read_toml
 from sitl_sim.errors import stream
 from sitl_sim.receiver import FREQUENCIES
-from sitl_sim.sampling import draw_origin_time
+from sitl_sim.sampling import LAT_MAX_RAD, draw_origin_time
 from sitl_sim.trajectory import Hover, Loiter, Racetrack, Trajectory, mission_of
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -626,6 +626,8 @@ def resolve(sc: Scenario, seed: int) -> Scenario:
     lat, lon = float(np.degrees(ot.lat_rad)), float(np.degrees(ot.lon_rad))
     if sc.map.file is not None:  # a map is a place
         lon, lat = load_map_file(sc.map.file).centroid_lonlat_deg()
+    elif sc.nav_file is not None and sc.lat_deg is None and sc.lon_deg is None:
+        lat, lon = nav_origin(sc, t_start, lat, lon, stream(seed, "nav_origin"))
     return replace(
         sc,
         seed=int(seed),
@@ -693,6 +695,65 @@ def nav_coverage(nav_file: str, systems: tuple[str, ...] | None = None) -> tuple
         if start is not None and i - start + 1 > run:
             run, best = i - start + 1, (start, i)
     return float(t[best[0]]), float(t[best[1]])
+
+
+NAV_ORIGIN_GRID_DEG = 2.0
+"""Spacing of the places :func:`nav_origin` compares (degrees of latitude and longitude)."""
+NAV_ORIGIN_SHARE = 0.5
+"""Under a station's navigation file, a place to fly is one whose sky holds at least this
+share of the satellites the best place sees (ELKO's mixed file: 17-26 near the station,
+5-10 on the far side of the Earth)."""
+
+
+def nav_sky_counts(sc: Scenario, t_gps_s: float, lat_deg, lon_deg) -> np.ndarray:
+    """Satellites of ``sc.systems`` with an ephemeris in ``sc.nav_file`` above the site's
+    ``el_min_deg`` at each place ``(lat_deg, lon_deg)`` (arrays of one shape, height 0),
+    the fewest over the flight (its start, middle and end)."""
+    from coopnav_mav.core.frames import lla2ecef
+
+    src = load_orbit_file(sc.nav_file)
+    p = lla2ecef(np.radians(lat_deg), np.radians(lon_deg), 0.0).reshape(-1, 3)
+    up = p / np.linalg.norm(p, axis=1, keepdims=True)
+    sin_mask = np.sin(np.radians(sc.site.el_min_deg))
+    fewest = None
+    for t in t_gps_s + np.array([0.0, 0.5, 1.0]) * sc.duration_s:
+        st = src.states(float(t))
+        ok = st.valid & np.isin(np.array([s[0] for s in st.sat_ids]), sc.systems)
+        d = st.pos_ecef_m[ok][None, :, :] - p[:, None, :]  # (places, satellites, 3)
+        sin_el = np.einsum("psk,pk->ps", d, up) / np.linalg.norm(d, axis=2)
+        n = (sin_el > sin_mask).sum(axis=1)
+        fewest = n if fewest is None else np.minimum(fewest, n)
+    return fewest.reshape(np.shape(lat_deg))
+
+
+def nav_origin(sc: Scenario, t_gps_s: float, lat_deg: float, lon_deg: float, rng) -> tuple:
+    """Where a flight under a navigation file takes place.
+
+    A global broadcast file (an ephemeris at the start for at least
+    :data:`NAV_DENSE_SHARE` of its satellites) is a sky everywhere: the drawn origin.  A
+    station's file holds only the ephemerides its station received, so far from it the sky
+    is nearly empty: the drawn origin when its sky holds at least :data:`NAV_ORIGIN_SHARE`
+    of the satellites the best place on Earth sees (:func:`nav_sky_counts` on a
+    :data:`NAV_ORIGIN_GRID_DEG` grid), else a place drawn by ``rng`` (area-weighted, within
+    a grid cell) among those that do."""
+    st = load_orbit_file(sc.nav_file).states(float(t_gps_s))
+    mine = np.isin(np.array([s[0] for s in st.sat_ids]), sc.systems)
+    if (st.valid & mine).sum() >= NAV_DENSE_SHARE * mine.sum():
+        return lat_deg, lon_deg
+    step = NAV_ORIGIN_GRID_DEG
+    lat_max = np.degrees(LAT_MAX_RAD)
+    lats = np.arange(-lat_max + step / 2, lat_max, step)
+    lons = np.arange(-180.0 + step / 2, 180.0, step)
+    glat, glon = (g.ravel() for g in np.meshgrid(lats, lons, indexing="ij"))
+    n = nav_sky_counts(sc, t_gps_s, np.append(glat, lat_deg), np.append(glon, lon_deg))
+    need = NAV_ORIGIN_SHARE * n[:-1].max()
+    if n[-1] >= need:
+        return lat_deg, lon_deg
+    ok = np.flatnonzero(n[:-1] >= need)
+    w = np.cos(np.radians(glat[ok]))
+    k = ok[rng.choice(len(ok), p=w / w.sum())]
+    jitter = rng.uniform(-step / 2, step / 2, size=2)
+    return float(glat[k] + jitter[0]), float(glon[k] + jitter[1])
 
 
 @functools.lru_cache(maxsize=4)
