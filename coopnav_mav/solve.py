@@ -97,7 +97,7 @@ def nav_config(mode: str, kinematic: bool, el_mask_rad: float) -> NavConfig:
     """The filter's configuration for a real receiver (module docstring).  An SP3 file is
     not assumed better than the broadcast orbits: some are fits to them (NGA's "FIT"
     products), and without the matching clock file the SP3 clocks are the broadcast ones."""
-    from coopnav_mav.core.navigator import NavConfig
+    from coopnav_mav.core.nav.config import NavConfig
 
     g = station_gnss()
     if mode == "L1":

@@ -12,8 +12,10 @@ releases them in the order the world made them:
   epoch and fix; the UGV's truth, epoch, fix and state; the UWB range), which is also the
   order physics allows; equal keys keep their arrival order;
 * an event is released once the UAV link has moved past its bucket, except the events of
-  an open *epoch instant* (opened by the UAV receiver's GnssEpoch or, lockstep, by
-  COOPNAV_SIM_STATUS(WAITING)), which go as soon as nothing can still come before them:
+  an open *epoch instant* (opened by the UAV receiver's GnssEpoch -- without a GNSS
+  receiver, ``use_gnss`` False, by a range on the UAV's link, the epochs numbered from 0
+  -- or, lockstep, by COOPNAV_SIM_STATUS(WAITING)), which go as soon as nothing can still
+  come before them:
   the UAV's own (ranks up to its fix, which arrive in order on their link) as they come,
   the UGV's and the range once the UAV has sent its range or moved on and the UGV its
   state of the instant -- so the epoch's measurements are fused before its end, and the
@@ -120,8 +122,11 @@ class EpochAssembler:
     links, each named as its vehicle (``("ugv",)``; two UGVs ``("ugv", "ugv2")``: an
     instant waits for each one's state, lockstep for each one's WAITING); ``with_ugv``
     False: none (the UGV's role ``absent``), the rules are met by the UAV's link alone.
-    ``counters`` counts ``stale`` and ``duplicate`` drops and the epochs closed by each
-    rule."""
+    ``use_gnss`` False: the UAV has no GNSS receiver and its ranges' instants are its
+    epochs.  ``counters`` counts ``stale`` and ``duplicate`` drops and the epochs closed by
+    each rule; :attr:`epochs_opened` the epoch instants the events opened, the last one's
+    ``(t_gps_s, epoch_seq)`` in :attr:`last_epoch` (what an in-process driver answers in
+    lockstep, :func:`coopnav_mav.core.feed.drive`)."""
 
     def __init__(
         self,
@@ -131,8 +136,12 @@ class EpochAssembler:
         ugv_links: tuple[str, ...] = ("ugv",),
         bucket_s: float = BUCKET_S,
         data_deadline_s: float = DATA_DEADLINE_S,
+        use_gnss: bool = True,
     ):
         self.vehicle = vehicle
+        self.use_gnss = bool(use_gnss)
+        self.epochs_opened = 0
+        self.last_epoch: tuple[float, int] | None = None
         self.with_ugv = bool(with_ugv)
         self.ugv_links = tuple(ugv_links) if with_ugv else ()
         self.bucket_s = float(bucket_s)
@@ -181,10 +190,9 @@ class EpochAssembler:
         if key is not None:
             self._seen.add(key)
             if tp is GnssEpoch and item.vehicle == self.vehicle:
-                inst = self._instant(b, item.t_gps_s)
-                inst.t_gps_s, inst.has_epoch = item.t_gps_s, True
-                if inst.seq is None:
-                    inst.seq = int(item.epoch_seq)
+                self._epoch_instant(b, item.t_gps_s, int(item.epoch_seq))
+            elif tp is UwbRange and not self.use_gnss and link == "uav":
+                self._epoch_instant(b, item.t_gps_s, self.epochs_opened)
             elif tp is VehicleState and item.vehicle != self.vehicle and b in self._open:
                 self._open[b].ugv_done.add(item.vehicle)
         if link == "uav":
@@ -209,6 +217,18 @@ class EpochAssembler:
             }
             self._open[b] = inst
         return inst
+
+    def _epoch_instant(self, b: int, t_gps_s: float, seq: int) -> None:
+        """The instant of bucket ``b`` holds the UAV's epoch (``seq`` unless the
+        handshake numbered it first)."""
+        inst = self._instant(b, t_gps_s)
+        opened = not inst.has_epoch
+        inst.t_gps_s, inst.has_epoch = t_gps_s, True
+        if inst.seq is None:
+            inst.seq = seq
+        if opened:
+            self.epochs_opened += 1
+            self.last_epoch = (inst.t_gps_s, inst.seq)
 
     def _status(self, link: str, st: SimStatus) -> None:
         if st.state == "finished":

@@ -7,19 +7,23 @@ releases goes, in order, to ``Companion.step`` and to the run's
 epoch's end included.  The assembler alone decides where an epoch ends, for every driver:
 
 * ``coopnav run`` pushes what its sockets decode, ``coopnav replay`` what a tlog holds;
-* the in-process drivers -- the experiment tables, ``uwb-gain``, ``solve``, the bench, the
-  test kits -- call :func:`drive` with the world's events one instant at a time: it names
-  the link each event travels on (:func:`link_of`) and, after an instant that holds the
-  UAV's GNSS epoch, gives the simulator's lockstep word (``SimStatus`` WAITING on both
-  links), exactly as ``coopnav-sim --clock lockstep`` does over UDP.
+* the in-process drivers -- the experiment tables, ``uwb-gain``, ``uwb-indoor``,
+  ``solve``, the bench, the test kits -- call :func:`drive` with the world's events one
+  instant at a time: it names the link each event travels on (:func:`link_of`) and, after
+  an instant that opened an epoch (the UAV's GNSS epoch; without a GNSS receiver, its
+  range), gives the simulator's lockstep word (``SimStatus`` WAITING on both links),
+  exactly as ``coopnav-sim --clock lockstep`` does over UDP.
 
 So a figure measured in-process is what the live app computes from the same events (a
 seeded lockstep run gives the same numbers over UDP, in-process and in a replay:
 ``tests/integration/test_replay_live.py``, ``tests/unit/test_feed.py``).
 
 With the UGV's role ``absent`` (:class:`~coopnav_mav.core.companion.CompanionConfig`) the
-UGV's link is not listened to: its items and the UWB ranges never reach the assembler, the
-companion or the record, and epochs close on the UAV's link alone.
+UGV's link is not listened to: its items and its radio's ranges (``anchor_ids``) never
+reach the assembler, the companion or the record, and epochs close on the UAV's link alone.
+Ranges to fixed anchors -- surveyed radios that are no UGV, indoors -- are the UAV's data
+whatever the role; a UAV without a GNSS receiver (``NavConfig.use_gnss`` False) has its
+ranges' instants as its epochs (:mod:`coopnav_mav.core.epochs`).
 
 A failure of ``Companion.step`` on one input is counted (``companion_error``) and kept in
 :attr:`CompanionFeed.last_error`, and the run goes on: a bug in the core must not take the
@@ -37,7 +41,7 @@ from coopnav_mav.core.epochs import EpochAssembler, Release, vehicle_of
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.masks import Mask
 from coopnav_mav.core.runrecord import RollingRecord
-from coopnav_mav.core.types import GnssEpoch, Mission, SimStatus, Truth, UwbRange
+from coopnav_mav.core.types import Mission, SimStatus, Truth, UwbRange
 
 TRUTH_KEPT = 8  # truths kept per vehicle for :meth:`CompanionFeed.truth_near`
 
@@ -71,7 +75,9 @@ class CompanionFeed:
         self.vehicle = self.cfg.nav.vehicle
         self.listens_ugv = self.cfg.ugv_role != "absent"
         self.ugv_links = self.cfg.ugvs if self.listens_ugv else ()
-        self.asm = EpochAssembler(self.vehicle, with_ugv=self.listens_ugv, ugv_links=self.cfg.ugvs)
+        self.ugv_anchors = frozenset(self.cfg.anchor_ids)  # the UGVs' radios
+        self.asm = EpochAssembler(self.vehicle, with_ugv=self.listens_ugv, ugv_links=self.cfg.ugvs,
+                                  use_gnss=self.cfg.nav.use_gnss)  # fmt: skip
         self.record = RollingRecord(frame, mask=mask) if record else None
         self.truth: dict[str, Truth] = {}  # the simulator's, by vehicle: to score and show
         # the last few, by vehicle: a lockstep simulator sends the next second's truth before
@@ -88,7 +94,9 @@ class CompanionFeed:
             if self.record is not None:
                 self.record.add(item)
             return
-        if not self.listens_ugv and (link != "uav" or type(item) is UwbRange):
+        if not self.listens_ugv and (
+            link != "uav" or (type(item) is UwbRange and item.anchor_id in self.ugv_anchors)
+        ):
             return
         if link != "uav" and link not in self.ugv_links:
             return  # a UGV the companion does not know of
@@ -178,20 +186,20 @@ def instants(events: Iterable) -> Iterator[list]:
 
 def drive(feed: CompanionFeed, instants: Iterable[Sequence]) -> Iterator[FedEpoch]:
     """Push each instant's events (in the world's order) into ``feed`` and yield every epoch
-    the feed ends (module docstring).  After an instant that holds the UAV's GNSS epoch the
-    simulator's lockstep word goes on both links, so the epoch ends with that instant's
-    events in and before the next instant's: the deterministic rule of a lockstep run.
-    ``instants`` is read lazily: a driver that commands its world on a yielded epoch's
-    ``UgvGoto`` does so before the world steps on (as the UDP handshake makes it wait)."""
-    vehicle = feed.vehicle
+    the feed ends (module docstring).  After an instant that opened an epoch (the
+    assembler's :attr:`~coopnav_mav.core.epochs.EpochAssembler.last_epoch`: the UAV's GNSS
+    epoch, or without a receiver its range) the simulator's lockstep word goes on both
+    links, so the epoch ends with that instant's events in and before the next instant's:
+    the deterministic rule of a lockstep run.  ``instants`` is read lazily: a driver that
+    commands its world on a yielded epoch's ``UgvGoto`` does so before the world steps on
+    (as the UDP handshake makes it wait)."""
+    vehicle, asm = feed.vehicle, feed.asm
     for events in instants:
-        epoch = None
+        opened = asm.epochs_opened
         for ev in events:
             feed.push(link_of(ev, vehicle), ev)
-            if type(ev) is GnssEpoch and ev.vehicle == vehicle:
-                epoch = ev
-        if epoch is not None:
-            word = SimStatus(epoch.t_gps_s, epoch.epoch_seq, "lockstep", "waiting")
+        if asm.epochs_opened != opened:
+            word = SimStatus(*asm.last_epoch, "lockstep", "waiting")
             feed.push("uav", word)
             for link in feed.ugv_links:
                 feed.push(link, word)

@@ -2,12 +2,13 @@
 
 Error-state EKF with closed-loop feedback (every update corrects the nominal and the error
 state returns to zero).  This module is the orchestrator: it dispatches events in time
-order (:meth:`Navigator.on_event`), holds the first UAV epoch until the events of its
-instant are in (its UWB range comes after it in every stream) and hands it to the start-up
--- three satellites and a range are enough -- and reports: :meth:`Navigator.snapshot`, a
-copy of everything a planner, an app or a dashboard reads, and
-:meth:`Navigator.geometry_enu`, the satellite geometry for the planner.  The reported
-solution is computed once per change of the filter, however often it is read.
+order (:meth:`Navigator.on_event`), starts the filter when the start-up has what it needs
+(:class:`~coopnav_mav.core.nav.startup.StartUp`: the first UAV epoch with its instant's
+ranges -- three satellites and a range are enough -- or, without a GNSS receiver, the
+UAV's own fix) and reports: :meth:`Navigator.snapshot`, a copy of everything a planner, an
+app or a dashboard reads, and :meth:`Navigator.geometry_enu`, the satellite geometry for
+the planner.  The reported solution is computed once per change of the filter, however
+often it is read.
 
 The pieces (start-up, hypotheses, motion, GNSS and UWB fusion, the anchor, the range's
 sphere, the snapshot) are in :mod:`coopnav_mav.core.nav`; every sensor event runs, per
@@ -25,21 +26,13 @@ from types import MappingProxyType
 
 import numpy as np
 
-from coopnav_mav.core import dop
-from coopnav_mav.core.frames import LocalFrame, R_enu2ecef, ecef2lla
-from coopnav_mav.core.nav.config import (
-    ANCHOR_MODES,
-    MOTION_MODELS,
-    MULTIPATH_MODES,
-    ORBIT_MODES,
-    PHASE_MULTIPATH_MODES,
-    NavConfig,
-)
+from coopnav_mav.core.frames import LocalFrame
+from coopnav_mav.core.nav.config import NavConfig
 from coopnav_mav.core.nav.differential import DifferentialStatus
 from coopnav_mav.core.nav.hypotheses import Hypothesis, HypothesisBank, Report
-from coopnav_mav.core.nav.snapshot import NavSnapshot, empty_snapshot, snapshot_of
-from coopnav_mav.core.nav.state import COUNTERS, FilterState
-from coopnav_mav.core.nav.uwb import UwbFusion
+from coopnav_mav.core.nav.snapshot import NavSnapshot, empty_snapshot, health_of, snapshot_of
+from coopnav_mav.core.nav.startup import StartUp, fix_solution
+from coopnav_mav.core.nav.state import FilterState
 from coopnav_mav.core.process import POS
 from coopnav_mav.core.types import (
     AttitudeReport,
@@ -51,19 +44,8 @@ from coopnav_mav.core.types import (
 )
 
 _OWN_COUNTERS = ("imu", "imu_stale", "gnss_epochs", "uwb", "inits")
-UWB_ACTIVE_S = 5.0
-"""A range fused this recently makes the health flag ``uwb_active``."""
 
-__all__ = [
-    "ANCHOR_MODES",
-    "MOTION_MODELS",
-    "MULTIPATH_MODES",
-    "ORBIT_MODES",
-    "PHASE_MULTIPATH_MODES",
-    "NavConfig",
-    "NavSnapshot",
-    "Navigator",
-]
+__all__ = ["NavConfig", "NavSnapshot", "Navigator"]
 
 
 class Navigator:
@@ -74,16 +56,7 @@ class Navigator:
         self.cfg = config or NavConfig()
         self._own = dict.fromkeys(_OWN_COUNTERS, 0)  # the rest live with each hypothesis
         self._bank = HypothesisBank()
-        # start-up inputs
-        self._lvl_f = [0.0, 0.0, 0.0]
-        self._lvl_n = 0
-        self._t_imu: float | None = None
-        self._last_fix: StandaloneFix | None = None
-        self._att_report: AttitudeReport | None = None
-        self._pending: GnssEpoch | None = None
-        self._pending_ranges: list[UwbRange] = []
-        self._heading_guess = False
-        self._init_source = ""
+        self._start = StartUp(self.cfg)
         # the reported solution, computed once per change of the filter (_reported)
         self._version = 0
         self._rep_version = -1
@@ -110,8 +83,8 @@ class Navigator:
     def on_epoch_end(self, t_gps_s: float) -> None:
         """Every event of the epoch at ``t_gps_s`` is in (a driver's end-of-epoch signal):
         a held start-up epoch starts now rather than at the next event."""
-        if self._pending is not None and t_gps_s >= self._pending.t_gps_s - 1e-9:
-            self._try_start()
+        if self._start.due(t_gps_s, before=False):
+            self._start_held()
         if self._bank.end_instant(t_gps_s):
             self._version += 1
 
@@ -119,74 +92,73 @@ class Navigator:
         """The autopilot's attitude (MAVLink ATTITUDE): the start-up attitude when present."""
         if att.vehicle == self.cfg.vehicle and not self.initialised:
             self._version += 1
-            self._att_report = att
+            self._start.att_report = att
 
     def on_fix(self, fix: StandaloneFix) -> None:
-        """The UAV's own fix (a start-up prior) or the UGV's (its anchor error model)."""
+        """The UAV's own fix (a start-up prior; without a GNSS receiver, the start) or the
+        UGV's (its anchor error model)."""
         self._version += 1
-        if fix.vehicle == self.cfg.vehicle:
-            if fix.fix_type >= 3:
-                self._last_fix = fix
-            return
-        self._bank.on_ugv_fix(fix)
+        if fix.vehicle != self.cfg.vehicle:
+            self._bank.on_ugv_fix(fix)
+        elif self._start.on_fix(fix) and not self.initialised:
+            self._begin(fix.t_gps_s, [fix_solution(fix)], [])
 
     def on_imu(self, s: ImuSample) -> None:
         """Mechanise one sample (before start-up: accumulate it for levelling)."""
-        self._start_pending_before(s.t_gps_s)
+        self._start_held_before(s.t_gps_s)
         self._version += 1
         self._own["imu"] += 1
         if not self.initialised:
-            self._lvl_f = [a + b for a, b in zip(self._lvl_f, s.f_b_mps2.tolist(), strict=True)]
-            self._lvl_n += 1
-            self._t_imu = s.t_gps_s
+            self._start.on_imu(s)
         elif not self._bank.imu(s):
             self._own["imu_stale"] += 1
 
     def on_gnss_epoch(self, e: GnssEpoch) -> None:
-        """The UAV's epoch: fused (before start-up: held for it); the UGV's: its anchor
-        error model's."""
-        self._start_pending_before(e.t_gps_s)
+        """The UAV's epoch: fused (before start-up: held for it; without a GNSS receiver:
+        not the filter's); the UGV's: its anchor error model's."""
+        self._start_held_before(e.t_gps_s)
         self._version += 1
         if e.vehicle != self.cfg.vehicle:
             self._bank.on_ugv_epoch(e)
             return
         self._own["gnss_epochs"] += 1
+        if not self.cfg.use_gnss:
+            return
         if self.initialised:
             self._bank.fuse(e)
         else:
-            self._pending, self._pending_ranges = e, []
+            self._start.hold(e)
 
     def on_uwb_range(self, u: UwbRange) -> None:
         """One range: fused (before start-up: held with its epoch for it)."""
-        self._start_pending_before(u.t_gps_s)
+        self._start_held_before(u.t_gps_s)
         self._version += 1
         self._own["uwb"] += 1
         if not self.cfg.use_uwb:
             return
         if self.initialised:
             self._bank.fuse(u)
-        elif self._pending is not None and abs(u.t_gps_s - self._pending.t_gps_s) < 0.5:
-            self._pending_ranges.append(u)
+        else:
+            self._start.on_range(u)
 
     # ------------------------------------------------------------------------ start-up
-    def _start_pending_before(self, t_gps_s: float) -> None:
+    def _start_held_before(self, t_gps_s: float) -> None:
         """An event of a later instant: the held epoch has all its events; start from it."""
-        if self._pending is not None and t_gps_s > self._pending.t_gps_s + 1e-9:
-            self._try_start()
+        if self._start.due(t_gps_s):
+            self._start_held()
         if self._bank.end_instant(t_gps_s, before=True):  # the differential fusion's
             self._version += 1
 
-    def _try_start(self) -> None:
-        """Hand the held epoch and its ranges to the start-up (:meth:`HypothesisBank.start`),
-        or give up on it."""
-        e, ranges = self._pending, self._pending_ranges
-        self._pending, self._pending_ranges = None, []
+    def _start_held(self) -> None:
         self._version += 1
-        mean_f = np.array(self._lvl_f) / self._lvl_n if self._lvl_n else None
-        att = self._bank.start(self.cfg, e, ranges, self._last_fix, mean_f, self._att_report)
+        self._begin(*self._start.take())
+
+    def _begin(self, t_gps_s: float, roots: list, events: list) -> None:
+        """Start the bank at the start-up's roots (:meth:`HypothesisBank.start`), or give up
+        on them."""
+        att = self._bank.start(self.cfg, t_gps_s, roots, events, self._start.attitude_at)
         if att is not None:
-            self._heading_guess = att.heading_guessed
-            self._init_source = att.source
+            self._start.attitude = att
             self._own["inits"] += 1
 
     # ------------------------------------------------------------------------- state
@@ -211,34 +183,20 @@ class Navigator:
         return h.fs if h is not None else None
 
     @property
-    def uwb(self) -> UwbFusion | None:
-        h = self._bank.running
-        return h.uwb if h is not None else None
-
-    @property
     def counters(self) -> dict[str, int]:
         """Event counts and the running filter's fusion counts (a copy)."""
-        out = dict.fromkeys(COUNTERS, 0)
-        if self._bank.hyps:
-            out.update(self._bank.hyps[0].fs.counters)
-        out.update(self._own)
-        out.update(self._bank.counters)
-        out["hypotheses"] = len(self._bank.hyps)
-        return out
+        return self._bank.counters_with(self._own)
 
     @property
     def init_source(self) -> str:
         """Where the start-up attitude came from (``attitude``, ``levelling``...)."""
-        return self._init_source
+        att = self._start.attitude
+        return att.source if att is not None else ""
 
     def differential(self) -> DifferentialStatus:
         """The running filter's relative solution to the UGV at its last epoch
         (:mod:`coopnav_mav.core.nav.differential`; ``single`` when off or not started)."""
-        h = self._bank.running
-        if h is None or h.diff is None:
-            t = h.fs.motion.t if h is not None else math.nan
-            return DifferentialStatus.single(t)
-        return h.diff.status
+        return self._bank.differential()
 
     def hypothesis_weights(self) -> np.ndarray:
         """Posterior probabilities of the hypotheses, running filter first
@@ -277,16 +235,10 @@ class Navigator:
         return frame.ecef2enu(self.position())
 
     def geometry_enu(self) -> np.ndarray:
-        """``G`` (N, 4) of the satellites used at the last epoch, ENU at the current
-        position (:func:`coopnav_mav.core.dop.geometry_matrix`, one clock column)."""
+        """The satellites used at the last epoch, ENU at the current position
+        (:meth:`~coopnav_mav.core.nav.gnss.GnssFusion.geometry_enu`)."""
         h = self._bank.running
-        if h is None or h.gnss.used_pos_rot.shape[0] == 0:
-            return np.zeros((0, 4))
-        r = h.fs.motion.pos()
-        lat, lon, _ = ecef2lla(r)
-        d = h.gnss.used_pos_rot - r
-        u = d / np.linalg.norm(d, axis=1)[:, None]
-        return dop.geometry_matrix(u @ R_enu2ecef(float(lat), float(lon)))
+        return np.zeros((0, 4)) if h is None else h.gnss.geometry_enu(h.fs.motion.pos())
 
     def snapshot(self, anchor_pos_ecef_m: np.ndarray | None = None) -> NavSnapshot:
         """A copy of the filter's state and diagnostics (covariance propagated to now; the
@@ -295,7 +247,7 @@ class Navigator:
         for the augmented PDOP (without one it is the GNSS PDOP)."""
         h = self._bank.running
         if h is None:
-            t = self._t_imu if self._t_imu is not None else math.nan
+            t = self._start.t_imu if self._start.t_imu is not None else math.nan
             return empty_snapshot(t, MappingProxyType(self.counters), self._health())
         G = self.geometry_enu()
         rep = self._reported()  # (first: the bank's per-hypothesis report is this one's)
@@ -304,14 +256,6 @@ class Navigator:
                            self._bank.reported)  # fmt: skip
 
     def _health(self) -> Mapping[str, bool]:
-        h = self._bank.running
-        return MappingProxyType(
-            {
-                "initialised": h is not None,
-                "predict_only": h is None or h.gnss.predict_only,
-                "few_sats": h is not None and h.gnss.few_sats,
-                "heading_guessed": self._heading_guess,
-                "uwb_active": h is not None and h.fs.motion.t - h.uwb.t_used < UWB_ACTIVE_S,
-                "ambiguous": self.ambiguous,
-            }
-        )
+        att = self._start.attitude
+        guessed = att is not None and att.heading_guessed
+        return health_of(self._bank.running, guessed, self.ambiguous)

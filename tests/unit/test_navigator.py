@@ -176,7 +176,7 @@ def test_the_reported_solution_is_computed_once_per_change(open_sky):
     k = next(i for i, ev in enumerate(evs) if isinstance(ev, GnssEpoch) and i > len(evs) // 2)
     for ev in evs[: k + 1]:
         nav.on_event(ev)
-    assert nav.uwb.sphere_terms(nav.state.motion.t)  # a free track: the sphere applies
+    assert nav.hypotheses[0].uwb.sphere_terms(nav.state.motion.t)  # a free track: the sphere applies
     a, b = nav.snapshot(), nav.snapshot()
     rep = nav._reported()
     assert nav._reported() is rep

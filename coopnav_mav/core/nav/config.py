@@ -50,6 +50,14 @@ class NavConfig:
       the anchor report's error along the line of sight may change beyond what its states
       carry (a *free* track's curvature wanders by ``2 sigma^2 / decorr`` per second with
       ``sigma`` the report's own accuracy; :mod:`coopnav_mav.core.nav.uwb`);
+    * ``use_gnss`` False: a vehicle without a GNSS receiver (indoors): the filter starts
+      from its own fix (a surveyed start, :func:`~coopnav_mav.core.nav.startup.fix_solution`),
+      fuses no GNSS epoch, its range tracks are *moments* tracks (no satellites to tie them
+      to, :mod:`coopnav_mav.core.nav.uwb`) and its epochs are its ranges' instants
+      (:mod:`coopnav_mav.core.epochs`);
+    * ``pv_vertical_scale``: the PV model's acceleration PSD on the local vertical, as a
+      fraction of ``pv_accel_psd_m2ps3`` (0: a vehicle on a floor, which neither climbs
+      nor, from the start, moves vertically);
     * ``min_sats_init``: satellites for a GNSS-only start; with UWB ranges the start needs
       four rows in all (satellites plus ranges);
     * ``code_sigma_scale``: factor on the receiver's code noise (3 for an iono-free
@@ -79,6 +87,8 @@ class NavConfig:
     vehicle: str = "uav"
     motion: str = "ins"
     pv_accel_psd_m2ps3: float = 1.0
+    pv_vertical_scale: float = 1.0
+    use_gnss: bool = True
     use_carrier: bool = True
     use_uwb: bool = True
     multipath_mode: str = "gm"
@@ -143,6 +153,9 @@ class NavConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NavConfig.{name}: must be a finite number > 0, got {v!r}")
+        v = self.pv_vertical_scale
+        if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise ValueError(f"NavConfig.pv_vertical_scale: must be a number in [0, 1], got {v!r}")
         if not (math.isfinite(self.mp_adapt_gain) and self.mp_adapt_gain >= 0):
             raise ValueError(
                 f"NavConfig.mp_adapt_gain: must be a finite number >= 0, got {self.mp_adapt_gain!r}"

@@ -56,8 +56,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopnav_mav.core import process
+from coopnav_mav.core import dop, process
 from coopnav_mav.core.ekf import joseph_update
+from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import carrier, pseudorange
 from coopnav_mav.core.process import VEL
 from coopnav_mav.core.sensor_specs import multipath_scale
@@ -440,6 +441,17 @@ class GnssFusion:
         x0 = float(carrier.ambiguity_init(phase_m, code_m, k_mp * mp_m))
         es.reset((sat, "amb"), x0, self.fs.cfg.amb_init_sigma_m**2)
         self.pref.drop(sat)
+
+    def geometry_enu(self, pos_ecef_m: np.ndarray) -> np.ndarray:
+        """``G`` (N, 4) of the satellites used at the last epoch, ENU at ``pos_ecef_m``
+        (:func:`coopnav_mav.core.dop.geometry_matrix`, one clock column): the planner's and
+        the PDOPs' view."""
+        if self.used_pos_rot.shape[0] == 0:
+            return np.zeros((0, 4))
+        lat, lon, _ = ecef2lla(pos_ecef_m)
+        d = self.used_pos_rot - pos_ecef_m
+        u = d / np.linalg.norm(d, axis=1)[:, None]
+        return dop.geometry_matrix(u @ R_enu2ecef(float(lat), float(lon)))
 
     def restart_phases(self) -> None:
         """Forget every ambiguity (and phase multipath): the next epoch re-acquires them."""

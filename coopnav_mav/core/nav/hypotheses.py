@@ -10,7 +10,8 @@ the mirror through a range's anchor, and the mixture the navigator reports.
 * :class:`HypothesisBank`: the hypotheses fed the same events, the running one first.
   :meth:`~HypothesisBank.start` makes one per start-up root (an ambiguous start -- three
   satellites and a range, whose sphere cuts the satellites' curve twice -- has two;
-  :func:`~coopnav_mav.core.nav.startup.initial_solutions`), at most ``MAX_HYPOTHESES``;
+  :func:`~coopnav_mav.core.nav.startup.initial_solutions`; a vehicle without GNSS starts
+  at its own fix), at most ``MAX_HYPOTHESES``;
   :meth:`~HypothesisBank.rank` keeps the best first, drops those the data rule out and,
   after ``HYPOTHESIS_WINDOW_S``, all but the best; :meth:`~HypothesisBank.check_mirror`
   follows the reflection through a range's anchor when the running filter falls below its
@@ -30,25 +31,14 @@ import numpy as np
 from coopnav_mav.core.ekf import ErrorState
 from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.nav import sphere
-from coopnav_mav.core.nav.differential import DifferentialFusion
+from coopnav_mav.core.nav.differential import DifferentialFusion, DifferentialStatus
 from coopnav_mav.core.nav.gnss import GnssFusion
 from coopnav_mav.core.nav.motion import InsMotion, PvMotion
-from coopnav_mav.core.nav.startup import (
-    InitAttitude,
-    initial_attitude,
-    initial_covariance,
-    initial_solutions,
-)
+from coopnav_mav.core.nav.startup import InitAttitude, initial_covariance
 from coopnav_mav.core.nav.state import COUNTERS, FilterState
 from coopnav_mav.core.nav.uwb import BELOW_ANCHOR_M, BELOW_ANCHOR_PENALTY, UwbFusion
 from coopnav_mav.core.process import CLK, DRIFT, N_CORE, POS, VEL
-from coopnav_mav.core.types import (
-    AttitudeReport,
-    GnssEpoch,
-    StandaloneFix,
-    UwbRange,
-    VehicleState,
-)
+from coopnav_mav.core.types import GnssEpoch, StandaloneFix, UwbRange, VehicleState
 
 MIXED = np.r_[np.arange(N_CORE)[VEL], np.arange(N_CORE)[POS], [CLK, DRIFT]]
 """The error-state indices a mixture of hypotheses reports as its mean: velocity, position,
@@ -108,7 +98,7 @@ class Hypothesis:
         es = ErrorState(initial_covariance(cfg, sol, att), x0)
         fs = FilterState(cfg, es, motion, dict.fromkeys(COUNTERS, 0))
         gnss = GnssFusion(fs)
-        uwb = UwbFusion(fs, gnss)
+        uwb = UwbFusion(fs, gnss if cfg.use_gnss else None)  # no receiver: moments tracks
         diff = DifferentialFusion(fs, gnss, uwb) if cfg.differential == "auto" else None
         return cls(fs, gnss, uwb, diff=diff)
 
@@ -121,22 +111,21 @@ class Hypothesis:
         covariance to its time, then updates the filter (a refused one changes nothing).
         With the differential fusion on, the UAV's epoch and its instant's ranges wait for
         the instant's end (:meth:`close_instant`)."""
-        if self.diff is not None and self.diff.holds(ev):
-            return
-        fusion = self.gnss if isinstance(ev, GnssEpoch) else self.uwb
-        if fusion.admits(ev):
-            self.fs.propagate_to(ev.t_gps_s)
-            fusion.update(ev)
+        if self.diff is None or not self.diff.holds(ev):
+            self._fuse_now(ev)
 
     def close_instant(self, t_gps_s: float) -> None:
         """The instant held by the differential fusion is complete: fuse it (or what it
         hands back, on the single-receiver path)."""
         if self.diff is not None:
             for ev in self.diff.close(t_gps_s):
-                fusion = self.gnss if isinstance(ev, GnssEpoch) else self.uwb
-                if fusion.admits(ev):
-                    self.fs.propagate_to(ev.t_gps_s)
-                    fusion.update(ev)
+                self._fuse_now(ev)
+
+    def _fuse_now(self, ev: GnssEpoch | UwbRange) -> None:
+        fusion = self.gnss if isinstance(ev, GnssEpoch) else self.uwb
+        if fusion.admits(ev):
+            self.fs.propagate_to(ev.t_gps_s)
+            fusion.update(ev)
 
     def on_spheres(self) -> tuple[np.ndarray, np.ndarray, int]:
         """``(dx, P, failed)``: the correction of the whole error state and its covariance,
@@ -224,6 +213,25 @@ class HypothesisBank:
     def running(self) -> Hypothesis | None:
         return self.hyps[0] if self.hyps else None
 
+    def counters_with(self, own: dict[str, int]) -> dict[str, int]:
+        """The navigator's counters (a copy): the running filter's fusion counts, the
+        navigator's ``own`` event counts, the bank's and the number of hypotheses."""
+        out = dict.fromkeys(COUNTERS, 0)
+        if self.hyps:
+            out.update(self.hyps[0].fs.counters)
+        out.update(own)
+        out.update(self.counters)
+        out["hypotheses"] = len(self.hyps)
+        return out
+
+    def differential(self) -> DifferentialStatus:
+        """The running filter's relative solution to the UGV at its last epoch
+        (``single`` when the differential fusion is off or the filter not started)."""
+        h = self.running
+        if h is None or h.diff is None:
+            return DifferentialStatus.single(h.fs.motion.t if h is not None else math.nan)
+        return h.diff.status
+
     # ------------------------------------------------------------------------- events
     def on_ugv_epoch(self, e: GnssEpoch) -> None:
         self._ugv_epoch = e
@@ -281,22 +289,18 @@ class HypothesisBank:
 
     # ------------------------------------------------------------------------ start-up
     def start(
-        self,
-        cfg,
-        e: GnssEpoch,
-        ranges: list[UwbRange],
-        last_fix: StandaloneFix | None,
-        mean_f_b_mps2: np.ndarray | None,
-        att_report: AttitudeReport | None,
+        self, cfg, t_gps_s: float, roots: list, events: list, attitude_at
     ) -> InitAttitude | None:
-        """Start from the held epoch ``e`` and its ranges, then fuse them: one hypothesis per
-        distinct start-up solution (:mod:`.startup`).  Returns the last one's attitude, or
-        None when the epoch cannot start the filter (the bank stays empty)."""
-        sols = initial_solutions(cfg, e, ranges, last_fix)[:MAX_HYPOTHESES]
+        """Start at ``t_gps_s`` from the start-up's ``roots`` (:mod:`.startup`: one
+        hypothesis per distinct solution, at most ``MAX_HYPOTHESES``; an ambiguous start --
+        three satellites and a range -- has two), each with its attitude ``attitude_at(root)``,
+        then fuse the start's ``events`` (the held epoch and its ranges).  Returns the last
+        one's attitude, or None when there is no root (the bank stays empty)."""
+        roots = roots[:MAX_HYPOTHESES]
         att = None
-        for sol in sols:
-            att = initial_attitude(cfg, sol.pos_ecef_m, sol.vel_ecef_mps, mean_f_b_mps2, att_report)
-            h = Hypothesis.at_root(cfg, e.t_gps_s, sol, att)
+        for sol in roots:
+            att = attitude_at(sol)
+            h = Hypothesis.at_root(cfg, t_gps_s, sol, att)
             if self._ugv_epoch is not None:
                 h.uwb.anchors.on_ugv_epoch(self._ugv_epoch)
             if self._ugv_fix is not None:
@@ -308,14 +312,13 @@ class HypothesisBank:
                     if last is not None:
                         feed(last)
             self.hyps.append(h)
-        if not sols:
+        if not roots:
             return None
-        self.t_start = e.t_gps_s
+        self.t_start = t_gps_s
         for h in self.hyps:
-            h.fuse(e)
-            for u in ranges:
-                h.fuse(u)
-            h.close_instant(e.t_gps_s)
+            for ev in events:
+                h.fuse(ev)
+            h.close_instant(t_gps_s)
         return att
 
     # --------------------------------------------------------------------- the ranking

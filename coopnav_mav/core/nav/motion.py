@@ -6,11 +6,13 @@ Two motion models with one face, so that the fusion steps do not care which one 
   the IMU rate; the core transition and noise of :mod:`~coopnav_mav.core.process` are
   accumulated at ``cov_step_s`` sub-steps (10 Hz) with ``F`` frozen at each sub-step's mean
   specific force, and handed over when a measurement needs them.
-* :class:`PvMotion` -- no IMU (real RINEX observations, ``coopnav solve``): position and
-  velocity with white acceleration of PSD ``q`` per axis (the constant-velocity model,
-  filterpy's ``Q_continuous_white_noise`` per axis), the same 18-state layout with the
-  attitude and IMU-bias blocks inert (zero variance, no coupling), so that every
-  measurement model and fusion step is shared.
+* :class:`PvMotion` -- no IMU (real RINEX observations, ``coopnav solve``; the indoor UWB
+  set): position and velocity with white acceleration of PSD ``q A`` (the constant-velocity
+  model, filterpy's ``Q_continuous_white_noise`` on each axis of ``A``), the same 18-state
+  layout with the attitude and IMU-bias blocks inert (zero variance, no coupling), so that
+  every measurement model and fusion step is shared.  ``A`` (:func:`accel_shape`) is the
+  identity, or for a vehicle held to the local level plane ``I - (1 - s) up up^T``
+  (``s`` = ``NavConfig.pv_vertical_scale``).
 
 Both: ``advance(t)`` brings the nominal to a measurement time, ``take_transition()`` returns
 ``(Phi, Q, dt)`` since the last call, ``peek_transition()`` the same without consuming it
@@ -24,6 +26,7 @@ import numpy as np
 from filterpy.common import Q_continuous_white_noise
 
 from coopnav_mav.core import ins, process
+from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.process import ATT, BA, BG, CLK, DRIFT, N_CORE, POS, VEL
 from coopnav_mav.core.types import ImuSample
 
@@ -145,11 +148,9 @@ class PvMotion:
 
     is_inertial = False
 
-    def __init__(self, cfg, t_gps_s: float, pos_ecef_m, vel_ecef_mps, axes=(1.0, 1.0, 1.0)) -> None:
-        """``axes`` scales the acceleration PSD per coordinate axis (a planar vehicle: 0 on
-        the axis normal to its plane)."""
+    def __init__(self, cfg, t_gps_s: float, pos_ecef_m, vel_ecef_mps) -> None:
         self.cfg = cfg
-        self.axes = tuple(float(a) for a in axes)
+        self.shape = accel_shape(cfg, pos_ecef_m)  # the PSD's axes, fixed at the start
         self.t = float(t_gps_s)
         self.r = np.asarray(pos_ecef_m, dtype=float).copy()
         self.v = np.asarray(vel_ecef_mps, dtype=float).copy()
@@ -187,7 +188,7 @@ class PvMotion:
             return
         self.r = self.r + self.v * dt
         self.t = float(t_gps_s)
-        Phi, Q = pv_transition(dt, self.cfg.pv_accel_psd_m2ps3, self.cfg, self.axes)
+        Phi, Q = pv_transition(dt, self.cfg.pv_accel_psd_m2ps3, self.cfg, self.shape)
         self._Phi = Phi @ self._Phi
         self._Q = Phi @ self._Q @ Phi.T + Q
         self._dt += dt
@@ -213,22 +214,32 @@ class PvMotion:
         self.v = R @ self.v
 
 
+def accel_shape(cfg, pos_ecef_m) -> np.ndarray:
+    """``A`` (3, 3, ECEF) of the PV model's acceleration PSD ``q A``: the identity, or with
+    ``cfg.pv_vertical_scale`` ``s < 1`` (a vehicle on a floor) ``I - (1 - s) up up^T``,
+    ``up`` the local vertical at ``pos_ecef_m`` (a room's extent does not turn it)."""
+    s = float(cfg.pv_vertical_scale)
+    if cfg.motion != "pv" or s == 1.0:
+        return np.eye(3)
+    lat, lon, _ = ecef2lla(np.asarray(pos_ecef_m, dtype=float))
+    up = R_enu2ecef(float(lat), float(lon))[:, 2]
+    return np.eye(3) - (1.0 - s) * np.outer(up, up)
+
+
 def pv_transition(
-    dt: float, q_accel: float, cfg, axes=(1.0, 1.0, 1.0)
+    dt: float, q_accel: float, cfg, shape: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(Phi, Q)`` of the PV model over ``dt`` on the 18-state layout: ``r' = v``,
-    ``v' = w`` (PSD ``q_accel`` times ``axes[i]`` on axis ``i``), the clock's two-state walk
-    and the troposphere's random walk as in the INS model; attitude and bias blocks stay
+    ``v' = w`` (PSD ``q_accel shape``, :func:`accel_shape`), the clock's two-state walk and
+    the troposphere's random walk as in the INS model; attitude and bias blocks stay
     inert."""
     Phi = np.eye(N_CORE)
     Phi[POS, VEL] = np.eye(3) * dt
     Phi[CLK, DRIFT] = dt
     Q = np.zeros((N_CORE, N_CORE))
     q2 = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=q_accel)
-    for i in range(3):
-        p, v = POS.start + i, VEL.start + i
-        a = axes[i]
-        Q[p, p], Q[p, v], Q[v, p], Q[v, v] = a * q2[0, 0], a * q2[0, 1], a * q2[1, 0], a * q2[1, 1]
+    Q[POS, POS], Q[POS, VEL] = q2[0, 0] * shape, q2[0, 1] * shape
+    Q[VEL, POS], Q[VEL, VEL] = q2[1, 0] * shape, q2[1, 1] * shape
     Q[CLK : DRIFT + 1, CLK : DRIFT + 1] = process.clock_Qd(cfg.clock, dt)
     Q[process.TROPO, process.TROPO] = cfg.tropo_q_m2ps * dt
     return Phi, Q

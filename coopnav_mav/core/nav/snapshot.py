@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -74,6 +75,24 @@ class NavSnapshot:
     @property
     def pos_sigma_enu_m(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.pos_cov_enu_m2), 0.0))
+
+
+UWB_ACTIVE_S = 5.0
+"""A range fused this recently makes the health flag ``uwb_active``."""
+
+
+def health_of(h, heading_guessed: bool, ambiguous: bool) -> Mapping[str, bool]:
+    """The health flags of the running hypothesis ``h`` (None before start-up)."""
+    return MappingProxyType(
+        {
+            "initialised": h is not None,
+            "predict_only": h is None or h.gnss.predict_only,
+            "few_sats": h is not None and h.gnss.few_sats,
+            "heading_guessed": heading_guessed,
+            "uwb_active": h is not None and h.fs.motion.t - h.uwb.t_used < UWB_ACTIVE_S,
+            "ambiguous": ambiguous,
+        }
+    )
 
 
 def empty_snapshot(

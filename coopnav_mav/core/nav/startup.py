@@ -23,6 +23,16 @@ than ``heading_from_velocity_mps``) or a wide heading prior.
 Covariance: *diffuse* position and clock priors (the start-up solution was computed from
 the same code errors the filter then models as states, so its own covariance would count
 the data twice): ``max(init_pos_sigma_m, 5 PDOP URE)``.
+
+Without a GNSS receiver (``NavConfig.use_gnss`` False, indoors) the start is the vehicle's
+own fix, given as a real one would be given it -- a surveyed start pad, an external
+positioning system's GPS_RAW_INT -- with its stated accuracy (:func:`fix_solution`): its
+position covariance is the fix's (``hacc_m``, ``vacc_m`` about the local vertical), not a
+diffuse prior, since no later code rows will fix the position.
+
+:class:`StartUp` gathers what the start uses until the filter starts: the levelling of the
+IMU's specific force, the UAV's last fix and attitude report, and the epoch held with its
+instant's ranges until they are all in (its UWB range comes after it in every stream).
 """
 
 from __future__ import annotations
@@ -36,6 +46,7 @@ import numpy as np
 from coopnav_mav.core import dop, ins
 from coopnav_mav.core.frames import R_enu2ecef, R_ned2ecef, ecef2lla
 from coopnav_mav.core.models import pseudorange, uwb_range
+from coopnav_mav.core.nav.motion import accel_shape
 from coopnav_mav.core.process import ATT, BA, BG, CLK, DRIFT, N_CORE, POS, TROPO, VEL
 from coopnav_mav.core.sensor_specs import multipath_scale
 from coopnav_mav.core.spp import solve_spp
@@ -66,6 +77,7 @@ class InitSolution:
     clock_drift_mps: float  # NaN when no Doppler solution
     n_sats: int
     n_ranges: int
+    pos_cov_ecef_m2: np.ndarray | None = None  # a given start's (a fix); None: diffuse
 
 
 def _code_rows(e: GnssEpoch, idx: np.ndarray, r: np.ndarray, rel_humidity: float):
@@ -227,6 +239,21 @@ def _solution(cfg, e, idx, ranges, x, fix) -> InitSolution:
     )
 
 
+def fix_solution(fix: StandaloneFix) -> InitSolution:
+    """The start at the vehicle's own fix (module docstring): its position with the
+    covariance of its ``hacc_m``/``vacc_m`` (:func:`~coopnav_mav.core.models.uwb_range.
+    anchor_var_enu`, the reading of every reported accuracy) about the local vertical, its
+    velocity (NaN: unknown) and clock."""
+    pos = np.asarray(fix.pos_ecef_m, dtype=float).copy()
+    lat, lon, _ = ecef2lla(pos)
+    R = R_enu2ecef(float(lat), float(lon))
+    cov = R @ np.diag(uwb_range.anchor_var_enu(fix.hacc_m, fix.vacc_m)) @ R.T
+    vel = np.asarray(fix.vel_ecef_mps, dtype=float).copy()
+    bias = float(fix.clock_bias_m) if math.isfinite(fix.clock_bias_m) else 0.0
+    return InitSolution(pos, bias, vel, float(fix.pdop), float(fix.clock_drift_mps),
+                        max(int(fix.num_sats), 0), 0, cov)  # fmt: skip
+
+
 def _anchor_starts(e: GnssEpoch, idx: np.ndarray, u: UwbRange, rel_humidity: float):
     """Points on the range's sphere above the anchor, each with the clock that best fits
     the satellites from there (the iteration then finds the nearby solution)."""
@@ -297,10 +324,14 @@ def initial_covariance(cfg, sol: InitSolution, att: InitAttitude) -> np.ndarray:
     P0[ATT, ATT] = Rn @ np.diag([t * t, t * t, h * h]) @ Rn.T
     vel_known = bool(np.all(np.isfinite(sol.vel_ecef_mps)))
     vs = cfg.init_vel_sigma_mps if vel_known else cfg.init_vel_sigma_unknown_mps
-    P0[VEL, VEL] = np.eye(3) * vs**2
-    pdop = sol.pdop if math.isfinite(sol.pdop) else 100.0
-    s_pos = max(cfg.init_pos_sigma_m, 5.0 * pdop * g.ure_m)
-    P0[POS, POS] = np.eye(3) * s_pos**2
+    P0[VEL, VEL] = accel_shape(cfg, sol.pos_ecef_m) * vs**2
+    if sol.pos_cov_ecef_m2 is None:
+        pdop = sol.pdop if math.isfinite(sol.pdop) else 100.0
+        s_pos = max(cfg.init_pos_sigma_m, 5.0 * pdop * g.ure_m)
+        P0[POS, POS] = np.eye(3) * s_pos**2
+    else:  # a given start (fix_solution): its own accuracy; the clock, unknown indoors
+        P0[POS, POS] = sol.pos_cov_ecef_m2
+        s_pos = cfg.init_clock_sigma_m
     if cfg.motion == "ins":
         P0[BA, BA] = np.eye(3) * max(var_ba, 1e-12)
         P0[BG, BG] = np.eye(3) * max(var_bg, 1e-16)
@@ -313,3 +344,61 @@ def initial_covariance(cfg, sol: InitSolution, att: InitAttitude) -> np.ndarray:
     ) ** 2
     P0[TROPO, TROPO] = cfg.tropo_sigma_m**2
     return P0
+
+
+HOLD_RANGE_S = 0.5
+"""A range this close in time to the held start-up epoch starts the filter with it."""
+
+
+class StartUp:
+    """What the filter starts from, gathered until it starts (module docstring)."""
+
+    def __init__(self, cfg) -> None:
+        self.cfg = cfg
+        self.f_sum = [0.0, 0.0, 0.0]  # the specific force summed since power-up (levelling)
+        self.n_imu = 0
+        self.t_imu: float | None = None
+        self.fix: StandaloneFix | None = None  # the UAV's last 3-D fix
+        self.att_report: AttitudeReport | None = None
+        self.epoch: GnssEpoch | None = None  # held with its instant's ranges
+        self.ranges: list[UwbRange] = []
+        self.attitude: InitAttitude | None = None  # what the filter started with
+
+    def on_imu(self, s) -> None:
+        self.f_sum = [a + b for a, b in zip(self.f_sum, s.f_b_mps2.tolist(), strict=True)]
+        self.n_imu += 1
+        self.t_imu = s.t_gps_s
+
+    def on_fix(self, fix: StandaloneFix) -> bool:
+        """Keep a 3-D fix; True when the filter starts from it (no GNSS receiver)."""
+        if fix.fix_type < 3:
+            return False
+        self.fix = fix
+        return not self.cfg.use_gnss
+
+    def hold(self, e: GnssEpoch) -> None:
+        """The UAV's epoch, held until its instant's ranges are in."""
+        self.epoch, self.ranges = e, []
+
+    def on_range(self, u: UwbRange) -> None:
+        if self.epoch is not None and abs(u.t_gps_s - self.epoch.t_gps_s) < HOLD_RANGE_S:
+            self.ranges.append(u)
+
+    def due(self, t_gps_s: float, before: bool = True) -> bool:
+        """The held epoch has all its instant's events: an event of a later instant
+        (``before``), or the instant's end."""
+        e = self.epoch
+        if e is None:
+            return False
+        return t_gps_s > e.t_gps_s + 1e-9 if before else t_gps_s >= e.t_gps_s - 1e-9
+
+    def take(self) -> tuple[float, list[InitSolution], list]:
+        """The held epoch's start: ``(t_gps_s, roots, events to fuse)``; nothing held after."""
+        e, ranges = self.epoch, self.ranges
+        self.epoch, self.ranges = None, []
+        return e.t_gps_s, initial_solutions(self.cfg, e, ranges, self.fix), [e, *ranges]
+
+    def attitude_at(self, sol: InitSolution) -> InitAttitude:
+        """The start-up attitude at root ``sol`` (:func:`initial_attitude`)."""
+        mean_f = np.array(self.f_sum) / self.n_imu if self.n_imu else None
+        return initial_attitude(self.cfg, sol.pos_ecef_m, sol.vel_ecef_mps, mean_f, self.att_report)
