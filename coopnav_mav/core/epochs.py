@@ -21,9 +21,10 @@ releases them in the order the world made them:
   state of the instant -- so the epoch's measurements are fused before its end, and the
   end itself (planning, answering) is all that waits for the closing rule below;
 * an event of a bucket already closed, or behind what was already released of its
-  instant, is dropped (``stale``: time going backwards, a late reordered datagram), and
-  so is a second event of the same kind, vehicle and bucket (``duplicate``); the decoder
-  already drops IMU samples that do not move forward.
+  instant, is dropped (``stale``: time going backwards, a late reordered datagram; another
+  anchor's range of an open instant is not behind the first), and so is a second event of
+  the same kind, vehicle, anchor and bucket (``duplicate``); the decoder already drops IMU
+  samples that do not move forward.
 
 When an epoch instant closes (its :class:`~coopnav_mav.core.companion.EpochEnd`):
 
@@ -184,7 +185,9 @@ class EpochAssembler:
                 self.counters["duplicate"] += 1
                 return
         inst = self._open.get(b)
-        if inst is not None and r <= inst.released:  # behind what the companion already has
+        # behind what the companion already has (another anchor's range of the instant is
+        # not: ranges, the last rank, have no order among them)
+        if inst is not None and (r < inst.released or (r == inst.released and tp is not UwbRange)):
             self.counters["stale"] += 1
             return
         if key is not None:

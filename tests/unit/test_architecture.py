@@ -10,6 +10,8 @@ state changed at import, and a package layout with no generic top-level name.
 * One epoch driver: only the feed's assembler (``core/epochs.py``) makes an ``EpochEnd``
   and only the companion tells its navigator an epoch ended; every other module (the
   app, the replay, the experiments, the bench, the tests) pushes events into the feed.
+  Nothing outside the core imports the navigator or its parts (but their configuration)
+  or calls their inputs: no experiment drives the filter by hand.
 * The navigator never sees the simulator's truth: the filter's modules (``core/nav``,
   ``core/navigator.py``, ``core/models``) name no ``Truth``; the companion drops it.
 * No module changes ``os.environ`` when it is imported.
@@ -65,12 +67,16 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path) -> list[tuple[int, str]]:
+def _imports(path: Path, names: bool = False) -> list[tuple[int, str]]:
     """Every module ``path`` imports (relative imports resolved), with its line, including
-    ``importlib.import_module("name")`` / ``__import__("name")`` with a literal name."""
+    ``importlib.import_module("name")`` / ``__import__("name")`` with a literal name;
+    ``names``: ``from m import a`` as ``m.a`` (what it binds: a submodule or a name of m)."""
     tree = ast.parse(path.read_text(), filename=str(path))
     package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" else None
-    package = package or _module_name(path)
+    return _imports_of(tree, package or _module_name(path), names)
+
+
+def _imports_of(tree: ast.AST, package: str, names: bool = False) -> list[tuple[int, str]]:
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -81,7 +87,10 @@ def _imports(path: Path) -> list[tuple[int, str]]:
                 name = ".".join([*base, node.module] if node.module else base)
             else:
                 name = node.module or ""
-            out.append((node.lineno, name))
+            if names:
+                out += [(node.lineno, f"{name}.{a.name}") for a in node.names]
+            else:
+                out.append((node.lineno, name))
         elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
             f = node.func
             fname = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
@@ -171,6 +180,75 @@ def test_the_epoch_rule_scan_sees_each_form(tmp_path):
     assert sorted(_calls(f, {"EpochEnd", "on_epoch_end", "epoch_ends"})) == [
         (1, "EpochEnd"), (2, "on_epoch_end"), (3, "epoch_ends")
     ]  # fmt: skip
+
+
+FILTER = ("coopnav_mav.core.navigator", "coopnav_mav.core.nav")
+FILTER_CONFIG = "coopnav_mav.core.nav.config"  # what a driver may import of the filter
+FILTER_CALLS = {"fuse", "close_instant", "propagate_to", "feedback", "on_event", "on_imu",
+                "on_gnss_epoch", "on_uwb_range", "on_fix", "on_attitude", "on_epoch_end"}  # fmt: skip
+"""The navigator's and its parts' inputs: called only by the companion (and the parts)."""
+
+
+def _is_filter(name: str) -> bool:
+    inside = any(name == f or name.startswith(f + ".") for f in FILTER)
+    return inside and not (name == FILTER_CONFIG or name.startswith(FILTER_CONFIG + "."))
+
+
+def _filter_use(tree: ast.AST, package: str) -> list[tuple[int, str]]:
+    """``(line, what)``: each import of the filter's modules but its configuration, each
+    call of its inputs (:data:`FILTER_CALLS`)."""
+    bad = [(line, f"import {n}") for line, n in _imports_of(tree, package, True) if _is_filter(n)]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+            if name in FILTER_CALLS:
+                bad.append((node.lineno, f"{name}()"))
+    return bad
+
+
+def test_nothing_outside_the_core_drives_the_navigator():
+    """The app, the link, the CLI, the simulator and the tools (the experiments among them)
+    reach the navigator only through the feed: they import of the filter only its
+    configuration and call none of its inputs; a driver pushes events into a
+    ``CompanionFeed``, whose companion alone steps the navigator (the tests of the parts
+    call them, and are not scanned)."""
+    bad = []
+    for path in _files(REPO / "coopnav_mav") + _files(REPO / "sitl_sim") + _files(REPO / "tools"):
+        if path.is_relative_to(CORE):
+            continue
+        package = _module_name(path).rsplit(".", 1)[0]
+        tree = ast.parse(path.read_text(), filename=str(path))
+        bad += [
+            f"{path.relative_to(REPO)}:{line}: {what}" for line, what in _filter_use(tree, package)
+        ]
+    assert not bad, bad
+
+
+def test_the_navigator_scan_sees_each_form():
+    src = """
+from coopnav_mav.core.nav.config import NavConfig
+from coopnav_mav.core.nav import config
+from coopnav_mav.core.nav.hypotheses import Hypothesis
+from coopnav_mav.core.nav import uwb
+import coopnav_mav.core.navigator
+from coopnav_mav.core import navigator
+from ..core.nav.state import FilterState
+Hypothesis(fs, None, u).fuse(r)
+fs.propagate_to(t)
+companion.nav.on_event(ev)
+"""
+    got = _filter_use(ast.parse(src), "coopnav_mav.app")
+    assert sorted(got) == [
+        (4, "import coopnav_mav.core.nav.hypotheses.Hypothesis"),
+        (5, "import coopnav_mav.core.nav.uwb"),
+        (6, "import coopnav_mav.core.navigator"),
+        (7, "import coopnav_mav.core.navigator"),
+        (8, "import coopnav_mav.core.nav.state.FilterState"),
+        (9, "fuse()"),
+        (10, "propagate_to()"),
+        (11, "on_event()"),
+    ]
 
 
 def test_the_filter_never_names_the_truth():

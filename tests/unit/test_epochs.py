@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -200,3 +201,33 @@ def test_the_uavs_epoch_goes_to_the_filter_before_the_ugvs_arrives():
     assert out[-1] is epoch  # released before anything of the UGV's came
     asm.push("uav", truth)  # now late: behind the released epoch
     assert asm.counters["stale"] == 1
+
+
+def _range(t_gps_s: float, anchor_id: int) -> UwbRange:
+    return UwbRange(t_gps_s, 2.0, 0.1, np.array([4.0e6, 3.0e6, 3.9e6]), 0.0, 0.0, anchor_id)
+
+
+def test_without_gnss_each_range_instant_is_an_epoch():
+    """No GNSS receiver and no UGV (indoors): each range's instant is an epoch, numbered from
+    0, closed once the UAV's link moves past it (the next range) or at a flush; two anchors'
+    ranges of one instant make one epoch, the second not stale; a GNSS epoch opens none."""
+    asm, out = EpochAssembler(with_ugv=False, use_gnss=False), []
+    second = 0.26 + 0.4 * 0.005  # the same 5 ms bucket as 0.26
+    assert bucket(second) == bucket(0.26)
+    ranges = [_range(0.13, 105), _range(0.26, 107), _range(second, 108), _range(0.39, 109)]
+    for u in ranges:
+        asm.push("uav", u)
+        _drain(asm, out)
+    assert asm.epochs_opened == 3 and asm.last_epoch == (0.39, 2)
+    for rel in asm.flush():
+        out.extend(rel.events)
+        out.append(rel.end)
+    ends = [e for e in out if isinstance(e, EpochEnd)]
+    assert [(e.epoch_seq, e.reason) for e in ends] == [(0, "complete"), (1, "complete"),
+                                                       (2, "deadline")]  # fmt: skip
+    assert [e for e in out if not isinstance(e, EpochEnd)] == ranges
+    assert out.index(ends[0]) == 1 and out.index(ends[1]) == 4  # each right after its ranges
+    assert asm.counters["stale"] == 0
+    with_gnss = EpochAssembler(with_ugv=False)
+    with_gnss.push("uav", ranges[0])
+    assert with_gnss.epochs_opened == 0

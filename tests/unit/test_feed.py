@@ -1,7 +1,7 @@
 """The companion's one feed: ``drive`` ends one epoch per UAV GNSS epoch, with its instant's
 events in; the same events arriving interleaved on two links as a live run gets them end
 the same epochs with the same solutions (the assembler's rule, not the driver's); the UGV
-``absent`` is not listened to; the simulator's truth is kept for scoring and never reaches
+``absent`` is not listened to (a fixed anchor is); the simulator's truth is kept for scoring and never reaches
 the companion."""
 
 from __future__ import annotations
@@ -96,6 +96,18 @@ def test_an_absent_ugv_is_not_listened_to(world):
     assert "ugv" not in feed.truth
     # the same run's planner status says nothing is planned
     assert {o.strategy for f in fed for o in f.outputs if hasattr(o, "strategy")} == {"none"}
+
+
+def test_an_absent_ugvs_radio_is_not_heard_but_a_fixed_anchor_is():
+    """``absent`` drops the UGV's radio's ranges (its ``anchor_ids``); a surveyed anchor's
+    (no UGV's) are the UAV's data whatever the role."""
+    feed = CompanionFeed(CompanionConfig(ugv_role="absent"), record=False)
+    anchor = np.array([4.0e6, 3.0e6, 3.9e6])
+    for k, anchor_id in enumerate((2, 105)):
+        feed.push("uav", UwbRange(1.0 + k, 5.0, 0.1, anchor, 0.0, 0.0, anchor_id))
+    for rel in feed.releases(flush=True):
+        feed.release(rel)
+    assert feed.companion.nav.counters["uwb"] == 1
 
 
 def test_truth_is_kept_for_scoring_and_never_reaches_the_companion(world):

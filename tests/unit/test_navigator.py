@@ -1,14 +1,25 @@
 """Navigator: start-up, snapshot, geometry, predict-only with few satellites, bookkeeping."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from coopnav_mav.core import dop
+from coopnav_mav.core.frames import LocalFrame, R_enu2ecef, ecef2lla
+from coopnav_mav.core.nav.motion import pv_transition
 from coopnav_mav.core.navigator import NavConfig, Navigator, NavSnapshot
-from coopnav_mav.core.process import POS
-from coopnav_mav.core.types import AttitudeReport, GnssEpoch, ImuSample, Truth, VehicleState
+from coopnav_mav.core.process import POS, VEL
+from coopnav_mav.core.types import (
+    AttitudeReport,
+    GnssEpoch,
+    ImuSample,
+    StandaloneFix,
+    Truth,
+    UwbRange,
+    VehicleState,
+)
 from sitl_sim.scenario import load_scenario
 from sitl_sim.world import generate
 
@@ -176,7 +187,9 @@ def test_the_reported_solution_is_computed_once_per_change(open_sky):
     k = next(i for i, ev in enumerate(evs) if isinstance(ev, GnssEpoch) and i > len(evs) // 2)
     for ev in evs[: k + 1]:
         nav.on_event(ev)
-    assert nav.hypotheses[0].uwb.sphere_terms(nav.state.motion.t)  # a free track: the sphere applies
+    assert nav.hypotheses[0].uwb.sphere_terms(
+        nav.state.motion.t
+    )  # a free track: the sphere applies
     a, b = nav.snapshot(), nav.snapshot()
     rep = nav._reported()
     assert nav._reported() is rep
@@ -272,3 +285,47 @@ def test_the_code_innovations_size_the_multipath(factor):
     truth = 1.0 / factor**2
     assert abs(np.log(scales[0] / truth)) < 0.5 * abs(np.log(truth)), scales  # over halfway
     assert scales[1] == 1.0
+
+
+def test_without_gnss_the_filter_starts_at_its_fix_on_the_floor(open_sky):
+    """No GNSS receiver (indoors): the filter starts at the UAV's own 3-D fix, at its time,
+    the fix's accuracy its position covariance (``hacc`` the horizontal radius, ``vacc``
+    about the local vertical), the velocity prior in the floor's plane only; its GNSS epochs
+    are counted, not fused; a range to a fixed anchor is fused on a moments track; the PV
+    model's acceleration has no vertical part and is filterpy's in the plane."""
+    from filterpy.common import Q_continuous_white_noise
+
+    frame = LocalFrame(math.radians(50.8), math.radians(12.9), 300.0)
+    cfg = NavConfig(motion="pv", use_gnss=False, pv_vertical_scale=0.0, uwb_anchor_mode="off",
+                    pv_accel_psd_m2ps3=0.05, init_vel_sigma_mps=0.3)  # fmt: skip
+    nav = Navigator(cfg)
+    start = frame.enu2ecef([1.0, 2.0, 0.0])
+    nan = math.nan
+    nav.on_fix(StandaloneFix(10.0, "uav", 2, start, np.zeros(3), 0.0, nan, nan, nan, 0.4, 1e-3))
+    assert not nav.initialised  # a 2-D fix starts nothing
+    nav.on_fix(StandaloneFix(10.0, "uav", 3, start, np.zeros(3), 0.0, nan, nan, nan, 0.4, 1e-3))
+    assert nav.initialised and nav.state.motion.t == 10.0 and nav.counters["inits"] == 1
+    lat, lon, _ = ecef2lla(start)
+    R = R_enu2ecef(float(lat), float(lon))
+    P = nav.state.es.P
+    np.testing.assert_allclose(
+        R.T @ P[POS, POS] @ R, np.diag([0.08, 0.08, 1e-6]), rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        R.T @ P[VEL, VEL] @ R, np.diag([0.09, 0.09, 0.0]), rtol=0, atol=1e-12
+    )
+    epoch = next(e for e in open_sky[1] if isinstance(e, GnssEpoch) and e.vehicle == "uav")
+    nav.on_event(dataclasses.replace(epoch, t_gps_s=10.5))
+    c = nav.counters
+    assert c["gnss_epochs"] == 1 and c["gnss_updates"] == 0 and c["code_used"] == 0
+    anchor = frame.enu2ecef([0.0, 0.0, 0.0])
+    nav.on_event(UwbRange(11.0, math.hypot(1.1, 2.1), 0.1, anchor, 0.0, 0.0, 105))
+    assert nav.counters["uwb_used"] == 1
+    assert nav.hypotheses[0].uwb.tracks[105].mode == "moments"  # no satellites to tie it to
+    _, Q = pv_transition(2.0, 0.05, cfg, nav.state.motion.shape)
+    up = R[:, 2]
+    assert abs(up @ Q[POS, POS] @ up) < 1e-15 and abs(up @ Q[VEL, VEL] @ up) < 1e-15
+    q2 = Q_continuous_white_noise(dim=2, dt=2.0, spectral_density=0.05)
+    east = R[:, 0]
+    for rows, cols, q in ((POS, POS, q2[0, 0]), (POS, VEL, q2[0, 1]), (VEL, VEL, q2[1, 1])):
+        assert abs(east @ Q[rows, cols] @ east - q) < 1e-15
