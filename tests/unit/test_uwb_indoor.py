@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.feed import CompanionFeed, drive, instants, link_of
 from coopnav_mav.core.types import NavSolution
 from coopnav_tools import uwb_indoor
@@ -51,6 +52,9 @@ def test_realtime_and_lockstep_end_the_same_epochs_with_the_same_solutions(data)
     # the robot stays on the floor (no vertical acceleration, the anchors' plane)
     up = [feed.companion.frame.ecef2enu(s.pos_ecef_m)[2] for s in lock]
     assert np.max(np.abs(up)) < 1e-3
+    # ranges, not satellites, make a solution healthy without a GNSS receiver
+    assert all(s.health & NavHealth.UWB_USED for s in lock[:4])
+    assert not any(s.health & NavHealth.DEGRADED for s in lock)
 
 
 def test_the_range_update_beats_the_textbook_ekf_on_real_data():

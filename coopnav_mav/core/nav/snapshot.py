@@ -82,14 +82,18 @@ UWB_ACTIVE_S = 5.0
 
 
 def health_of(h, heading_guessed: bool, ambiguous: bool) -> Mapping[str, bool]:
-    """The health flags of the running hypothesis ``h`` (None before start-up)."""
+    """The health flags of the running hypothesis ``h`` (None before start-up).
+    ``predict_only``: the last GNSS epoch had no usable row -- without a GNSS receiver, no
+    range was fused for ``UWB_ACTIVE_S``."""
+    uwb_active = h is not None and h.fs.motion.t - h.uwb.t_used < UWB_ACTIVE_S
     return MappingProxyType(
         {
             "initialised": h is not None,
-            "predict_only": h is None or h.gnss.predict_only,
+            "predict_only": h is None
+            or (h.gnss.predict_only if h.fs.cfg.use_gnss else not uwb_active),
             "few_sats": h is not None and h.gnss.few_sats,
             "heading_guessed": heading_guessed,
-            "uwb_active": h is not None and h.fs.motion.t - h.uwb.t_used < UWB_ACTIVE_S,
+            "uwb_active": uwb_active,
             "ambiguous": ambiguous,
         }
     )
