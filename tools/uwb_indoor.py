@@ -195,10 +195,13 @@ def run_indoor(directory: str | Path) -> dict:
     # the companion, through its one feed: one epoch, one solution, per range
     feed = CompanionFeed(companion_config(), record=False)
     frame = feed.companion.frame
-    sols = [next(o for o in fed.outputs if type(o) is NavSolution)
+    if not np.all(np.isfinite(start)):
+        raise DataError(f"{DATA_FILES[0]}: the first four ranges give no start position")
+    sols = [next((o for o in fed.outputs if type(o) is NavSolution), None)
             for fed in drive(feed, instants(events(data, frame, start)))]  # fmt: skip
-    if len(sols) != len(data.t_s):
-        raise DataError(f"{len(sols)} solutions for {len(data.t_s)} ranges")  # (a time repeated)
+    if len(sols) != len(data.t_s) or None in sols:
+        raise DataError(f"{DATA_FILES[0]}: {len(data.t_s)} ranges but {len(sols)} epochs "
+                        "(ranges less than 5 ms apart share one)")  # fmt: skip
     est = np.array([frame.ecef2enu(s.pos_ecef_m)[:2] for s in sols])
     nees = np.zeros(len(sols))
     for i, s in enumerate(sols):
