@@ -461,7 +461,9 @@ class CompanionApp:
         if status is not None:
             self.uav_link.send(status)
         if sol is not None and self.navout.active:
-            self.navout.on_solution(sol, self.companion.nav.snapshot() if usable(sol) else None)
+            # the epoch's own snapshot (the companion's, taken at its end): never a second
+            snap = self.companion.last_snapshot if usable(sol) else None
+            self.navout.on_solution(sol, snap)
         if lockstep:
             for name, sup in self.sups.items():
                 self._pending_acks[name] = (end, now, sent[name], sup.deferred_sent)

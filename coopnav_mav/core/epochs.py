@@ -298,9 +298,15 @@ class EpochAssembler:
         return Release(events, end)
 
     def _take(self, pred) -> list:
-        take = [h for h in self._held if pred(h[0], h[1])]
+        take, keep = [], []
+        for h in self._held:  # one pass: the test runs once per held item
+            (take if pred(h[0], h[1]) else keep).append(h)
         if not take:
             return []
-        self._held = [h for h in self._held if not pred(h[0], h[1])]
-        take.sort(key=lambda h: (h[0], h[1], h[2]))
+        self._held = keep
+        take.sort(key=_order)
         return [h[3] for h in take]
+
+
+def _order(h: tuple) -> tuple:
+    return h[0], h[1], h[2]

@@ -180,29 +180,43 @@ def horizon_trace(
     S[:3, :3] = P_ss_enu_m2
     for i in range(U):
         S[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A[i]
+    # every sample's lines of sight at once, (J, U, M, 3); the loop below then works in
+    # place on preallocated arrays (the same operations in the same order: the same bits)
+    D = np.ascontiguousarray((uav[None, :, None, :] - U3).transpose(1, 2, 0, 3))
+    RHO = np.linalg.norm(D, axis=-1)
+    OK = (RHO > 1.0) & (RHO <= max_range_m)
+    RHO1 = np.where(OK, RHO, 1.0)
+    UU = D / RHO1[..., None]
     Z = np.broadcast_to(Z0, (M, n, n)).copy()
     acc = np.zeros(M)
+    h = np.zeros((M, n))
+    T = np.empty((M, n, n))
+    Q = np.empty((M, 3, 3))
+    s2 = sigma_range_m**2
     for j in range(J):  # the horizon's samples (about ten), each vectorised over the plans
         phi = np.empty(n)
         phi[:3] = np.exp(-dt[j] / tau_uav_s)
         phi[3:] = np.exp(-dt[j] / tau_anchor_s)
-        Z = Z * np.outer(phi, phi) + (1.0 - np.outer(phi, phi)) * S
+        F2 = np.outer(phi, phi)
+        Z *= F2
+        Z += (1.0 - F2) * S
         n_rng = dt[j] * ranges_per_s
         if n_rng > 0:
             for i in range(U):
-                d = uav[j][None, :] - U3[:, j, i, :]
-                rho = np.linalg.norm(d, axis=1)
-                ok = (rho > 1.0) & (rho <= max_range_m)
-                u = d / np.where(ok, rho, 1.0)[:, None]
+                ok, u = OK[j, i], UU[j, i]
                 b = slice(3 + 3 * i, 6 + 3 * i)
-                Q = Z[:, :3, :3] - Z[:, :3, b] - Z[:, b, :3] + Z[:, b, b]  # of dr - b_i
-                R = (sigma_range_m**2 + curvature_var(Q, u, np.where(ok, rho, 1.0))) / n_rng
-                h = np.zeros((M, n))
+                np.subtract(Z[:, :3, :3], Z[:, :3, b], out=Q)  # of dr - b_i
+                Q -= Z[:, b, :3]
+                Q += Z[:, b, b]
+                R = (s2 + curvature_var(Q, u, RHO1[j, i])) / n_rng
+                h[:] = 0.0
                 h[:, :3] = u
-                h[:, 3 + 3 * i : 6 + 3 * i] = -u
+                np.negative(u, out=h[:, b])
                 h[~ok] = 0.0
                 Zh = np.einsum("mij,mj->mi", Z, h)
                 s = np.einsum("mi,mi->m", h, Zh) + R
-                Z = Z - Zh[:, :, None] * Zh[:, None, :] / s[:, None, None]
+                np.einsum("mi,mj->mij", Zh, Zh, out=T)
+                T /= s[:, None, None]
+                Z -= T
         acc += dt[j] * np.trace(Z[:, :3, :3], axis1=1, axis2=2)
     return acc / max(float(dt.sum()), 1e-12)

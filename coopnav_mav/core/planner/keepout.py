@@ -197,10 +197,20 @@ class Zone:
             return np.full(len(P), np.inf)
         a, ab = self.a_en_m, self.b_en_m - self.a_en_m
         L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), _EPS_M)
-        ap = P[:, None, :] - a[None, :, :]  # (M, S, 2)
-        f = np.clip(np.einsum("msk,sk->ms", ap, ab) / L2, 0.0, 1.0)
-        d = ap - f[:, :, None] * ab[None, :, :]
-        out = np.min(np.hypot(d[..., 0], d[..., 1]) - self.radius_m[None, :], axis=1)
+        # east and north apart, (M, S) each, worked in place: each leg's foot of the
+        # perpendicular and the distance to it, in the order of the dot product's terms
+        abx, aby = ab[:, 0], ab[:, 1]
+        dx = P[:, 0, None] - a[None, :, 0]
+        dy = P[:, 1, None] - a[None, :, 1]
+        f = dx * abx
+        f += dy * aby
+        f /= L2
+        np.clip(f, 0.0, 1.0, out=f)
+        dx -= f * abx
+        dy -= f * aby
+        d = np.hypot(dx, dy, out=dx)
+        d -= self.radius_m
+        out = d.min(axis=1)
         if self.range_bound is not None:
             p, b = self.range_bound
             out = np.maximum(out, b - np.hypot(P[:, 0] - p[0], P[:, 1] - p[1]))

@@ -115,11 +115,10 @@ def positions_at(
     length = np.hypot(hop[..., 0], hop[..., 1])
     moving = length > 1e-9
     psi0 = 0.0 if heading_rad is None else float(heading_rad)
-    head = np.where(moving, np.arctan2(hop[..., 1], hop[..., 0]), np.nan)
     # a hop that does not move keeps the heading before it (padding comes first, so the
     # first real hop turns from psi0)
+    head = np.where(moving, np.arctan2(hop[..., 1], hop[..., 0]), psi0)
     first = np.argmax(moving, axis=1)
-    head = np.where(np.isnan(head), psi0, head)
     prev = np.concatenate((np.full((len(X), 1), psi0), head[:, :-1]), axis=1)
     turn = np.abs(_wrap(head - prev)) * moving
     if heading_rad is None:  # no first turn to pay for
@@ -127,7 +126,6 @@ def positions_at(
     t_turn = turn / turn_rate_rps if np.isfinite(turn_rate_rps) else np.zeros_like(turn)
     t_move = length / speed_mps
     t_end = np.cumsum(t_turn + t_move, axis=1)  # time at the end of each hop
-    t_start = t_end - t_turn - t_move
     tq = np.asarray(times_s, dtype=float)
     # the hop under way at each time: the first whose end is not passed yet, found for
     # every row at once by one search of the rows laid end to end (each row's times offset
@@ -138,16 +136,13 @@ def positions_at(
     flat = (t_end + base).ravel()
     k = np.searchsorted(flat, (tq[None, :] + base).ravel(), side="right").reshape(M, -1)
     k = k - np.arange(M)[:, None] * K  # (M, J) in [0, K]
-    kk = np.minimum(k, K - 1)
-    rows = np.arange(len(X))[:, None]
-    ts = t_start[rows, kk] + t_turn[rows, kk]
-    frac = np.where(
-        t_move[rows, kk] > 0,
-        np.clip((tq[None, :] - ts) / np.maximum(t_move[rows, kk], 1e-12), 0, 1),
-        0,
-    )
+    # the hop under way, as flat indices into the (M, K) arrays (one gather each)
+    at = np.minimum(k, K - 1) + np.arange(M)[:, None] * K
+    tt, tm = t_turn.ravel()[at], t_move.ravel()[at]
+    ts = t_end.ravel()[at] - tt - tm + tt  # the hop's start, then its turn
+    frac = np.where(tm > 0, np.clip((tq[None, :] - ts) / np.maximum(tm, 1e-12), 0, 1), 0)
     frac = np.where(k >= K, 1.0, frac)
-    return X[rows, kk] + frac[..., None] * hop[rows, kk]
+    return X[:, :-1].reshape(M * K, 2)[at] + frac[..., None] * hop.reshape(M * K, 2)[at]
 
 
 def point_along(chain_en_m: np.ndarray, dist_m: float) -> np.ndarray:
