@@ -1,14 +1,27 @@
-"""Shared command-line plumbing: an argparse parser whose errors are one line + exit 2."""
+"""Shared command-line plumbing: an argparse parser whose errors are one line + exit 2; the
+long-running processes' start-up heap settled once (:func:`settle_heap`)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import math
 import os
 import sys
 from typing import NoReturn
+
+
+def settle_heap() -> None:
+    """Collect once, then move everything alive (the modules, the MAVLink dialect, the
+    configuration: ~90,000 objects) out of the cyclic collector's sight for the rest of
+    the process (``gc.freeze``).  The collector still runs on what the run allocates, but
+    a full collection no longer walks the start-up's objects: one took ~150 ms, a pause in
+    the middle of an epoch.  For the companion's and the simulator's run loops, once,
+    after start-up; reference counting frees frozen objects as before."""
+    gc.collect()
+    gc.freeze()
 
 
 class UserError(Exception):
