@@ -1,5 +1,5 @@
 """Shared command-line plumbing: an argparse parser whose errors are one line + exit 2; the
-long-running processes' start-up heap settled once (:func:`settle_heap`)."""
+long-running loops' start-up heap kept out of the collector's way (:func:`settled_heap`)."""
 
 from __future__ import annotations
 
@@ -13,15 +13,21 @@ import sys
 from typing import NoReturn
 
 
-def settle_heap() -> None:
-    """Collect once, then move everything alive (the modules, the MAVLink dialect, the
-    configuration: ~90,000 objects) out of the cyclic collector's sight for the rest of
-    the process (``gc.freeze``).  The collector still runs on what the run allocates, but
-    a full collection no longer walks the start-up's objects: one took ~150 ms, a pause in
-    the middle of an epoch.  For the companion's and the simulator's run loops, once,
-    after start-up; reference counting frees frozen objects as before."""
+@contextlib.contextmanager
+def settled_heap():
+    """For a long run loop: collect once, then keep everything alive now (the modules, the
+    MAVLink dialect, the configuration: ~90,000 objects) out of the cyclic collector's
+    sight while the loop runs (``gc.freeze``; ``gc.unfreeze`` on the way out, so that the
+    interpreter's exit collects them as usual).  The collector still runs on what the run
+    allocates, but its full passes no longer walk the start-up's objects: one took
+    ~150 ms, a pause in the middle of an epoch.  Reference counting frees frozen objects
+    as before."""
     gc.collect()
     gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 class UserError(Exception):

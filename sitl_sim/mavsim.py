@@ -555,10 +555,14 @@ class Simulation:
             self._next_announce = now + ANNOUNCE_PERIOD_S
 
     def run(self) -> None:
-        from coopnav_mav.cliutil import settle_heap
+        from coopnav_mav.cliutil import settled_heap
+
+        with settled_heap():
+            self._run()
+
+    def _run(self) -> None:
         from coopnav_mav.core.types import SimStatus
 
-        settle_heap()
         w = self.world
         lockstep = self.clock == "lockstep"
         if lockstep:

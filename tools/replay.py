@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from coopnav_mav.cliutil import OneLineParser, UserError, settle_heap
+from coopnav_mav.cliutil import OneLineParser, UserError, settled_heap
 from coopnav_mav.core.enums import DIFFERENTIAL_MODES, NO_STRATEGY, PLANNER_STRATEGIES, UGV_ROLES
 
 from .logread import LogError, TlogReader, file_size
@@ -454,9 +454,9 @@ def _replay_one(args, s: LogSummary, e: dict, dash, advance, several: bool) -> l
     on_epoch = dash.epoch if dash is not None else None
     # the file and the strategy through the app's own merge (the objective follows)
     cfg = companion_config(args.config, strategy, ugv_role=role, differential=args.differential)
-    settle_heap()  # a long log: the collector no longer walks the start-up's objects
-    res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch,
-                        mask=mask)  # fmt: skip
+    with settled_heap():  # a long log: the collector does not walk the start-up's objects
+        res = run_companion(paced(records, Pacer(args.speed)), config=cfg, on_epoch=on_epoch,
+                            mask=mask)  # fmt: skip
     rec = res.record
     if args.report and mask is None:
         e["notes"].append(f"sky.png without a mask: {why}")

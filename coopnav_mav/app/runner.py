@@ -50,7 +50,7 @@ import numpy as np
 from coopnav_mav.app.outputs import DEFAULT_RATE_HZ, NavOutputs
 from coopnav_mav.app.ugvctl import UgvSupervisor
 from coopnav_mav.app.viewmodel import ViewBuilder
-from coopnav_mav.cliutil import settle_heap, write_json
+from coopnav_mav.cliutil import settled_heap, write_json
 from coopnav_mav.core.companion import CompanionConfig, EpochEnd
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.epochs import EVENT_TYPES, Release
@@ -263,13 +263,13 @@ class CompanionApp:
         """Run until told to stop, the duration is over, the simulator finished or no
         vehicle came within ``wait_s``; close (summary, tlog); the exit status (0, or
         :data:`EXIT_NO_VEHICLE`)."""
-        settle_heap()
         try:
             if self.dashboard is not None:
                 self.dashboard.start()
-            while not self._stop.is_set():
-                if self.step():
-                    break
+            with settled_heap():
+                while not self._stop.is_set():
+                    if self.step():
+                        break
             if self.end_reason is None:
                 self.end_reason = f"stopped by {self.stopped_by or 'request'}"
                 self.status = self.end_reason

@@ -49,7 +49,7 @@ def _app_flight(duration_s: float, *, dashboard: bool = False, latency: bool = F
 
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.app.runner import AppOptions, CompanionApp
-    from coopnav_mav.cliutil import settle_heap
+    from coopnav_mav.cliutil import settled_heap
 
     pu, pg = free_udp_port(), free_udp_port()
     console = None
@@ -57,16 +57,16 @@ def _app_flight(duration_s: float, *, dashboard: bool = False, latency: bool = F
         console = Console(file=open(os.devnull, "w"), force_terminal=True, width=120)  # noqa: SIM115
     opts = AppOptions(f"udpin:127.0.0.1:{pu}", f"udpin:127.0.0.1:{pg}", arm=True)
     app = CompanionApp(opts, companion_config(), console=console, record_latency=latency)
-    settle_heap()  # as CompanionApp.run (coopnav run) does before its loop
     t0 = time.perf_counter()
     sim = _sim(pu, pg, duration_s)
     first = None
     try:
         if app.dashboard is not None:
             app.dashboard.start()
-        while not app.step():
-            if first is None and app.epochs:
-                first = time.perf_counter()
+        with settled_heap():  # as CompanionApp.run (coopnav run) loops
+            while not app.step():
+                if first is None and app.epochs:
+                    first = time.perf_counter()
     finally:
         app.close()
         sim.wait(timeout=30)

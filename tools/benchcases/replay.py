@@ -82,20 +82,18 @@ def _own_tlog() -> Path:
 
 
 def _replay_rate():
-    from coopnav_mav.app.config import companion_config  # noqa: F401 (loaded before the heap settles)
-    from coopnav_mav.cliutil import settle_heap
-    from coopnav_mav.core.feed import CompanionFeed  # noqa: F401
+    from coopnav_mav.cliutil import settled_heap
     from coopnav_tools.logread import TlogReader
     from coopnav_tools.replay import recorded_strategy, run_companion
 
     path = _own_tlog()
     strategy = recorded_strategy(TlogReader(path))
-    settle_heap()  # as coopnav replay does before it replays
 
     def run():
-        t0 = time.perf_counter()
-        res = run_companion(TlogReader(path), strategy)
-        dt = time.perf_counter() - t0
+        with settled_heap():  # as coopnav replay replays
+            t0 = time.perf_counter()
+            res = run_companion(TlogReader(path), strategy)
+            dt = time.perf_counter() - t0
         n = res.counters.messages_in + res.counters.messages_out
         return {"messages": n, "messages_per_s": n / dt, "epochs": res.record.n_epochs}
 
