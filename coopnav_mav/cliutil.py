@@ -1,14 +1,33 @@
-"""Shared command-line plumbing: an argparse parser whose errors are one line + exit 2."""
+"""Shared command-line plumbing: an argparse parser whose errors are one line + exit 2; the
+long-running loops' start-up heap kept out of the collector's way (:func:`settled_heap`)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import math
 import os
 import sys
 from typing import NoReturn
+
+
+@contextlib.contextmanager
+def settled_heap():
+    """For a long run loop: collect once, then keep everything alive now (the modules, the
+    MAVLink dialect, the configuration: ~90,000 objects) out of the cyclic collector's
+    sight while the loop runs (``gc.freeze``; ``gc.unfreeze`` on the way out, so that the
+    interpreter's exit collects them as usual).  The collector still runs on what the run
+    allocates, but its full passes no longer walk the start-up's objects: one took
+    ~150 ms, a pause in the middle of an epoch.  Reference counting frees frozen objects
+    as before."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 class UserError(Exception):

@@ -50,7 +50,7 @@ import numpy as np
 from coopnav_mav.app.outputs import DEFAULT_RATE_HZ, NavOutputs
 from coopnav_mav.app.ugvctl import UgvSupervisor
 from coopnav_mav.app.viewmodel import ViewBuilder
-from coopnav_mav.cliutil import write_json
+from coopnav_mav.cliutil import settled_heap, write_json
 from coopnav_mav.core.companion import CompanionConfig, EpochEnd
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.epochs import EVENT_TYPES, Release
@@ -266,9 +266,10 @@ class CompanionApp:
         try:
             if self.dashboard is not None:
                 self.dashboard.start()
-            while not self._stop.is_set():
-                if self.step():
-                    break
+            with settled_heap():
+                while not self._stop.is_set():
+                    if self.step():
+                        break
             if self.end_reason is None:
                 self.end_reason = f"stopped by {self.stopped_by or 'request'}"
                 self.status = self.end_reason
@@ -461,7 +462,9 @@ class CompanionApp:
         if status is not None:
             self.uav_link.send(status)
         if sol is not None and self.navout.active:
-            self.navout.on_solution(sol, self.companion.nav.snapshot() if usable(sol) else None)
+            # the epoch's own snapshot (the companion's, taken at its end): never a second
+            snap = self.companion.last_snapshot if usable(sol) else None
+            self.navout.on_solution(sol, snap)
         if lockstep:
             for name, sup in self.sups.items():
                 self._pending_acks[name] = (end, now, sent[name], sup.deferred_sent)

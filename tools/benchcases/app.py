@@ -49,6 +49,7 @@ def _app_flight(duration_s: float, *, dashboard: bool = False, latency: bool = F
 
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.app.runner import AppOptions, CompanionApp
+    from coopnav_mav.cliutil import settled_heap
 
     pu, pg = free_udp_port(), free_udp_port()
     console = None
@@ -62,9 +63,10 @@ def _app_flight(duration_s: float, *, dashboard: bool = False, latency: bool = F
     try:
         if app.dashboard is not None:
             app.dashboard.start()
-        while not app.step():
-            if first is None and app.epochs:
-                first = time.perf_counter()
+        with settled_heap():  # as CompanionApp.run (coopnav run) loops
+            while not app.step():
+                if first is None and app.epochs:
+                    first = time.perf_counter()
     finally:
         app.close()
         sim.wait(timeout=30)

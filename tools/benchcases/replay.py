@@ -82,6 +82,7 @@ def _own_tlog() -> Path:
 
 
 def _replay_rate():
+    from coopnav_mav.cliutil import settled_heap
     from coopnav_tools.logread import TlogReader
     from coopnav_tools.replay import recorded_strategy, run_companion
 
@@ -89,9 +90,10 @@ def _replay_rate():
     strategy = recorded_strategy(TlogReader(path))
 
     def run():
-        t0 = time.perf_counter()
-        res = run_companion(TlogReader(path), strategy)
-        dt = time.perf_counter() - t0
+        with settled_heap():  # as coopnav replay replays
+            t0 = time.perf_counter()
+            res = run_companion(TlogReader(path), strategy)
+            dt = time.perf_counter() - t0
         n = res.counters.messages_in + res.counters.messages_out
         return {"messages": n, "messages_per_s": n / dt, "epochs": res.record.n_epochs}
 
