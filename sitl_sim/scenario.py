@@ -699,10 +699,11 @@ def nav_coverage(nav_file: str, systems: tuple[str, ...] | None = None) -> tuple
 
 NAV_ORIGIN_GRID_DEG = 2.0
 """Spacing of the places :func:`nav_origin` compares (degrees of latitude and longitude)."""
-NAV_ORIGIN_SHARE = 0.5
+NAV_ORIGIN_SHARE = 0.8
 """Under a station's navigation file, a place to fly is one whose sky holds at least this
 share of the satellites the best place sees (ELKO's mixed file: 17-26 near the station,
-5-10 on the far side of the Earth)."""
+5-10 on the far side of the Earth; at half the best, a place in Africa with 10 above the
+mask left the UAV beside the wall 3 and no solution in 30 min)."""
 
 
 def nav_sky_counts(sc: Scenario, t_gps_s: float, lat_deg, lon_deg) -> np.ndarray:

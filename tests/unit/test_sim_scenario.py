@@ -168,17 +168,21 @@ def _sky(sc):
 def test_a_flight_under_a_station_file_is_flown_where_its_satellites_are():
     """ELKO's mixed navigation file holds only the ephemerides its Nevada station received:
     seed 612 draws a place in the Indian Ocean where 5 of them are above the mask (26 over
-    Elko). The flight moves, by the seed's own stream, to a place with at least half the
-    best sky; a place the draw already gives a full sky (seed 600) stays; the global GPS
-    file (an ephemeris for every satellite) keeps every drawn place."""
+    Elko). The flight moves, by the seed's own stream, to a place with nearly the best sky
+    (seed 607's place in Africa, 10 above the mask, moves too); a place the draw already
+    gives a full sky (seed 600) stays; the global GPS file (an ephemeris for every
+    satellite) keeps every drawn place."""
     from sitl_sim.scenario import NAV_ORIGIN_SHARE
 
     raw = {s: load_scenario("building", seed=s) for s in (600, 612)}
     moved = load_scenario("paper-building", seed=612, constellation="gnss")
     assert (moved.lat_deg, moved.lon_deg) != (raw[612].lat_deg, raw[612].lon_deg)
     at_raw = dataclasses.replace(moved, lat_deg=raw[612].lat_deg, lon_deg=raw[612].lon_deg)
-    assert _sky(at_raw) <= 6 and _sky(moved) >= max(16, 2 * NAV_ORIGIN_SHARE * _sky(at_raw))
+    at_elko = dataclasses.replace(moved, lat_deg=40.9, lon_deg=-115.7)
+    assert _sky(at_raw) <= 6 and _sky(moved) >= NAV_ORIGIN_SHARE * _sky(at_elko) >= 16
     assert moved == load_scenario("paper-building", seed=612, constellation="gnss")
+    africa = load_scenario("paper-building", seed=607, constellation="gnss")
+    assert africa.lat_deg != load_scenario("building", seed=607).lat_deg
     kept = load_scenario("paper-building", seed=600, constellation="gnss")
     assert (kept.lat_deg, kept.lon_deg) == (raw[600].lat_deg, raw[600].lon_deg)
     for s in (600, 612):
