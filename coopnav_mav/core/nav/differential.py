@@ -439,7 +439,7 @@ class DifferentialFusion:
         self._update(lay_c, lay_p, pg, clk_r, clk_b, code_sd, phase_sd, lam, cols, M)
         check = None
         for u in mine:
-            check = self._fuse_range(u, cols, M) or check
+            check = self._fuse_range(u, cols, M, terms.W) or check
         self._resolve(t, lay_p, pg, cols, M, a, check if c.ar_range_check else None, len(ids))
         return others
 
@@ -615,9 +615,10 @@ class DifferentialFusion:
         B[:, cols] += M
         return B
 
-    def _fuse_range(self, u: UwbRange, cols, M) -> RangeConstraint | None:
+    def _fuse_range(self, u: UwbRange, cols, M, W) -> RangeConstraint | None:
         """The range on the relative vector through its track's curvature state (module
-        docstring); the constraint it puts on a fix."""
+        docstring; ``W`` the report's white part, a state of the epoch here); the constraint
+        it puts on a fix."""
         fs = self.fs
         c, es, cnt, w = fs.cfg, fs.es, fs.counters, self.uwb
         if not (math.isfinite(u.range_m) and u.range_m >= 0.0):
@@ -656,9 +657,10 @@ class DifferentialFusion:
                 _, v_perp = uwb_range.split_variance(u_new, P_rel)
                 couple = (len(self.gnss.sats) >= MIN_SATS_COUPLED
                           and v_perp < (c.uwb_couple_fraction * rho) ** 2)  # fmt: skip
-            w._carry(key, tr.u, u_new, d_hat, dd, AnchorTerms(cols, M, None, "dd"), couple)
+            S_dd = w.displacement_cov(u, W, t - tr.t_gps_s, report=False)
+            w._carry(key, tr.u, u_new, d_hat, dd, AnchorTerms(cols, M, None, "dd"), couple,
+                     P_rel, S_dd)  # fmt: skip
             i_c = es.index(key)
-            es.P[i_c, i_c] += w._motion_remainder(d_hat, dd, P_rel, couple)
             if tr.mode != FREE:
                 # once in the filter, the curvature wanders like the range fusion's tied
                 # tracks: a random walk of the present curvature's variance

@@ -73,7 +73,7 @@ from coopnav_mav.core.frames import R_enu2ecef, ecef2lla
 from coopnav_mav.core.models import uwb_range
 from coopnav_mav.core.nav import sphere
 from coopnav_mav.core.nav.anchor import AnchorModels, report_var_enu
-from coopnav_mav.core.process import POS
+from coopnav_mav.core.process import POS, VEL
 from coopnav_mav.core.types import UwbRange
 
 MIN_CURV_VAR_M2 = 1e-6
@@ -195,9 +195,8 @@ class UwbFusion:
                 _, v_perp = uwb_range.split_variance(u_new, P_rel)
                 couple = (self.gnss is not None and len(self.gnss.sats) >= MIN_SATS_COUPLED
                           and v_perp < (c.uwb_couple_fraction * rho) ** 2)  # fmt: skip
-                self._carry(key, tr.u, u_new, d_hat, dd, terms, couple_motion=couple)
-                i_c = es.index(key)
-                es.P[i_c, i_c] += self._motion_remainder(d_hat, dd, P_rel, couple)
+                S_dd = self.displacement_cov(u, terms.W, dt, i_r is not None)
+                self._carry(key, tr.u, u_new, d_hat, dd, terms, couple, P_rel, S_dd)
             else:
                 q_dd = dd - (dd @ tr.u) * tr.u
                 _, v_perp = uwb_range.split_variance(u_new, P_rel)
@@ -208,7 +207,8 @@ class UwbFusion:
                     self._new_curv(key, b2, v2 * c.uwb_curv_sigma_scale**2)
                     cnt["uwb_turns"] += 1
                 else:
-                    self._carry(key, tr.u, u_new, d_hat, dd, terms, couple_motion=True)
+                    S_dd = self.displacement_cov(u, terms.W, dt, i_r is not None)
+                    self._carry(key, tr.u, u_new, d_hat, dd, terms, True, P_rel, S_dd)
                 # c wanders like a Gauss-Markov process of the present curvature's sigma
                 i_c = es.index(key)
                 es.P[i_c, i_c] += 2.0 * v2 * dt / c.uwb_curv_tau_s
@@ -420,7 +420,27 @@ class UwbFusion:
         self.p_nlos = p_nlos
         return p_nlos
 
-    def _carry(self, key, u_old, u_new, d_hat, dd, terms, couple_motion: bool = True) -> None:
+    def displacement_cov(self, u: UwbRange, W: np.ndarray, dt: float, report: bool) -> np.ndarray:
+        """Covariance (m^2, ECEF, (3, 3)) of the error of the relative motion ``dd`` a range
+        is carried with over ``dt`` (s): the UAV's propagated displacement (its velocity's
+        covariance times ``dt^2``), the anchor's white part at either range (``2 W``) and,
+        with ``report``, the report's error beyond the anchor states per axis as the report
+        state models it along the line of sight (a Gauss-Markov of the report's own
+        accuracy and ``uwb_anchor_decorr_s``: ``2 sigma^2 (1 - exp(-dt / tau))``).  For a
+        parked UGV its reported position's wander is all of ``dd``'s anchor part."""
+        fs = self.fs
+        c = fs.cfg
+        S = fs.es.P[VEL, VEL] * dt * dt + 2.0 * np.asarray(W, dtype=float)
+        if report and c.uwb_report_sigma_scale > 0.0 and c.uwb_anchor_mode != "off":
+            a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
+            R_a = R_enu2ecef(*(float(v) for v in ecef2lla(a)[:2]))
+            var = c.uwb_report_sigma_scale**2 * report_var_enu(u)
+            var = 2.0 * var * -math.expm1(-max(dt, 0.0) / c.uwb_anchor_decorr_s)
+            S = S + (R_a * var) @ R_a.T
+        return 0.5 * (S + S.T)
+
+    def _carry(self, key, u_old, u_new, d_hat, dd, terms, couple_motion: bool = True,
+               P_rel: np.ndarray | None = None, S_dd: np.ndarray | None = None) -> None:  # fmt: skip
         """Carry ``c`` to the new line of sight through the relative motion ``dd``.
 
         ``c_u(d) = |d| - u . d``.  With the true relative vector ``d`` before and
@@ -432,7 +452,18 @@ class UwbFusion:
         at ``p``; with ``couple_motion`` False -- a free track -- left out of the state and
         added as variance by the caller, :meth:`_motion_remainder`).  Applied as ``P <- T P
         T^T``, ``T = I + e_c w^T`` on the relative position's columns (``delta_d = delta_r +
-        M delta_x_a``)."""
+        M delta_x_a``).
+
+        The motion term's gradient ``u' - p / |p| ~ H dd`` (``H = (I - u u^T) / rho``, the
+        Hessian of ``|d|``) is taken with the propagated ``dd``; the true motion is ``dd +
+        delta_dd``, so the term carries ``delta_dd^T H delta_d`` as well: the product of
+        the motion's error (covariance ``S_dd``, :meth:`displacement_cov`) and the
+        linearisation point's (``P_rel``), of variance ``tr(H P_rel H S_dd)`` (the two
+        independent).  It is no smaller than the first-order term itself when the vehicles
+        barely move (a hovering UAV and a parked UGV whose reported position wanders by
+        decimetres a second) and the estimate is tens of metres off across the line of
+        sight; left out, the ranges' changes would be read as a bearing of that wander.
+        It is added to ``c``'s variance, coupled or not (with ``P_rel`` and ``S_dd``)."""
         es = self.fs.es
         i_c = es.index(key)
         p = d_hat - dd
@@ -446,6 +477,11 @@ class UwbFusion:
         pw = P @ w
         row = P[i_c] + pw
         cc = P[i_c, i_c] + 2.0 * pw[i_c] + float(w @ pw)
+        if P_rel is not None:
+            cc += self._motion_remainder(d_hat, dd, P_rel, couple_motion)
+            if S_dd is not None:
+                H = _hessian_norm(d_hat - 0.5 * dd)
+                cc += float(np.sum((H @ P_rel @ H) * S_dd))
         P[i_c, :] = row
         P[:, i_c] = row
         P[i_c, i_c] = cc
