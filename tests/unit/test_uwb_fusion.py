@@ -300,3 +300,77 @@ def test_a_refused_range_changes_nothing():
     np.testing.assert_array_equal(fs.es.P, P)
     path(u)
     assert fs.counters["uwb_used"] == 1 and fs.motion.t == u.t_gps_s
+
+
+def _carried(cfg: NavConfig, dd: np.ndarray, P_rel=None, S_dd=None):
+    """One range's track, then its curvature carried through the relative motion ``dd``
+    (coupled): ``(fs, key, p, d_hat, c_before, P_before, u_old, u_new)``."""
+    fs = filter_state(cfg)
+    uwb = UwbFusion(fs)
+    u0 = next(ranges(1))
+    range_path(fs, uwb)(u0)
+    es = fs.es
+    key = (("anchor", 2), "curv")
+    d_hat = fs.motion.pos() - ANCHOR
+    u_new = d_hat / np.linalg.norm(d_hat)
+    u_old = uwb.tracks[2].u
+    c_before, P_before = float(es.x[es.index(key)]), es.P.copy()
+    uwb._carry(key, u_old, u_new, d_hat, dd, uwb.anchors.terms(u0, ANCHOR), True, P_rel, S_dd)
+    return fs, key, d_hat - dd, d_hat, c_before, P_before, u_old, u_new
+
+
+def test_the_carried_motion_row_is_the_finite_difference_jacobian():
+    """The row the carry runs on the relative position, ``(u - u') + (u' - p / |p|)``,
+    against central differences of the exact identity ``c_u'(d + e) - c_u(p + e) = |d + e|
+    - |p + e| - u . dd + (u - u') . (d + e)`` (``p = d - dd``); the nominal is its value at
+    ``e = 0``."""
+    dd = FRAME.R_enu2ecef @ np.array([6.0, -2.0, 1.5])
+    fs, key, p, d_hat, c0, P0, u, u2 = _carried(NavConfig(uwb_anchor_mode="off"), dd)
+
+    def exact(e):
+        return (np.linalg.norm(d_hat + e) - np.linalg.norm(p + e) - u @ dd + (u - u2) @ (d_hat + e))
+
+    i_c = fs.es.index(key)
+    assert fs.es.x[i_c] == pytest.approx(c0 + exact(np.zeros(3)), abs=1e-9)
+    h = 1e-3
+    w_fd = np.array([(exact(h * e) - exact(-h * e)) / (2 * h) for e in np.eye(3)])
+    w = np.zeros(fs.es.n)
+    w[POS] = w_fd
+    T = np.eye(fs.es.n)
+    T[i_c] += w
+    want = T @ P0 @ T.T
+    # the carry's own variance goes on the curvature's diagonal only (none here: no P_rel)
+    np.testing.assert_allclose(fs.es.P, want, rtol=0, atol=1e-7)
+
+
+def test_the_carry_adds_the_motions_error_times_the_linearisation_points():
+    """What the carry's linear row leaves of the exact motion term ``|d + e| - |d + e - dd
+    - f|`` -- the error ``e ~ N(0, P_rel)`` of the linearisation point, ``f ~ N(0, S_dd)``
+    of the propagated motion -- has the second moment the carry adds to the curvature's
+    variance (Monte Carlo, seeded, within 10 %); without the product term ``f^T H e`` (a
+    hovering UAV: the motion decimetres, the estimate 10 m off across) it would be a
+    fraction of it."""
+    R = FRAME.R_enu2ecef
+    P_rel = R @ np.diag([10.0**2, 3.0**2, 10.0**2]) @ R.T
+    S_dd = R @ np.diag([0.2**2, 0.2**2, 0.4**2]) @ R.T
+    dd = R @ np.array([0.3, -0.1, 0.05])
+    fs, key, p, d_hat, _, P0, u, u2 = _carried(NavConfig(uwb_anchor_mode="off"), dd, P_rel, S_dd)
+    i_c = fs.es.index(key)
+    g = u2 - p / np.linalg.norm(p)
+    w = np.zeros(fs.es.n)
+    w[POS] = (u - u2) + g
+    T = np.eye(fs.es.n)
+    T[i_c] += w
+    added = float(fs.es.P[i_c, i_c] - (T @ P0 @ T.T)[i_c, i_c])
+    rng = np.random.default_rng(7)
+    e = rng.multivariate_normal(np.zeros(3), P_rel, 40000)
+    f = rng.multivariate_normal(np.zeros(3), S_dd, 40000)
+    exact = np.linalg.norm(d_hat + e, axis=1) - np.linalg.norm(d_hat + e - dd - f, axis=1)
+    # the row: the nominal, the gradient on e, and the motion's error along the old sight
+    linear = np.linalg.norm(d_hat) - np.linalg.norm(p) + e @ g + f @ (p / np.linalg.norm(p))
+    second = float(np.mean((exact - linear) ** 2))
+    assert added == pytest.approx(second, rel=0.1)
+    # the remainder alone (the motion taken as exact) misses most of it
+    exact0 = np.linalg.norm(d_hat + e, axis=1) - np.linalg.norm(d_hat + e - dd, axis=1)
+    alone = float(np.mean((exact0 - np.linalg.norm(d_hat) + np.linalg.norm(p) - e @ g) ** 2))
+    assert alone < 0.3 * second

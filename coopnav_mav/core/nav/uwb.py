@@ -16,7 +16,10 @@ and the line of sight ``u`` is the estimate's, ``d_hat / |d_hat|``, at every ran
 is linear, applied as ``P <- T P T^T``; so rows before and after a change of ``u`` inform
 the same combination of states when the geometry is still.  The relative motion ``dd``
 between ranges (the displacement the filter *propagated*, not its corrections, minus the
-anchor report's change) enters through ``|d + dd| - |d|`` (:meth:`UwbFusion._carry`).
+anchor report's change) enters through ``|d + dd| - |d|`` (:meth:`UwbFusion._carry`), its
+row taken with the propagated ``dd``: the product of ``dd``'s error and the linearisation
+point's is variance (:meth:`UwbFusion.displacement_cov`), or the ranges' changes under a
+wandering report would read as a bearing.
 
 ``r`` (``(("anchor", id), "report")``) is what the anchor states leave of the UGV report's
 error along the line of sight: the report is the UGV's fix low-passed by its navigation,
