@@ -328,7 +328,7 @@ def test_the_carried_motion_row_is_the_finite_difference_jacobian():
     fs, key, p, d_hat, c0, P0, u, u2 = _carried(NavConfig(uwb_anchor_mode="off"), dd)
 
     def exact(e):
-        return (np.linalg.norm(d_hat + e) - np.linalg.norm(p + e) - u @ dd + (u - u2) @ (d_hat + e))
+        return np.linalg.norm(d_hat + e) - np.linalg.norm(p + e) - u @ dd + (u - u2) @ (d_hat + e)
 
     i_c = fs.es.index(key)
     assert fs.es.x[i_c] == pytest.approx(c0 + exact(np.zeros(3)), abs=1e-9)
