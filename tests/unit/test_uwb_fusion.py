@@ -112,24 +112,34 @@ def test_a_plain_ekf_would_invent_it():
     assert cross_range_information(fs, P0, u0) > 0.01
 
 
-def test_changing_the_line_of_sight_carries_the_curvature_exactly():
-    """``c_u(d) = |d| - u . d``: after the change of line of sight (no motion) the state's
-    nominal plus its correction for any error ``delta`` is ``c_u'(d_hat + delta)``."""
-    cfg = NavConfig(uwb_anchor_mode="off")
+def _carried(cfg: NavConfig, dd: np.ndarray, tilt=None, P_rel=None, S_dd=None):
+    """One range's track, then its curvature carried through the relative motion ``dd``
+    (coupled) from its line of sight tilted by ``tilt``: ``(fs, key, p, d_hat, c_before,
+    P_before, u_old, u_new)``."""
     fs = filter_state(cfg)
     uwb = UwbFusion(fs)
     u0 = next(ranges(1))
     range_path(fs, uwb)(u0)
     es = fs.es
     key = (("anchor", 2), "curv")
-    i_c = es.index(key)
-    tr = uwb.tracks[2]
     d_hat = fs.motion.pos() - ANCHOR
     u_new = d_hat / np.linalg.norm(d_hat)
-    u_old = tr.u + np.array([0.0, 0.05, -0.03])
+    u_old = uwb.tracks[2].u + (0.0 if tilt is None else tilt)
     u_old /= np.linalg.norm(u_old)
-    c_before, P_before = float(es.x[i_c]), es.P.copy()
-    uwb._carry(key, u_old, u_new, d_hat, np.zeros(3), uwb.anchors.terms(u0, ANCHOR))
+    c_before, P_before = float(es.x[es.index(key)]), es.P.copy()
+    uwb._carry(key, u_old, u_new, d_hat, dd, uwb.anchors.terms(u0, ANCHOR), True, P_rel, S_dd)
+    return fs, key, d_hat - dd, d_hat, c_before, P_before, u_old, u_new
+
+
+def test_changing_the_line_of_sight_carries_the_curvature_exactly():
+    """``c_u(d) = |d| - u . d``: after the change of line of sight (no motion) the state's
+    nominal plus its correction for any error ``delta`` is ``c_u'(d_hat + delta)``."""
+    tilt = np.array([0.0, 0.05, -0.03])
+    fs, key, _, d_hat, c_before, P_before, u_old, u_new = _carried(
+        NavConfig(uwb_anchor_mode="off"), np.zeros(3), tilt
+    )
+    es = fs.es
+    i_c = es.index(key)
     # nominal: c' = c + (u - u') . d_hat
     assert es.x[i_c] == pytest.approx(c_before + (u_old - u_new) @ d_hat, abs=1e-9)
     # covariance: P' = T P T^T with T = I + e_c w^T, w = (u - u') on the position
@@ -302,23 +312,6 @@ def test_a_refused_range_changes_nothing():
     assert fs.counters["uwb_used"] == 1 and fs.motion.t == u.t_gps_s
 
 
-def _carried(cfg: NavConfig, dd: np.ndarray, P_rel=None, S_dd=None):
-    """One range's track, then its curvature carried through the relative motion ``dd``
-    (coupled): ``(fs, key, p, d_hat, c_before, P_before, u_old, u_new)``."""
-    fs = filter_state(cfg)
-    uwb = UwbFusion(fs)
-    u0 = next(ranges(1))
-    range_path(fs, uwb)(u0)
-    es = fs.es
-    key = (("anchor", 2), "curv")
-    d_hat = fs.motion.pos() - ANCHOR
-    u_new = d_hat / np.linalg.norm(d_hat)
-    u_old = uwb.tracks[2].u
-    c_before, P_before = float(es.x[es.index(key)]), es.P.copy()
-    uwb._carry(key, u_old, u_new, d_hat, dd, uwb.anchors.terms(u0, ANCHOR), True, P_rel, S_dd)
-    return fs, key, d_hat - dd, d_hat, c_before, P_before, u_old, u_new
-
-
 def test_the_carried_motion_row_is_the_finite_difference_jacobian():
     """The row the carry runs on the relative position, ``(u - u') + (u' - p / |p|)``,
     against central differences of the exact identity ``c_u'(d + e) - c_u(p + e) = |d + e|
@@ -354,7 +347,9 @@ def test_the_carry_adds_the_motions_error_times_the_linearisation_points():
     P_rel = R @ np.diag([10.0**2, 3.0**2, 10.0**2]) @ R.T
     S_dd = R @ np.diag([0.2**2, 0.2**2, 0.4**2]) @ R.T
     dd = R @ np.array([0.3, -0.1, 0.05])
-    fs, key, p, d_hat, _, P0, u, u2 = _carried(NavConfig(uwb_anchor_mode="off"), dd, P_rel, S_dd)
+    fs, key, p, d_hat, _, P0, u, u2 = _carried(
+        NavConfig(uwb_anchor_mode="off"), dd, P_rel=P_rel, S_dd=S_dd
+    )
     i_c = fs.es.index(key)
     g = u2 - p / np.linalg.norm(p)
     w = np.zeros(fs.es.n)
