@@ -329,3 +329,50 @@ def test_without_gnss_the_filter_starts_at_its_fix_on_the_floor(open_sky):
     east = R[:, 0]
     for rows, cols, q in ((POS, POS, q2[0, 0]), (POS, VEL, q2[0, 1]), (VEL, VEL, q2[1, 1])):
         assert abs(east @ Q[rows, cols] @ east - q) < 1e-15
+
+
+def _stepped(evs, t_from_s: float, step_m: float, sats=None):
+    """The UAV's epochs from ``t_from_s`` on with ``step_m`` more on the code and the phase
+    of ``sats`` (None: every satellite: a step of the receiver's clock)."""
+    out = []
+    for ev in evs:
+        if isinstance(ev, GnssEpoch) and ev.vehicle == "uav" and ev.t_gps_s >= t_from_s:
+            on = np.array([sats is None or s in sats for s in ev.sat_ids])
+            d = np.where(on, step_m, 0.0)
+            ev = dataclasses.replace(ev, pseudorange_m=ev.pseudorange_m + d,
+                                     carrier_cycles=ev.carrier_cycles + d / ev.wavelength_m)  # fmt: skip
+        out.append(ev)
+    return out
+
+
+def _run(sc, evs):
+    nav = Navigator(nav_config(sc))
+    truth = None
+    for ev in evs:
+        nav.on_event(ev)
+        if isinstance(ev, Truth) and ev.vehicle == "uav":
+            truth = ev
+    return nav, float(np.linalg.norm(nav.position() - truth.pos_ecef_m))
+
+
+def test_a_clock_step_keeps_every_ambiguity_and_a_slip_restarts_one(open_sky):
+    """A step of the receiver clock beyond its random walk's one-epoch sigma moves every
+    phase alike: the clock takes it and no ambiguity restarts; the same step on one
+    satellite is a slip: that satellite's ambiguity restarts and the clock takes nothing."""
+    sc, evs = open_sky
+    t_gnss = [ev.t_gps_s for ev in evs if isinstance(ev, GnssEpoch) and ev.vehicle == "uav"]
+    t_step = t_gnss[len(t_gnss) // 2]
+    base, err0 = _run(sc, evs)
+    c0 = base.counters
+    clock, err_clock = _run(sc, _stepped(evs, t_step, 1.5))
+    c = clock.counters
+    assert c.get("clock_steps", 0) == c0.get("clock_steps", 0) + 1
+    assert c["amb_resets_gated"] == c0["amb_resets_gated"]
+    assert c["slips_detected"] == c0["slips_detected"]
+    assert abs(err_clock - err0) < 0.05
+    sat = next(ev for ev in evs if isinstance(ev, GnssEpoch) and ev.vehicle == "uav").sat_ids[0]
+    slip, _ = _run(sc, _stepped(evs, t_step, 1.5, {sat}))
+    s = slip.counters
+    assert s.get("clock_steps", 0) == c0.get("clock_steps", 0)
+    assert (s["amb_resets_gated"] + s["slips_detected"]
+            > c0["amb_resets_gated"] + c0["slips_detected"])  # fmt: skip

@@ -66,6 +66,9 @@ from coopnav_mav.core.types import GnssEpoch
 
 CLOCK_JUMP_M = 1.0e4
 """A common code innovation beyond this (33 us) is a receiver clock step, not an error."""
+CLOCK_STEP_MIN_ROWS = 2
+"""Phase rows that must fail their gate together before their common part is taken for the
+receiver clock's (:meth:`GnssFusion._clock_step`)."""
 MP_ADAPT_MAX = 16.0
 """The multipath variance scale stays within ``[1/16, 16]`` (sigma a quarter to four times
 the spec's)."""
@@ -259,6 +262,7 @@ class GnssFusion:
         if c.orbit_mode == "white":
             rvar += c.gnss.sisre_m**2
         gate = np.concatenate((np.full(m_c, c.gate_code_chi2), np.full(m_p, c.gate_phase_chi2)))
+        self._clock_step(H[m_c:, cols], y[m_c:], rvar[m_c:], gate[m_c:], cols)
         Hcc = Hc[:, cols_c]
         S_code = Hcc @ es.P[np.ix_(cols_c, cols_c)] @ Hcc.T + np.diag(rvar[:m_c])
         fs.score(y_code, S_code)
@@ -308,6 +312,28 @@ class GnssFusion:
         es.P[process.CLK, process.CLK] += med * med
         self.fs.counters["clock_jumps"] = self.fs.counters.get("clock_jumps", 0) + 1
         return True
+
+    def _clock_step(self, Hp, yp, rp, gate, cols) -> None:
+        """A receiver clock's step beyond its model's (its drift's random walk at 3-4 sigma
+        in one epoch: about once in a 30 min run of a TCXO) moves every phase by the same
+        amount; gated row by row, each phase would fail and be taken for a slip, and every
+        ambiguity -- the run's whole memory of its code-minus-carrier -- restarted.  When at
+        least :data:`CLOCK_STEP_MIN_ROWS` phase rows (``Hp`` on the columns ``cols``,
+        innovations ``yp``, variances ``rp``, gates ``gate``) fail and every one passes with
+        their median ``d`` removed, the step is the clock's: its bias takes ``d^2`` more
+        variance and its drift ``(d / dt)^2`` (the next epoch's prediction carries a drift
+        step), so the update takes the step.  Counted as ``clock_steps``."""
+        if yp.size < CLOCK_STEP_MIN_ROWS:
+            return
+        es = self.fs.es
+        s = np.einsum("ij,jk,ik->i", Hp, es.P[np.ix_(cols, cols)], Hp) + rp
+        d = float(np.median(yp))
+        fails = yp * yp > gate * s
+        if np.count_nonzero(fails) < CLOCK_STEP_MIN_ROWS or np.any((yp - d) ** 2 > gate * s):
+            return
+        es.P[process.CLK, process.CLK] += d * d
+        es.P[process.DRIFT, process.DRIFT] += (d / self.epoch_dt) ** 2
+        self.fs.counters["clock_steps"] = self.fs.counters.get("clock_steps", 0) + 1
 
     def _no_rows(self, diag: EpochDiag) -> None:
         cnt = self.fs.counters

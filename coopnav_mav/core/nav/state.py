@@ -37,6 +37,7 @@ COUNTERS = (
     "slips_detected",
     "amb_resets_gated",
     "clock_jumps",
+    "clock_steps",
     "uwb",
     "uwb_used",
     "uwb_rejected",
