@@ -355,6 +355,7 @@ def _run(sc, evs):
     return nav, float(np.linalg.norm(nav.position() - truth.pos_ecef_m))
 
 
+@pytest.mark.slow
 def test_a_clock_step_keeps_every_ambiguity_and_a_slip_restarts_one(open_sky):
     """A step of the receiver clock beyond its random walk's one-epoch sigma moves every
     phase alike: the clock takes it and no ambiguity restarts; the same step on one
