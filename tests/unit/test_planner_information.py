@@ -3,6 +3,8 @@ anchor error) update, the value of a new line of sight, and the linearisation pe
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
@@ -66,7 +68,7 @@ def test_joint_update_matches_filterpy_on_the_six_states():
     kf = KalmanFilter(dim_x=6, dim_z=1)
     kf.P = Z0.copy()
     kf.H = np.concatenate((u, -u), axis=1)
-    kf.R = np.array([[SIG**2 + curvature_var(Q, u, rho)[0]]])
+    kf.R = np.array([[SIG**2 + curvature_var(Q, u, rho, SIG**2)[0]]])
     kf.update(np.zeros(1))
     ours = trace_after_range(Z0, u, rho, SIG)[0]
     assert ours == pytest.approx(np.trace(kf.P[:3, :3]), rel=1e-12)
@@ -129,9 +131,118 @@ def test_plan_step_uses_the_previous_range_and_the_anchor():
     Z0 = joint_prior(P, A, d / np.linalg.norm(d), np.linalg.norm(d), np.hypot(SIG, 0.3))
     # the same range again adds only its white noise against the anchor error (0.1 m^2)
     assert 0.0 < np.trace(Z0[:3, :3]) - held.objective_now < 0.2
-    # over the horizon, staying (row 0) is beaten by moving to change the line of sight
-    assert held.candidate_values[0] > held.objective_value + 1.0
-    assert not np.allclose(held.target_enu_m, ugv)
-    assert np.linalg.norm(held.next_pos_ugv_enu_m - ugv) == pytest.approx(1.0, abs=1e-9)
+    # over the horizon, staying (row 0) is beaten by moving to change the line of sight ...
+    eager = plan_step(replace(cfg, feasible_min_gain=0.0), G, uav, ugv, prev_anchor_enu_m=ugv,
+                      **kw)  # fmt: skip
+    gain = eager.candidate_values[0] - eager.objective_value
+    assert gain > 1.0
+    assert not np.allclose(eager.target_enu_m, ugv)
+    assert np.linalg.norm(eager.next_pos_ugv_enu_m - ugv) == pytest.approx(1.0, abs=1e-9)
+    # ... by less than the share worth moving for: the default stays
+    assert gain < cfg.feasible_min_gain * eager.candidate_values[0]
+    np.testing.assert_allclose(held.next_pos_ugv_enu_m, ugv, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="anchor_cov_enu_m2"):
         plan_step(cfg, G, uav, ugv, P_pos_enu_m2=P, anchor_cov_enu_m2=np.eye(2))
+
+
+def test_the_curvature_is_taken_under_the_ranges_own_posterior():
+    """A ridge (three satellites: Q = s^2 r r^T) crossed by the range is pinned by the
+    range's linear part: no spread is left across it, so no curvature penalty, however long
+    the ridge; the prior's Gelb term would be s^4 (1 - (u.r)^2)^2 / (2 rho^2).  With the
+    range's own noise the residual is Q+ = s^2 R0 / (s^2 (u.r)^2 + R0) r r^T."""
+    r = np.array([0.0, 0.6, -0.8])
+    u = np.array([[0.0, 0.8, 0.6]])  # u . r = 0: along the ridge the range sees nothing
+    u2 = np.array([[0.0, 1.0, 0.0]])  # u . r = 0.6
+    s2, rho, R0 = 100.0**2, 80.0, 0.3**2
+    Q = s2 * np.outer(r, r)
+    assert curvature_var(Q, u, np.array([rho]))[0] == pytest.approx(s2**2 / (2 * rho**2))
+    qp = s2 * R0 / (s2 * 0.36 + R0)  # what is left along r
+    perp = 1.0 - 0.36  # |Pi r|^2
+    want = (qp * perp) ** 2 / (2 * rho**2)
+    got = curvature_var(Q, u2, np.array([rho]), R0)[0]
+    assert got == pytest.approx(want, rel=1e-9)
+    assert got < 1e-5  # against the prior's 7.8e4 m^2
+
+
+def test_the_gnss_covariance_keeps_a_three_satellite_ridge():
+    """Five satellites: sigma^2 (G^T G)^-1 within the prior's share, sigma^2 GDOP^2 / V.  Three: the
+    directions they see keep their metres, the ridge (the position part of G's null space)
+    gets the weak prior's 100 m, not an isotropic guess."""
+    from coopnav_mav.core.planner.information import DEGENERATE_VAR_M2
+    from coopnav_mav.core.planner.objective import gnss_cov, gnss_ridge
+
+    az = np.radians([10, 100, 200, 300, 45])
+    el = np.radians([20, 40, 25, 60, 80])
+    G5 = dop.geometry_matrix(frames.enu_from_azel(az, el))
+    H = np.linalg.inv(G5.T @ G5)
+    want = 5.0**2 * H[:3, :3]
+    share = 5.0**2 * np.trace(H) / DEGENERATE_VAR_M2
+    assert share < 0.05
+    np.testing.assert_allclose(gnss_cov(G5, 5.0), want, rtol=share, atol=0)
+    G3 = G5[:3]
+    C = gnss_cov(G3, 5.0)
+    null = np.linalg.svd(G3)[2][-1]  # (pos, clock) the three pseudoranges do not see
+    ridge = null[:3] / np.linalg.norm(null[:3])
+    lam, V = np.linalg.eigh(C)
+    assert abs(V[:, -1] @ ridge) > 0.99
+    assert 0.1 * DEGENERATE_VAR_M2 < lam[-1] < 2.0 * DEGENERATE_VAR_M2
+    assert lam[1] < 0.05 * DEGENERATE_VAR_M2  # the seen directions stay metres
+    assert np.all(np.isfinite(C))
+    # what the satellites alone say along that ridge: nothing with three, the same
+    # direction's variance with five
+    r3, lam3 = gnss_ridge(G3, 5.0)
+    assert abs(r3 @ ridge) > 0.99 and lam3 > 100.0 * DEGENERATE_VAR_M2  # kilometres
+    r5, lam5 = gnss_ridge(G5, 5.0)
+    # the position information with the clock eliminated is the inverse of the marginal
+    assert lam5 == pytest.approx(1.0 / float(r5 @ np.linalg.solve(want, r5)), rel=1e-9)
+
+
+def test_the_second_root_closed_form_and_symmetry():
+    """``s = -2 d . r``: from the true place and from its second root the same separation;
+    ``q = w / (1 + w)``, ``w = exp(-s^2 / 2 lambda)`` (half when the satellites cannot tell,
+    none when they can)."""
+    from coopnav_mav.core.planner.information import second_root_cost, second_root_now
+
+    anchor = np.array([90.0, 0.0, 0.0])
+    uav = np.array([0.0, 0.0, 30.0])
+    ridge = (np.array([0.0, 0.0, 1.0]), 80.0**2)
+    off, q0 = second_root_now(uav, anchor, ridge)
+    s = -2.0 * (uav - anchor)[2]
+    np.testing.assert_allclose(off, [0.0, 0.0, s], rtol=0, atol=1e-9)
+    w = np.exp(-0.5 * s * s / 80.0**2)
+    assert q0 == pytest.approx(w / (1 + w), rel=1e-12)
+    # the mirror is on the same sphere, and its own second root is the true place
+    assert np.linalg.norm(uav + off - anchor) == pytest.approx(np.linalg.norm(uav - anchor))
+    back, q1 = second_root_now(uav + off, anchor, ridge)
+    np.testing.assert_allclose(uav + off + back, uav, rtol=0, atol=1e-9)
+    assert q1 == pytest.approx(q0, rel=1e-12)
+    assert second_root_cost(uav - anchor, ridge) == pytest.approx(q0 * s * s, rel=1e-12)
+    # a sound sky (5 m) tells 60 m apart: nothing left
+    assert second_root_cost(uav - anchor, (ridge[0], 25.0)) < 1e-12
+    # three satellites (nothing along the ridge): a coin toss
+    inf = second_root_cost(uav - anchor, (ridge[0], np.inf))
+    assert inf == pytest.approx(0.5 * s * s, rel=1e-12)
+
+
+def test_on_a_ridge_the_horizon_prefers_the_near_ugv():
+    """Three satellites, a near-vertical ridge: a range from far away is nearly horizontal
+    and its second root lies tens of metres up the ridge from the UAV; from near the keep-out
+    the two roots lie close.  The horizon's score ranks near above far (the drift outward
+    that carried the UAV's error with it); with a sound sky the term vanishes."""
+    from coopnav_mav.core.planner.information import horizon_trace
+
+    r = np.array([0.2, 0.0, -0.98])
+    r /= np.linalg.norm(r)
+    P_ss = 100.0**2 * np.outer(r, r) + np.diag([9.0, 9.0, 9.0])
+    P = 3.0**2 * np.eye(3)
+    A = np.diag([1.0, 1.0, 4.0])
+    Z0 = joint_prior(P, A)
+    J = 12
+    dt = np.full(J, 5.0)
+    uav = np.tile([0.0, 0.0, 30.0], (J, 1))
+    ds = np.array([75.0, 300.0])
+    plans = np.zeros((2, J, 3))
+    plans[:, :, 0] = ds[:, None]
+    vals = horizon_trace(Z0, uav, plans, dt, P_ss, 120.0, A, 120.0, 0.3, 1.0, 500.0,
+                         plans[0, 0])  # fmt: skip
+    assert vals[0] < vals[1]

@@ -82,6 +82,12 @@ class PlannerConfig:
       information assumes for the UAV's GNSS error (the multipath's) and the anchor's
       (:func:`.information.horizon_trace`); ``ranges_per_s`` the UWB rate, ``max_range_m``
       the radio's range.
+    * ``feasible_min_gain``: ``feasible`` stays where it is unless its plan's predicted
+      value beats staying's by more than this share of staying's (0: it always moves to
+      the best).  The horizon's prediction is a model: between places a few per cent
+      apart in it, the filter's real errors differ by tens of per cent either way, and a
+      UGV that follows those few per cent drifts outward, where on a three- or
+      four-satellite sky it carries the UAV's error with it.
     * ``feasible_commit``: ``feasible`` keeps its previous target unless the best candidate
       beats it by more than this share of the best's gain over staying (0: no commitment).
     """
@@ -109,6 +115,7 @@ class PlannerConfig:
     ranges_per_s: float = 1.0
     max_range_m: float = 500.0
     feasible_commit: float = 0.2
+    feasible_min_gain: float = 0.05
 
     def __post_init__(self) -> None:
         if self.strategy not in PLANNER_STRATEGIES:
@@ -138,6 +145,7 @@ class PlannerConfig:
             raise ValueError("planner: horizon_step_s must not exceed horizon_s")
         _positive("anchor_white_m", self.anchor_white_m, allow_zero=True)
         _positive("feasible_commit", self.feasible_commit, allow_zero=True)
+        _positive("feasible_min_gain", self.feasible_min_gain, allow_zero=True)
         if self.grid_step_m > self.grid_size_m:
             raise ValueError("planner: grid_step_m must not exceed grid_size_m")
         if (

@@ -19,6 +19,9 @@ Every epoch:
 4. **Commitment.**  Given the previous epoch's target (still reachable), the UGV keeps it
    unless the best place improves on it by more than ``feasible_commit`` of the best's gain
    over staying -- two near-equal optima would otherwise take turns.
+5. **Worth moving.**  The UGV stays (row 0) unless the chosen place beats staying by more
+   than ``feasible_min_gain`` of staying's value: the prediction's few per cent are inside
+   its own error.
 
 The UGV then steps ``d_m`` along the chosen path; only that step is sent (the plan is made
 again next epoch).  Vectorised: the places, the paths and the scores are arrays, with one
@@ -31,7 +34,7 @@ import numpy as np
 
 from coopnav_mav.core.planner import geofence, information, keepout, obstacles, reach, track
 from coopnav_mav.core.planner.config import PlannerConfig
-from coopnav_mav.core.planner.objective import Objective
+from coopnav_mav.core.planner.objective import Objective, gnss_ridge
 
 
 def free_test(cfg: PlannerConfig, pos_uav_enu_m: np.ndarray, zone: keepout.Zone | None):
@@ -86,7 +89,7 @@ def plan(
     plans[..., :2] = at
     plans[..., 2] = ugv[2]
     uav_at = uav_track.at(times) if uav_track is not None else np.repeat(uav[None], len(times), 0)
-    vals = _values(cfg, obj, uav_at, plans, dt, P_ss_enu_m2, anchor_cov_enu_m2)
+    vals = _values(cfg, obj, uav_at, plans, dt, P_ss_enu_m2, anchor_cov_enu_m2, ugv)
     cands = np.empty((len(R.cells_en_m), 3))
     cands[:, :2] = R.cells_en_m
     cands[:, 2] = ugv[2]
@@ -96,16 +99,19 @@ def plan(
         kept = int(np.argmin(d))
         if d[kept] <= 0.75 * cfg.feasible_step_m:  # the previous target is still reachable
             best = committed(vals, best, kept, cfg.feasible_commit, float(vals[0]))
+    if best is not None:
+        best = worth_moving(vals, best, 0, cfg.feasible_min_gain)
     return cands, vals, best, plans, R
 
 
-def _values(cfg, obj: Objective, uav_at, plans, dt, P_ss, anchor_cov) -> np.ndarray:
+def _values(cfg, obj: Objective, uav_at, plans, dt, P_ss, anchor_cov, ugv) -> np.ndarray:
     if obj.kind == "filter":
         P_ss = obj.P_pos_enu_m2 if P_ss is None else P_ss
         A = np.zeros((3, 3)) if anchor_cov is None else anchor_cov
         return information.horizon_trace(
             obj.Z0, uav_at, plans, dt, P_ss, cfg.uav_error_tau_s, A, cfg.anchor_error_tau_s,
-            obj.sigma_range_m, cfg.ranges_per_s, cfg.max_range_m,
+            obj.sigma_range_m, cfg.ranges_per_s, cfg.max_range_m, ugv,
+            gnss_ridge(obj.G, cfg.sigma_ure_m),
         )  # fmt: skip
     acc = np.zeros(plans.shape[0])
     for j in range(plans.shape[1]):  # the horizon's samples, each vectorised over the plans
@@ -126,6 +132,15 @@ def committed(vals: np.ndarray, best: int, kept: int, commit: float, stay: float
         return best
     gain = max(stay - float(vals[best]), 0.0) if np.isfinite(stay) else 0.0
     return kept if vals[kept] - vals[best] <= commit * gain else best
+
+
+def worth_moving(vals: np.ndarray, best: int, stay: int, min_gain: float) -> int:
+    """``best`` when it beats staying (index ``stay``) by more than ``min_gain`` of
+    staying's value, else ``stay``."""
+    v0 = float(vals[stay])
+    if not np.isfinite(v0) or v0 - float(vals[best]) > min_gain * abs(v0):
+        return best
+    return stay
 
 
 PAIR_CANDIDATES = 40
@@ -175,6 +190,7 @@ def plan_pair(
     vals = information.horizon_trace(
         Z0_joint, uav_at, pairs, dt, P_ss, cfg.uav_error_tau_s, np.stack(anchor_covs),
         cfg.anchor_error_tau_s, objs[0].sigma_range_m, cfg.ranges_per_s, cfg.max_range_m,
+        ridge=gnss_ridge(objs[0].G, cfg.sigma_ure_m),
     )  # fmt: skip
     sep = np.min(np.linalg.norm(pairs[:, :, 0, :2] - pairs[:, :, 1, :2], axis=2), axis=1)
     vals = np.where(sep >= MIN_SEPARATION_M, vals, np.inf)
@@ -184,6 +200,8 @@ def plan_pair(
         stay = np.flatnonzero((i0 == 0) & (i1 == 0))
         if kept is not None and stay.size:
             best = committed(vals, best, kept, cfg.feasible_commit, float(vals[stay[0]]))
+        if stay.size:
+            best = worth_moving(vals, best, int(stay[0]), cfg.feasible_min_gain)
     out = []
     for k, (c, v, _b, p, r) in enumerate(alone):
         idx = None if best is None else int((i0, i1)[k][best])

@@ -26,12 +26,32 @@ out:
    device, not a forecast of the filter's covariance.
 
 3. *Linearisability.*  The range is ``|d|``, ``d = dr - b`` plus the nominal; across the
-   line of sight it curves by ``c = |d_perp|^2 / (2 rho)``.  Under ``d ~ N(0, Q)``
-   (``Q`` the relative-position covariance of ``Z_0``), ``var c = tr((Pi Q Pi)^2) / (2 rho^2)``
-   with ``Pi = I - u u^T`` (Gelb's second-order term; the filter carries ``c`` as a state,
-   so its mean costs nothing, its spread does), and
-   ``tr((Pi Q Pi)^2) = tr(Q^2) - 2 u^T Q^2 u + (u^T Q u)^2``.  Added to the range noise,
-   it penalises short ranges when the UAV's cross-range sigma is large against them.
+   line of sight it curves by ``c = |d_perp|^2 / (2 rho)``.  Under ``d ~ N(0, Q)``,
+   ``var c = tr((Pi Q Pi)^2) / (2 rho^2)`` with ``Pi = I - u u^T`` (Gelb's second-order
+   term), and ``tr((Pi Q Pi)^2) = tr(Q^2) - 2 u^T Q^2 u + (u^T Q u)^2``.  ``Q`` is the
+   relative-position covariance *after the range's linear part* (``Q - Q u u^T Q / (u^T Q
+   u + sigma^2)``), not before: the filter applies the range's sphere exactly and takes
+   its curvature for Gaussian only under that posterior (its tie test), so a spread the
+   range itself pins costs nothing.  That matters when the UAV sees three or four
+   satellites: its covariance is a ridge hundreds of metres long, the prior's ``var c``
+   would be hundreds of metres at any useful distance and would push the UGV outward,
+   where the range's component along the ridge -- what it is there for -- shrinks as
+   ``1 / rho``; under the posterior the ridge is pinned wherever the range crosses it.
+   Added to the range noise, it penalises short ranges only for what the range leaves
+   across its line of sight.
+
+4. *The sphere's second root.*  Along the satellites' weakest direction ``r`` (the GNSS-only
+   covariance's largest axis, variance ``lambda``) the range's sphere is met twice: where
+   the UAV is and ``s = -2 d . r`` further on (``d`` anchor to UAV).  Ranges from one place
+   cannot tell the two apart, only the satellites can, by ``s^2 / lambda``; the navigator
+   keeps both as hypotheses for a while, then the better one.  The wrong one is taken
+   with probability ``q = w / (1 + w)``, ``w = exp(-s^2 / (2 lambda))``, and costs ``s^2``:
+   ``q s^2`` joins the variance at every sample of the horizon
+   (:func:`second_root_cost`).  With three or four satellites (a ridge of 100 m or more)
+   this is the dominant term: ``s`` grows with the distance, so a UGV driving outward
+   carries the UAV's error with it (the table's worst runs, a parked UGV at 300 m on a
+   four-satellite seed: 91 m against 40 m at 75 m); with a sound sky ``w`` vanishes beyond
+   a few tens of metres of ``s`` and the term with it.
 
 The score of ``M`` candidates is a handful of ``(M, 6)`` array operations (one rank-1
 update each, from the common ``Z_0``), no loop over candidates.
@@ -42,8 +62,10 @@ from __future__ import annotations
 import numpy as np
 
 DEGENERATE_VAR_M2 = 1.0e4
-"""Per-axis position variance assumed when neither the filter nor the satellites give one
-(fewer than four satellites and no filter covariance): (100 m)^2."""
+"""The weak prior (per position axis and clock, m^2: (100 m)^2) the GNSS-only covariance
+takes beside the satellites (:func:`.objective.gnss_cov`): with fewer than four, or four in
+a line, the directions they do not see get this variance and the ones they do keep
+theirs."""
 
 
 def _rows(u: np.ndarray) -> np.ndarray:
@@ -56,17 +78,21 @@ def relative_cov(Z: np.ndarray) -> np.ndarray:
     return Z[:3, :3] - Z[:3, 3:] - Z[3:, :3] + Z[3:, 3:]
 
 
-def curvature_var(Q: np.ndarray, u: np.ndarray, rho_m: np.ndarray) -> np.ndarray:
-    """``var c = tr((Pi Q Pi)^2) / (2 rho^2)`` for each unit ``u`` (M, 3) and range ``rho``
-    (M,), m^2 (module docstring, 3); ``Q`` one (3, 3) or one per row (M, 3, 3)."""
-    if Q.ndim == 2:
-        Qu = u @ Q  # (M, 3): rows (Q u)^T, Q symmetric
-        trQ2 = float(np.sum(Q * Q))
-    else:
-        Qu = np.einsum("mij,mj->mi", Q, u)
-        trQ2 = np.einsum("mij,mij->m", Q, Q)
-    uQu = np.einsum("ij,ij->i", u, Qu)
-    uQ2u = np.einsum("ij,ij->i", Qu, Qu)
+def curvature_var(
+    Q: np.ndarray, u: np.ndarray, rho_m: np.ndarray, white_var_m2: float = 0.0
+) -> np.ndarray:
+    """``var c = tr((Pi Q+ Pi)^2) / (2 rho^2)`` for each unit ``u`` (M, 3) and range ``rho``
+    (M,), m^2 (module docstring, 3): ``Q+`` is ``Q`` (one (3, 3) or one per row (M, 3, 3))
+    conditioned on the range's linear part ``u . d`` of white variance ``white_var_m2``."""
+    Qm = np.broadcast_to(Q, (len(u), 3, 3)) if Q.ndim == 2 else Q
+    Qu = np.einsum("mij,mj->mi", Qm, u)  # rows (Q u)^T, Q symmetric
+    s = np.einsum("mi,mi->m", u, Qu) + white_var_m2
+    s = np.where(s > 0.0, s, np.inf)  # no spread along u: nothing to condition on
+    Qp = Qm - Qu[:, :, None] * Qu[:, None, :] / s[:, None, None]
+    Qpu = np.einsum("mij,mj->mi", Qp, u)
+    trQ2 = np.einsum("mij,mij->m", Qp, Qp)
+    uQu = np.einsum("ij,ij->i", u, Qpu)
+    uQ2u = np.einsum("ij,ij->i", Qpu, Qpu)
     t = trQ2 - 2.0 * uQ2u + uQu * uQu
     return np.maximum(t, 0.0) / (2.0 * rho_m * rho_m)
 
@@ -103,7 +129,7 @@ def joint_prior_many(P_pos_enu_m2: np.ndarray, anchors, sigma_range_m: float = 0
         rho = np.asarray(rho_prev, dtype=float).reshape(-1)
         for u, r in zip(Us, rho, strict=True):  # K <= a few tens, small: not the hot path
             Q = Z[:3, :3] - Z[:3, b] - Z[b, :3] + Z[b, b]
-            R = sigma_range_m**2 + curvature_var(Q, u[None, :], np.array([r]))[0]
+            R = sigma_range_m**2 + curvature_var(Q, u[None, :], np.array([r]), sigma_range_m**2)[0]
             h = np.zeros(len(Z))
             h[:3], h[b] = u, -u
             Zh = Z @ h
@@ -122,13 +148,34 @@ def trace_after_range(
     bad = ~(np.all(np.isfinite(u), axis=1) & (rho > 0))
     u = np.where(bad[:, None], 0.0, u)
     rho = np.where(bad, 1.0, rho)
-    R = sigma_range_m**2 + curvature_var(relative_cov(Z0), u, rho)
+    R = sigma_range_m**2 + curvature_var(relative_cov(Z0), u, rho, sigma_range_m**2)
     h = _rows(u)
     Zh = h @ Z0  # rows (Z0 h)^T
     hZh = np.einsum("ij,ij->i", h, Zh)
     out = np.trace(Z0[:3, :3]) - np.einsum("ij,ij->i", Zh[:, :3], Zh[:, :3]) / (hZh + R)
     out[bad] = np.inf
     return out
+
+
+def second_root_cost(d_enu_m: np.ndarray, ridge: tuple[np.ndarray, float]) -> np.ndarray:
+    """``q s^2`` (m^2) for relative positions ``d`` (anchor to UAV, ``(..., 3)``): the
+    expected cost of the sphere's second root along the satellites' weakest direction,
+    ``ridge = (r (3,), lambda)`` (module docstring, 4; lambda inf: ``q = 1/2``)."""
+    r, lam = ridge
+    s = 2.0 * (np.asarray(d_enu_m, dtype=float) @ np.asarray(r, dtype=float))
+    w = np.exp(-0.5 * s * s / lam)
+    return w / (1.0 + w) * s * s
+
+
+def second_root_now(pos_uav_enu_m, pos_ugv_enu_m, ridge) -> tuple[np.ndarray, float]:
+    """The other place the UAV may be now, on its present range's sphere: ``(offset (3,)
+    from its estimate, probability q)`` (module docstring, 4)."""
+    r, lam = ridge
+    r = np.asarray(r, dtype=float)
+    d = np.asarray(pos_uav_enu_m, dtype=float) - np.asarray(pos_ugv_enu_m, dtype=float)
+    s = -2.0 * float(d @ r)
+    w = float(np.exp(-0.5 * s * s / lam))
+    return s * r, w / (1.0 + w)
 
 
 def horizon_trace(
@@ -143,6 +190,8 @@ def horizon_trace(
     sigma_range_m: float,
     ranges_per_s: float = 1.0,
     max_range_m: float = np.inf,
+    ugv_now_enu_m: np.ndarray | None = None,
+    ridge: tuple[np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """The UAV's mean position variance over a planning horizon (m^2, lower is better) for
     each of ``M`` plans of ``U`` UGVs (a receding-horizon Kalman recursion, vectorised over
@@ -160,10 +209,17 @@ def horizon_trace(
       position ``ugv_enu_m[:, j, i]`` to the UAV's predicted ``uav_enu_m[j]``, one row
       ``[u, .., -u, ..]`` with the noise ``(sigma_range^2 + var c) / n`` (none beyond
       ``max_range_m``), ``var c`` the curvature's from the plan's own covariance of
-      ``dr - b_i`` then (it shrinks as the plan's ranges come in);
+      ``dr - b_i`` then, after the range's linear part (it shrinks as the plan's ranges
+      come in);
 
-    and the score is ``sum_j dt_j tr(Z_j[dr]) / sum_j dt_j``.  ``ugv_enu_m``: ``(M, J, 3)``
-    for one UGV or ``(M, J, U, 3)``."""
+    and the score is ``sum_j dt_j (tr(Z_j[dr]) + a_j) / sum_j dt_j`` with ``a_j`` the second
+    root's cost (:func:`second_root_cost`; of the UGVs in range, the smallest: another
+    anchor's sphere does not pass through the first one's second root unless its own is as
+    near).  One UGV whose position now is ``ugv_now_enu_m`` (``(3,)``): the estimate may
+    itself be its present sphere's second root (:func:`second_root_now`, probability
+    ``q_0``), so ``a_j`` is the cost at the estimate and at that other place, weighted
+    ``1 - q_0`` and ``q_0`` -- a candidate's second root depends on where the UAV really
+    is along the ridge.  ``ugv_enu_m``: ``(M, J, 3)`` for one UGV or ``(M, J, U, 3)``."""
     U3 = np.asarray(ugv_enu_m, dtype=float)
     if U3.ndim == 3:
         U3 = U3[:, :, None, :]
@@ -182,6 +238,13 @@ def horizon_trace(
         S[3 + 3 * i : 6 + 3 * i, 3 + 3 * i : 6 + 3 * i] = A[i]
     Z = np.broadcast_to(Z0, (M, n, n)).copy()
     acc = np.zeros(M)
+    if ridge is None:  # the weakest direction of P_ss and its variance
+        lam, V = np.linalg.eigh(np.asarray(P_ss_enu_m2, dtype=float))
+        ridge = (V[:, -1], max(float(lam[-1]), 1e-12))
+    amb = _second_roots(uav, U3, ridge, max_range_m)
+    if U == 1 and ugv_now_enu_m is not None:
+        off, q0 = second_root_now(uav[0], ugv_now_enu_m, ridge)
+        amb = (1.0 - q0) * amb + q0 * _second_roots(uav + off, U3, ridge, max_range_m)
     for j in range(J):  # the horizon's samples (about ten), each vectorised over the plans
         phi = np.empty(n)
         phi[:3] = np.exp(-dt[j] / tau_uav_s)
@@ -196,7 +259,8 @@ def horizon_trace(
                 u = d / np.where(ok, rho, 1.0)[:, None]
                 b = slice(3 + 3 * i, 6 + 3 * i)
                 Q = Z[:, :3, :3] - Z[:, :3, b] - Z[:, b, :3] + Z[:, b, b]  # of dr - b_i
-                R = (sigma_range_m**2 + curvature_var(Q, u, np.where(ok, rho, 1.0))) / n_rng
+                white = sigma_range_m**2 / n_rng
+                R = white + curvature_var(Q, u, np.where(ok, rho, 1.0), white) / n_rng
                 h = np.zeros((M, n))
                 h[:, :3] = u
                 h[:, 3 + 3 * i : 6 + 3 * i] = -u
@@ -204,5 +268,17 @@ def horizon_trace(
                 Zh = np.einsum("mij,mj->mi", Z, h)
                 s = np.einsum("mi,mi->m", h, Zh) + R
                 Z = Z - Zh[:, :, None] * Zh[:, None, :] / s[:, None, None]
-        acc += dt[j] * np.trace(Z[:, :3, :3], axis1=1, axis2=2)
+        acc += dt[j] * (np.trace(Z[:, :3, :3], axis1=1, axis2=2) + amb[:, j])
     return acc / max(float(dt.sum()), 1e-12)
+
+
+def _second_roots(uav: np.ndarray, U3: np.ndarray, ridge, max_range_m: float):
+    """``a_j`` of :func:`horizon_trace` ``(M, J)``: per plan and sample, the smallest second
+    root's cost of the UGVs in range (0 with none in range: no sphere, no second root)."""
+    M, J, U, _ = U3.shape
+    amb = np.full((M, J), np.inf)
+    for i in range(U):
+        d = uav[None, :, :] - U3[:, :, i, :]  # (M, J, 3)
+        inr = np.linalg.norm(d, axis=2) <= max_range_m
+        amb = np.minimum(amb, np.where(inr, second_root_cost(d, ridge), np.inf))
+    return np.where(np.isfinite(amb), amb, 0.0)

@@ -147,8 +147,26 @@ def _filter_cov(P_pos_enu_m2) -> tuple[np.ndarray | None, str]:
 
 
 def gnss_cov(G: np.ndarray, sigma_ure_m: float) -> np.ndarray:
-    """``sigma_URE^2 (G^T G)^-1`` position block, or a wide prior where ``G`` is singular."""
-    H, _ = dop.normal_inverse(G)
-    if H is None:
-        return information.DEGENERATE_VAR_M2 * np.eye(3)
-    return sigma_ure_m**2 * H[:3, :3]
+    """The satellites' position covariance, ``(G^T G / sigma_URE^2 + I / V)^-1`` position
+    block with the weak prior ``V`` (:data:`.information.DEGENERATE_VAR_M2`) on each
+    unknown: ``sigma_URE^2 (G^T G)^-1`` within a share ``sigma_URE^2 GDOP^2 / V`` when the
+    geometry is sound (a few per cent); with three satellites it keeps their two directions and gives the
+    third (a ridge along which the clock and the position trade) the prior's 100 m --
+    where a range is worth most, not the isotropic guess that would hide it."""
+    G = np.asarray(G, dtype=float)
+    N = G.T @ G / sigma_ure_m**2 + np.eye(G.shape[1]) / information.DEGENERATE_VAR_M2
+    C = np.linalg.inv(N)[:3, :3]
+    return 0.5 * (C + C.T)
+
+
+def gnss_ridge(G: np.ndarray, sigma_ure_m: float) -> tuple[np.ndarray, float]:
+    """The satellites' weakest direction ``r`` (unit ENU: :func:`gnss_cov`'s largest axis)
+    and the variance they alone hold the UAV to along it, ``1 / (r^T N_pos r)`` with
+    ``N_pos`` the position information, the clocks eliminated (kilometres, or inf, with
+    three satellites: nothing tells two places on that line apart but the range)."""
+    G = np.asarray(G, dtype=float)
+    N = G.T @ G / sigma_ure_m**2
+    N_pos = N[:3, :3] - N[:3, 3:] @ np.linalg.pinv(N[3:, 3:]) @ N[3:, :3]
+    r = np.linalg.eigh(gnss_cov(G, sigma_ure_m))[1][:, -1]
+    info = float(r @ N_pos @ r)
+    return r, (1.0 / info if info > 1e-12 else np.inf)

@@ -42,6 +42,17 @@ def _prev_los(uav: np.ndarray, prev_anchor_enu_m) -> tuple | None:
     return (d[ok] / rho[ok, None], rho[ok]) if ok.any() else None
 
 
+def _zone_only(cfg: PlannerConfig, zone: Zone | None) -> PlannerConfig:
+    """``feasible``'s motion rules given its keep-out ``zone``: the fence and the obstacles,
+    no circle (without a zone: the circle too).  It plans outside
+    the keep-out zone it is given -- swept over the UAV's track, for every hypothesis, with
+    the range's proof of clearance -- and the companion's safety rule has the last word on
+    that zone; the circle of the radius in force round the estimate knows no range, and
+    pushing the UGV out of it as the estimate's sigma grows (three satellites) carried the
+    UGV, and the UAV's error with it, 300 m outward."""
+    return replace(cfg, keepout_radius_m=0.0) if zone is not None else cfg
+
+
 def _argmin_finite(vals: np.ndarray) -> int | None:
     if vals.size == 0 or not np.any(np.isfinite(vals)):
         return None
@@ -116,10 +127,11 @@ def plan_step(
         why_not = "no finite objective" if cands.shape[0] else "no reachable legal position"
         note = _join(note, f"{why_not}: holding")
     elif cfg.strategy == "feasible":
-        # the path's first step is legal by construction; the motion rules still apply (a
-        # UGV caught inside the circle backs out, a fence's corner is not cut)
+        # the path's first step is legal by construction; the fence's rules still apply (a
+        # corner is not cut), the keep-out is the zone's (module docstring)
         target = cands[best].copy()
-        nxt_en, why = constrained_step(cfg, p, point_along(R.chain_en_m[best], cfg.d_m), uav[:2])
+        nxt_en, why = constrained_step(_zone_only(cfg, zone), p, point_along(R.chain_en_m[best], cfg.d_m),
+                                       uav[:2])  # fmt: skip
         plan_enu = plans[best]
     else:
         # greedy: the chosen candidate; regional: the target itself -- the step of at most
@@ -211,7 +223,8 @@ def plan_steps(
             plan_enu = None
         else:
             target, note = cands[best].copy(), ""
-            nxt_en, why = constrained_step(cfg, ugv[:2], point_along(R.chain_en_m[best], cfg.d_m),
+            nxt_en, why = constrained_step(_zone_only(cfg, zones[i]), ugv[:2],
+                                           point_along(R.chain_en_m[best], cfg.d_m),
                                            uav[:2])  # fmt: skip
             note = _join(note, why)
             plan_enu = plans[best]
