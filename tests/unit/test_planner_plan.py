@@ -127,3 +127,20 @@ def test_covariance_objective_uses_the_filter_covariance():
     dE, dN = r.target_enu_m[:2] - UAV[:2]
     assert abs(dN) == pytest.approx(25.0, abs=1e-9) and abs(dE) < 1e-9
     assert r.objective_value < np.trace(P)
+
+
+def test_feasible_keeps_to_its_zone_not_to_the_circle_round_the_estimate():
+    """Given a keep-out zone (the companion's: swept, per hypothesis, with the range's proof),
+    ``feasible`` is not pushed out of the circle of the radius in force round the estimate
+    -- that circle, grown by the estimate's sigma, drove the UGV outward epoch by epoch --;
+    without a zone the circle is its keep-out and a UGV inside it backs out."""
+    from coopnav_mav.core.planner.keepout import Zone
+
+    cfg = PlannerConfig(strategy="feasible", keepout_radius_m=150.0, feasible_min_gain=1.0,
+                        horizon_s=30.0)  # fmt: skip
+    ugv = np.array([100.0, 0.0, 0.0])
+    kw = dict(P_pos_enu_m2=np.diag([100.0, 100.0, 400.0]), sigma_uwb_m=0.05)
+    held = plan_step(cfg, _G(), UAV, ugv, zone=Zone.swept([], 0.0), **kw)
+    np.testing.assert_allclose(held.next_pos_ugv_enu_m, ugv, rtol=0, atol=1e-9)
+    pushed = plan_step(cfg, _G(), UAV, ugv, **kw)
+    assert np.hypot(*pushed.next_pos_ugv_enu_m[:2]) == pytest.approx(101.0, abs=1e-6)

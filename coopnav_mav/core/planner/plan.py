@@ -4,7 +4,8 @@ Inputs are the UAV's geometry matrix (``dop.geometry_matrix`` of the satellites 
 ENU position columns), the UAV's best-known position and the UGV's position in one local
 ENU frame; the UGV's up coordinate is the ground.  The strategy chooses a target and a goal
 (the target itself or the first leg toward it); :mod:`.motion` enforces the step length,
-the keep-out zone and the geofence.
+the keep-out circle and the geofence (``feasible`` given a keep-out zone: the step and the
+geofence; it plans outside that zone, and the companion's safety rule keeps to it).
 """
 
 from __future__ import annotations
