@@ -73,11 +73,13 @@ def test_every_strategy_flies_the_same_worlds(tiny):
     # the UGV's own error: its report against its truth, metres in the building
     assert all(0.0 < p["rms_3d_ugv_m"] < 20.0 for p in parked["per_run"])
     assert all(p["rms_3d_ugv_m"] is None for p in none["per_run"])  # no UGV, no report
-    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (seed 4: the
-        # UAV's track sweeps past the UGV's start for most of the 30 s)
+    for name in PLANNED:  # greedy and regional drive, unless the keep-out holds it (seed 4:
+        # the UAV's track sweeps past the UGV's start for most of the 30 s); feasible moves
+        # only when a place gains enough to be worth the drive, so it may not
         for p in s[name]["per_run"]:
             held = p["keepout_steps"].get("holding", 0)
-            assert p["ugv_path_m"] > 10.0 or held >= 10, (name, p["seed"], held)
+            if name != "feasible":
+                assert p["ugv_path_m"] > 10.0 or held >= 10, (name, p["seed"], held)
             assert p["keepout_violation_s"] == 0.0, (name, p["seed"])
 
 
