@@ -207,7 +207,7 @@ def run_companion(
     from coopnav_mav.app.config import companion_config
     from coopnav_mav.core.epochs import EVENT_TYPES
     from coopnav_mav.core.feed import CompanionFeed
-    from coopnav_mav.core.runrecord import RunCounters
+    from coopnav_mav.core.runrecord import RunCounters, keepout_radius_m
     from coopnav_mav.core.types import PlannerStatus, SimStatus, UgvGoto
     from coopnav_mav.link.mission import MissionDownload
 
@@ -275,6 +275,7 @@ def run_companion(
         waypoints_sent=gotos,
         strategy=cfg.strategy,
         epochs=epochs,
+        keepout_radius_m=keepout_radius_m(feed.cfg),
     )
     return ReplayResult(feed.record.build(), counters, "replayed", recorded,
                         Counter(codec.counters), outputs)  # fmt: skip

@@ -71,7 +71,12 @@ import numpy as np
 
 from coopnav_mav.cliutil import UserError, positive_float, positive_int
 from coopnav_mav.core import consistency
-from coopnav_mav.core.runrecord import finite_or_none, median_finite, path_length_m
+from coopnav_mav.core.runrecord import (
+    finite_or_none,
+    keepout_figures,
+    median_finite,
+    path_length_m,
+)
 
 from .filter_model import DEFAULT_FILTER_MODEL, FILTER_MODELS
 from .filter_model import nav_config as filter_nav_config
@@ -347,14 +352,8 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
     moved = r["strategy"] != "absent"
     ugv = r["ugv_true_enu_m"]  # the whole run's track for the path
     path = path_length_m(ugv[:, :2], deadband_m=0.0)
-    # the keep-out: every UGV's true horizontal distance to the UAV's true position, the
-    # nearest at each epoch
-    all_ugvs = r["ugvs_true_enu_m"]
-    d = np.hypot(*(all_ugvs[..., :2] - r["uav_true_enu_m"][:, None, :2]).transpose(2, 0, 1))
-    d = np.where(np.isfinite(d), d, np.inf).min(axis=1) if d.size else np.zeros(0)
-    horiz = d[np.isfinite(d)]
     radius = r["keepout_radius_m"]
-    inside = int(np.count_nonzero(horiz < radius)) if moved and radius > 0 else 0
+    keep = keepout_figures(r["uav_true_enu_m"], r["ugvs_true_enu_m"], radius, r["epoch_s"])
     d3 = np.linalg.norm(e, axis=1)
     return {
         "seed": r["seed"],
@@ -376,10 +375,10 @@ def run_summary(r: dict, seqs: np.ndarray) -> dict:
         "pdop_gnss_median": median_finite(a["pdop_gnss"]),
         "pdop_aug_median": median_finite(a["pdop_aug"]),
         "ugv_path_m": path if moved else None,
-        "ugv_min_distance_m": finite_or_none(float(horiz.min())) if horiz.size and moved else None,
-        "ugv_final_distance_m": finite_or_none(float(horiz[-1])) if horiz.size and moved else None,
+        "ugv_min_distance_m": keep["ugv_min_distance_m"] if moved else None,
+        "ugv_final_distance_m": keep["ugv_final_distance_m"] if moved else None,
         "keepout_radius_m": radius if moved else None,
-        "keepout_violation_s": inside * r["epoch_s"] if moved else None,
+        "keepout_violation_s": keep["keepout_violation_s"] if moved else None,
         "rejected": {str(k): int(v) for k, v in sorted(r["rejected"].items())},
         "keepout_steps": {str(k): int(v) for k, v in sorted(r["keepout_steps"].items())},
         **(_fix(r) if r["job"].filter == "differential" else {}),

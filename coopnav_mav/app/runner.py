@@ -55,7 +55,7 @@ from coopnav_mav.core.companion import CompanionConfig, EpochEnd
 from coopnav_mav.core.enums import NavHealth
 from coopnav_mav.core.epochs import EVENT_TYPES, Release
 from coopnav_mav.core.feed import CompanionFeed
-from coopnav_mav.core.runrecord import RunCounters, run_summary
+from coopnav_mav.core.runrecord import RunCounters, keepout_radius_m, run_summary
 from coopnav_mav.core.types import (
     ImuSample,
     NavSolution,
@@ -646,5 +646,6 @@ class CompanionApp:
             waypoints_sent=sum(s.waypoints_sent for s in self.sups.values()),
             strategy=self.cfg.strategy,
             epochs=self.epochs,
+            keepout_radius_m=keepout_radius_m(self.feed.cfg),
         )
         return run_summary(record if record is not None else self.record.build(), counters)

@@ -72,6 +72,9 @@ SUMMARY_KEYS = (
     "uwb_used",
     "uwb_rejected",
     "ugv_path_m",
+    "keepout_radius_m",
+    "keepout_violation_s",
+    "ugv_min_distance_m",
     "waypoints_sent",
     "acks",
     "rejected",
@@ -165,6 +168,34 @@ class RunCounters:
     duration_s: float | None = None
     strategy: str | None = None
     epochs: int | None = None
+    keepout_radius_m: float | None = None  # the configured radius; None: no planned UGV
+
+
+def keepout_radius_m(companion_cfg) -> float | None:
+    """The keep-out radius a companion configuration holds a planned UGV to (None when
+    its UGV is not planned: nothing to hold)."""
+    if companion_cfg.ugv_role != "planned":
+        return None
+    return float(companion_cfg.planner.keepout_radius_m)
+
+
+def keepout_figures(uav_true_enu_m, ugvs_true_enu_m, radius_m: float, epoch_s: float) -> dict:
+    """The keep-out on the truth: per epoch the nearest UGV's true horizontal distance to
+    the UAV's true position (``ugvs_true_enu_m`` ``(K, U, 3)``, NaN where a UGV or the UAV
+    has no truth), its minimum and last value (``ugv_min_distance_m``,
+    ``ugv_final_distance_m``; None without one) and ``keepout_violation_s``, the seconds
+    (epochs times ``epoch_s``) it was below ``radius_m`` (0 with no radius)."""
+    ugvs = np.asarray(ugvs_true_enu_m, dtype=float)
+    uav = np.asarray(uav_true_enu_m, dtype=float)
+    d = np.hypot(*(ugvs[..., :2] - uav[:, None, :2]).transpose(2, 0, 1))
+    d = np.where(np.isfinite(d), d, np.inf).min(axis=1) if d.size else np.zeros(0)
+    horiz = d[np.isfinite(d)]
+    inside = int(np.count_nonzero(horiz < radius_m)) if radius_m > 0 else 0
+    return {
+        "ugv_min_distance_m": float(horiz.min()) if horiz.size else None,
+        "ugv_final_distance_m": float(horiz[-1]) if horiz.size else None,
+        "keepout_violation_s": inside * float(epoch_s),
+    }
 
 
 class RecordBuilder:
@@ -561,6 +592,9 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
       infinite PDOP: fewer than four satellites) included, and beside each the share of
       those epochs without a fix (``pdop_*_no_fix``); a median that is itself "no fix"
       (more than half the epochs) is null, as is one without epochs;
+    * ``keepout_radius_m`` (the counters', None without a planned UGV),
+      ``keepout_violation_s`` and ``ugv_min_distance_m``: the keep-out on the truth
+      (:func:`keepout_figures`; null without the UGV's and the UAV's truth);
     * ``ugv_path_m``: the horizontal length of the UGV's reported track
       (:func:`path_length_m`, a 1 m deadband against its jitter);
     * the rest from ``counters`` (:class:`RunCounters`, whose ``None`` fields fall back to
@@ -590,6 +624,10 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
         duration = float(r.t_gps_s[-1] - r.t_gps_s[0]) if r.n_epochs > 1 else 0.0
     health = r.health
     epochs = int(c.epochs) if c.epochs is not None else r.n_epochs
+    epoch_s = float(np.median(np.diff(r.t_gps_s))) if r.n_epochs > 1 else 1.0
+    radius = c.keepout_radius_m
+    keep = keepout_figures(r.truth_pos_enu_m, r.ugv_truth_enu_m[:, None, :], radius or 0.0,
+                           epoch_s)  # fmt: skip
     out = {
         "duration_s": duration,
         "strategy": c.strategy if c.strategy is not None else (r.strategy or None),
@@ -614,6 +652,9 @@ def run_summary(record: RunRecord, counters: RunCounters | None = None) -> dict:
         if c.uwb_rejected is not None
         else int(np.count_nonzero(health & NavHealth.UWB_REJECTED)),
         "ugv_path_m": path,
+        "keepout_radius_m": radius,
+        "keepout_violation_s": keep["keepout_violation_s"] if radius is not None else None,
+        "ugv_min_distance_m": keep["ugv_min_distance_m"],
         "waypoints_sent": int(c.waypoints_sent) if c.waypoints_sent is not None else r.gotos,
         "acks": int(c.acks),
         "rejected": {str(k): int(v) for k, v in sorted(c.rejected.items())},

@@ -63,7 +63,7 @@ def _epoch(t: float, seq: int, rx_enu) -> GnssEpoch:
                      np.zeros(n, bool), sat, np.zeros((n, 3)), z)  # fmt: skip
 
 
-def _run(n: int = 10, *, truth: bool = True) -> RecordBuilder:
+def _run(n: int = 10, *, truth: bool = True, ugv_truth: bool = False) -> RecordBuilder:
     """The UAV hovers at (0, 0, 30); the UGV drives 1 m east per epoch from (-50, 20, 0);
     the solution is truth + OFFSET; every second epoch a range; the planner status comes
     *before* its solution at odd epochs."""
@@ -75,6 +75,9 @@ def _run(n: int = 10, *, truth: bool = True) -> RecordBuilder:
             b.add(_truth(t, uav))
         b.add(_epoch(t, k, uav))
         b.add(_ugv(t, [-50.0 + k, 20.0, 0.0]))
+        if ugv_truth:
+            b.add(Truth(t, "ugv", FRAME.enu2ecef([-50.0 + k, 20.0, 0.0]), np.zeros(3),
+                        np.array([1.0, 0, 0, 0])))  # fmt: skip
         if k % 2 == 0:
             b.add(UwbRange(t, 60.0 + k, 0.05, FRAME.enu2ecef([-50.0 + k, 20.0, 0.0]), 1.0, 2.0))
         target = FRAME.enu2ecef([-49.0 + k, 20.0, 0.0])
@@ -133,6 +136,24 @@ def test_summary_has_exactly_the_live_apps_keys_and_closed_form_values():
     assert (s2["waypoints_sent"], s2["uwb_used"], s2["uwb_rejected"], s2["strategy"]) == (
         3, 7, 1, "x",
     )  # fmt: skip
+
+
+def test_summary_holds_the_keep_out_on_the_truth():
+    """The UGV drives from (-50, 20) 1 m east an epoch past the UAV hovering over (0, 0):
+    its true horizontal distance is hypot(50 - k, 20), below 50 m from epoch 5 on (five
+    seconds inside a 50 m keep-out), nearest at the last epoch, hypot(41, 20).  Without a
+    planned UGV (no radius) there is no violation to count, without the UGV's truth no
+    distance."""
+    r = _run(ugv_truth=True).build()
+    s = run_summary(r, RunCounters(keepout_radius_m=50.0))
+    assert s["keepout_radius_m"] == 50.0 and s["keepout_violation_s"] == 5.0
+    assert s["ugv_min_distance_m"] == pytest.approx(float(np.hypot(41.0, 20.0)), abs=1e-6)
+    assert run_summary(r, RunCounters(keepout_radius_m=40.0))["keepout_violation_s"] == 0.0
+    unplanned = run_summary(r, RunCounters())
+    assert unplanned["keepout_radius_m"] is None and unplanned["keepout_violation_s"] is None
+    no_truth = run_summary(_run().build(), RunCounters(keepout_radius_m=50.0))
+    assert no_truth["ugv_min_distance_m"] is None and no_truth["keepout_violation_s"] == 0.0
+    json.dumps(s, allow_nan=False)
 
 
 def test_without_truth_errors_are_null_and_nan():
