@@ -41,7 +41,12 @@ simulator's Earth-rate and Coriolis terms use it too."""
 def gravitation_ecef(r_ecef_m) -> np.ndarray:
     """Gravitational acceleration ``gamma`` (m/s^2, ECEF) at ECEF positions ``(..., 3)``."""
     r = np.asarray(r_ecef_m, dtype=float)
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    return np.stack(_gravitation(r[..., 0], r[..., 1], r[..., 2]), axis=-1)
+
+
+def _gravitation(x, y, z):
+    """``gamma``'s components at components ``x, y, z``: arrays, or floats for one point
+    (:func:`gravity_xyz`), the same operations in the same order either way."""
     r2 = x * x + y * y + z * z
     rn = np.sqrt(r2)
     k = 1.5 * J2 * R0_M * R0_M / r2
@@ -50,7 +55,7 @@ def gravitation_ecef(r_ecef_m) -> np.ndarray:
     gx = s * x * (1.0 + k * (1.0 - zz))
     gy = s * y * (1.0 + k * (1.0 - zz))
     gz = s * z * (1.0 + k * (3.0 - zz))
-    return np.stack((gx, gy, gz), axis=-1)
+    return gx, gy, gz
 
 
 def gravity_ecef(r_ecef_m) -> np.ndarray:
@@ -61,3 +66,11 @@ def gravity_ecef(r_ecef_m) -> np.ndarray:
     g[..., 0] += w2 * r[..., 0]
     g[..., 1] += w2 * r[..., 1]
     return g
+
+
+def gravity_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`gravity_ecef` at one point given as floats, as floats: the same numbers
+    without numpy's per-call cost (the INS evaluates it ten times a second)."""
+    gx, gy, gz = _gravitation(x, y, z)
+    w2 = OMEGA_IE_RPS * OMEGA_IE_RPS
+    return float(gx + w2 * x), float(gy + w2 * y), float(gz)

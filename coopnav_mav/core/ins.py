@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from coopnav_mav.core.frames import OMEGA_E_RPS, R_ned2ecef
-from coopnav_mav.core.gravity import MU_M3PS2, gravity_ecef
+from coopnav_mav.core.gravity import MU_M3PS2, gravity_ecef, gravity_xyz
 
 GRAVITY_REFRESH_S = 0.1
 """Interval between exact gravity evaluations (linearised in between)."""
@@ -197,14 +197,24 @@ def attitude_error_rotvec(q_true, q_est) -> np.ndarray:
 
 def gravity_gradient_ecef(r_ecef_m) -> np.ndarray:
     """``dg/dr`` (1/s^2) of the point-mass field plus the centrifugal term (J2's share of the
-    gradient, ~0.1 %, is left out: the gradient only linearises between exact calls)."""
-    r = np.asarray(r_ecef_m, dtype=float)
+    gradient, ~0.1 %, is left out: the gradient only linearises between exact calls):
+    ``-mu/|r|^3 (I - 3 u u^T) + diag(w^2, w^2, 0)``, ``u = r/|r|``."""
+    return np.array(_gravity_gradient(np.asarray(r_ecef_m, dtype=float))).reshape(3, 3)
+
+
+def _gravity_gradient(r: np.ndarray) -> list[float]:
+    """:func:`gravity_gradient_ecef` row by row as 9 floats (the INS's linearisation; in
+    floats because the matrix is 9 numbers, where numpy's per-call cost would dominate)."""
     rn = float(np.linalg.norm(r))
-    u = r / rn
-    G = -MU_M3PS2 / rn**3 * (np.eye(3) - 3.0 * np.outer(u, u))
-    G[0, 0] += _W * _W
-    G[1, 1] += _W * _W
-    return G
+    ux, uy, uz = (float(c) / rn for c in r)
+    c = -MU_M3PS2 / rn**3
+    w2 = _W * _W
+    xy, xz, yz = (c * (0.0 - 3.0 * a) for a in (ux * uy, ux * uz, uy * uz))
+    return [
+        c * (1.0 - 3.0 * (ux * ux)) + w2, xy, xz,
+        xy, c * (1.0 - 3.0 * (uy * uy)) + w2, yz,
+        xz, yz, c * (1.0 - 3.0 * (uz * uz)),
+    ]  # fmt: skip
 
 
 def level_attitude(f_b_mps2, yaw_rad: float, lat_rad: float, lon_rad: float) -> np.ndarray:
@@ -245,6 +255,7 @@ class Strapdown:
         "_rg",
         "_tg",
         "n_steps",
+        "_earth",
     )
 
     def __init__(self, t_gps_s: float, pos_ecef_m, vel_ecef_mps, q_b2e_wxyz) -> None:
@@ -258,13 +269,13 @@ class Strapdown:
         self.acc_dt = 0.0
         self._w_prev: list[float] | None = None
         self.n_steps = 0
+        self._earth = (math.nan, 1.0, 0.0)  # (dt, cos, -sin) of the Earth's turn in dt
         self.refresh_gravity()
 
     # -- gravity linearisation ----------------------------------------------------------
     def refresh_gravity(self) -> None:
-        r = np.array(self.r)
-        self._g0 = [float(c) for c in gravity_ecef(r)]
-        self._G = [float(c) for c in gravity_gradient_ecef(r).ravel()]
+        self._g0 = list(gravity_xyz(*self.r))
+        self._G = _gravity_gradient(np.array(self.r))
         self._rg = list(self.r)
         self._tg = 0.0
 
@@ -387,8 +398,11 @@ class Strapdown:
         nx = qw * ex + qx * ew + qy * ez - qz * ey
         ny = qw * ey - qx * ez + qy * ew + qz * ex
         nz = qw * ez + qx * ey - qy * ex + qz * ew
-        ang = 0.5 * _W * h
-        ce, se = math.cos(ang), -math.sin(ang)  # q_E = (ce, 0, 0, se)
+        h_e, ce, se = self._earth  # q_E = (ce, 0, 0, se); the IMU's dt rarely changes
+        if h_e != h:
+            ang = 0.5 * _W * h
+            ce, se = math.cos(ang), -math.sin(ang)
+            self._earth = (h, ce, se)
         qw, qx, qy, qz = ce * nw - se * nz, ce * nx - se * ny, ce * ny + se * nx, ce * nz + se * nw
         inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         self.q = [qw * inv, qx * inv, qy * inv, qz * inv]

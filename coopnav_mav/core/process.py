@@ -78,14 +78,20 @@ def core_F(C_b2e: np.ndarray, f_e_mps2: np.ndarray, G: np.ndarray, out=None) -> 
     """Continuous-time ``F`` (18x18) of the core error state (module docstring)."""
     F = np.zeros((N_CORE, N_CORE)) if out is None else out
     F[ATT, ATT] = -_OMEGA
-    F[ATT, BG] = -C_b2e
-    fx, fy, fz = f_e_mps2
-    F[VEL, ATT] = [[0.0, fz, -fy], [-fz, 0.0, fx], [fy, -fx, 0.0]]  # -[f x]
     F[VEL, VEL] = -2.0 * _OMEGA
-    F[VEL, POS] = G
-    F[VEL, BA] = -C_b2e
     F[POS, VEL] = np.eye(3)
     F[CLK, DRIFT] = 1.0
+    return _set_varying(F, C_b2e, f_e_mps2, G)
+
+
+def _set_varying(F: np.ndarray, C_b2e: np.ndarray, f_e_mps2, G: np.ndarray) -> np.ndarray:
+    """The blocks of :func:`core_F` that move with the attitude, the specific force and the
+    position; the others are constants (a sub-step writes only these into its ``F``)."""
+    np.negative(C_b2e, out=F[ATT, BG])
+    F[VEL, BA] = F[ATT, BG]
+    fx, fy, fz = f_e_mps2
+    F[VEL, ATT] = [[0.0, fz, -fy], [-fz, 0.0, fx], [fy, -fx, 0.0]]  # -[f x]
+    F[VEL, POS] = G
     return F
 
 
@@ -123,7 +129,7 @@ def discretize(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np
     Phi = Fdt @ Fdt
     Phi *= 0.5
     Phi += Fdt
-    Phi[np.diag_indices_from(Phi)] += 1.0
+    Phi.flat[:: Phi.shape[0] + 1] += 1.0  # the diagonal
     Qd = Phi @ Qc @ Phi.T
     Qd += Qc
     Qd *= 0.5 * dt
@@ -140,12 +146,13 @@ class CoreAccumulator:
     constant) and is put in by :meth:`substep` too, the full 18x18 staying one product.
     """
 
-    __slots__ = ("Phi", "Q", "dt", "Qc", "clock", "_F", "n_sub", "extra_q")
+    __slots__ = ("Phi", "Q", "dt", "Qc", "clock", "_F", "n_sub", "extra_q", "_clock_q")
 
     def __init__(self, imu: ImuSpec, clock: ClockSpec, tropo_q_m2ps: float) -> None:
         self.Qc = core_Qc(imu, clock, tropo_q_m2ps)
         self.clock = clock
-        self._F = np.zeros((N_CORE, N_CORE))
+        self._F = core_F(np.eye(3), np.zeros(3), np.zeros((3, 3)))  # constants set once
+        self._clock_q: tuple[float, np.ndarray] = (math.nan, np.zeros((2, 2)))
         self.reset()
 
     def reset(self) -> None:
@@ -163,11 +170,13 @@ class CoreAccumulator:
         end (the scale-factor allowance on the biases)."""
         if dt <= 0.0:
             return
-        F = core_F(C_b2e, f_e_mps2, G, self._F)
+        F = _set_varying(self._F, C_b2e, f_e_mps2, G)
         Phi, Qd = discretize(F, self.Qc, dt)
-        Qd[CLK : DRIFT + 1, CLK : DRIFT + 1] += clock_Qd(self.clock, dt)
+        if self._clock_q[0] != dt:  # sub-steps repeat the same dt
+            self._clock_q = (dt, clock_Qd(self.clock, dt))
+        Qd[CLK : DRIFT + 1, CLK : DRIFT + 1] += self._clock_q[1]
         if q_extra is not None:
-            Qd[np.diag_indices(N_CORE)] += q_extra
+            Qd.flat[:: N_CORE + 1] += q_extra  # the diagonal
         self.Phi = Phi @ self.Phi
         Q = Phi @ self.Q @ Phi.T
         Q += Qd

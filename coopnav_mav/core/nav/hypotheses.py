@@ -259,7 +259,10 @@ class HypothesisBank:
         """Close what the differential fusion holds up to ``t_gps_s`` (``before``: only
         instants earlier than it), then rank; True when anything was held."""
         t = t_gps_s - 1e-6 if before else t_gps_s + 1e-6
-        if not any(h.diff is not None and h.diff.due(t) for h in self.hyps):
+        for h in self.hyps:  # a loop, not any(generator): this runs for every IMU sample
+            if h.diff is not None and h.diff.due(t):
+                break
+        else:
             return False
         run = self.running
         ranges = run.diff.held_ranges() if run.diff is not None and run.diff.due(t) else []
