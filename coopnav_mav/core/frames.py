@@ -78,10 +78,22 @@ def ecef2lla(pos_ecef_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def R_enu2ecef(lat_rad: float, lon_rad: float) -> np.ndarray:
-    """3x3 rotation whose columns are the local east, north, up axes in ECEF."""
-    eye = np.eye(3)
-    cols = pymap3d.enu2uvw(eye[0], eye[1], eye[2], lat_rad, lon_rad, deg=False)
-    return np.array(cols, dtype=float)  # row i = ECEF component i of (e, n, u) unit vectors
+    """3x3 rotation whose columns are the local east, north, up axes in ECEF.
+
+    pymap3d's ``enu2uvw`` of the three unit vectors, ``t = cos(lat) up - sin(lat) north``,
+    ``w = sin(lat) up + cos(lat) north``, ``u = cos(lon) t - sin(lon) east``,
+    ``v = sin(lon) t + cos(lon) east``, written out on floats with numpy's sine and cosine
+    (the same bits, signed zeros included; ``tests/unit/test_frames.py``): pymap3d's call
+    costs five times more, and the filter and the planner ask for it a dozen times an epoch."""
+    cl, sl = float(np.cos(lat_rad)), float(np.sin(lat_rad))
+    co, so = float(np.cos(lon_rad)), float(np.sin(lon_rad))
+    rows: tuple[list[float], list[float], list[float]] = ([], [], [])
+    for east, north, up in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):
+        t = cl * up - sl * north
+        rows[0].append(co * t - so * east)
+        rows[1].append(so * t + co * east)
+        rows[2].append(sl * up + cl * north)
+    return np.array(rows)  # row i = ECEF component i of (e, n, u) unit vectors
 
 
 def R_ned2ecef(lat_rad: float, lon_rad: float) -> np.ndarray:

@@ -108,3 +108,14 @@ def test_ecef2lla_poles_axis_and_centre_as_pymap3d(p):
     p = np.asarray(p, float)
     for ours, theirs in zip(frames.ecef2lla(p), _pymap3d_lla(p), strict=True):
         assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-2 * np.pi, 2 * np.pi))
+@pytest.mark.parametrize("special", [None, (0.0, 0.0), (np.pi / 2, -0.0), (-np.pi / 2, np.pi)])
+def test_R_enu2ecef_is_pymap3d_bit_for_bit(special, lat, lon):
+    """R_enu2ecef is pymap3d's enu2uvw of the three unit vectors written out on floats:
+    the same bytes, signed zeros included."""
+    lat, lon = special or (lat, lon)
+    eye = np.eye(3)
+    theirs = np.array(pymap3d.enu2uvw(eye[0], eye[1], eye[2], lat, lon, deg=False), dtype=float)
+    assert frames.R_enu2ecef(lat, lon).tobytes() == theirs.tobytes()

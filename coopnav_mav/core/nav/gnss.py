@@ -291,8 +291,9 @@ class GnssFusion:
         keys = [k for k in es.keys if isinstance(k, tuple) and k[1] in MP_KINDS]
         if not keys:
             return
-        es.sigma[es.indices(keys) - es.n_core] *= math.sqrt(s2)
-        es.P = rescaled(es.P, es.indices(keys), s2)
+        idx = es.indices(keys)
+        es.sigma[idx - es.n_core] *= math.sqrt(s2)
+        es.P = rescaled(es.P, idx, s2)
 
     def _clock_jump(self, y_code: np.ndarray) -> bool:
         """A receiver clock step (a free-running clock re-steered by whole milliseconds is
@@ -478,7 +479,9 @@ def rescaled(P: np.ndarray, idx: np.ndarray, s2: float) -> np.ndarray:
     regressed on them, ``o = B m + rest`` with ``B = P_om P_mm^-1``, only ``B m`` scaled:
     ``P_mm s2``, ``P_om s2``, ``P_oo + (s2 - 1) P_om P_mm^-1 P_mo`` (the congruence
     ``T P T^T`` with ``T = [[I, (s - 1) B], [0, s I]]``, so still a covariance)."""
-    o = np.setdiff1d(np.arange(P.shape[0]), idx)
+    rest = np.ones(P.shape[0], dtype=bool)
+    rest[idx] = False
+    o = np.flatnonzero(rest)  # setdiff1d's result, without its sort
     P_mm = P[np.ix_(idx, idx)]
     P_om = P[np.ix_(o, idx)]
     out = P.copy()
