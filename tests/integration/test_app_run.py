@@ -36,7 +36,9 @@ from testkit import sim_child
 
 pytestmark = pytest.mark.integration
 
-SCENARIO, SEED, DURATION_S = "building", 4, 30
+# seed 7, the demo's: its UGV drives from the start (on seed 4 the keep-out holds it for
+# most of the first 30 s while the UAV's track sweeps past)
+SCENARIO, SEED, DURATION_S = "building", 7, 30
 KEY_HEX = "0001f2e3d4c5b6a79800707634320016224200ccff7a0052757374004d4156b3"
 SIM = ("--scenario", SCENARIO, "--seed", str(SEED), "--duration", str(DURATION_S))
 WIRE_M = 1e-6
