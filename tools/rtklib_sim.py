@@ -38,12 +38,14 @@ from coopnav_tools.rtklib import Option, find_rnx2rtkp, options_text  # noqa: F4
 from coopnav_tools.rtklib import rnx2rtkp as run  # the one runner
 
 WRONG_FIX_M = 0.05
+EL_MASK_DEG = 10.0
+"""The scenarios' elevation mask, RTKLIB's ``pos1-elmask`` (:data:`COMMON`)."""
 NAVSYS_BITS = {"G": 1, "R": 4, "E": 8, "C": 32}  # RTKLIB's pos1-navsys mask
 
 
 COMMON = (
     Option("pos1-soltype", "forward", "a filter forward in time, as a real-time receiver"),
-    Option("pos1-elmask", "10", "deg: the scenarios' elevation mask"),
+    Option("pos1-elmask", f"{EL_MASK_DEG:g}", "deg: the scenarios' elevation mask"),
     Option("pos1-snrmask_r", "off", "no C/N0 mask: the simulator's C/N0 is never below 35 dB-Hz"),
     Option("pos1-dynamics", "off", "the rover solved afresh each epoch; RTKLIB's constant-"
            "acceleration model drew tens-of-metre innovations and wrong fixes on the UAV"),
@@ -289,8 +291,7 @@ def unexplained_max_m(dataset, run_dir: Path, mode: str, skip_s: float = 60.0) -
     fixed = q == 1
     if not fixed.any():
         return float("nan")
-    mask = np.radians(float(next(o.value for o in COMMON if o.key == "pos1-elmask")))
-    res = err[fixed] - relative_error_enu_m(dataset, ks[fixed], mask)
+    res = err[fixed] - relative_error_enu_m(dataset, ks[fixed], np.radians(EL_MASK_DEG))
     return float(np.nanmax(np.linalg.norm(res, axis=1)))
 
 

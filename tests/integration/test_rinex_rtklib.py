@@ -163,8 +163,7 @@ def test_rtklib_fixed_baselines_err_by_the_simulated_carrier_errors(tmp_path):
     ks, err, q, _ = rtklib.baseline_errors_enu_m(sol, truth["uav"], truth["ugv"], 60.0)
     fixed = q == 1
     assert fixed.sum() >= 100, res["kinematic"]
-    mask_rad = np.radians(float(next(o.value for o in rtklib.COMMON if o.key == "pos1-elmask")))
-    predicted = rtklib.relative_error_enu_m(d, ks[fixed], mask_rad)
+    predicted = rtklib.relative_error_enu_m(d, ks[fixed], np.radians(rtklib.EL_MASK_DEG))
     assert rtklib.unexplained_max_m(d, out, "kinematic") < 0.002
     assert np.isfinite(predicted).all()
     residual = err[fixed] - predicted
