@@ -325,7 +325,7 @@ def _add_args(p: argparse.ArgumentParser) -> None:
                         "companion planned nothing, else planned)")  # fmt: skip
     p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
                    help="the filter's double differences with the UGV's raw GNSS, as "
-                        "coopnav run --differential (default: the config file's, else off)")  # fmt: skip
+                        "coopnav run --differential (default: the config file's, else auto)")  # fmt: skip
     p.add_argument("--config", metavar="FILE.toml",
                    help="filter, planner, companion settings (as coopnav run --config; "
                    "default: the built-in defaults)")  # fmt: skip

@@ -79,7 +79,7 @@ def _common(p: argparse.ArgumentParser, duration_help: str) -> None:
     p.add_argument("--differential", choices=DIFFERENTIAL_MODES, default=None,
                    help="auto: double differences with the UGV's raw GNSS whenever it "
                         "arrives, integer ambiguities fixed with the range; off: the UAV's "
-                        "receiver alone (default: the config file's, else off)")  # fmt: skip
+                        "receiver alone (default: the config file's, else auto)")  # fmt: skip
     p.add_argument("--ugv-backend", choices=UGV_BACKENDS, default="pymavlink", help=BACKEND_HELP)
     p.add_argument("--summary-json", metavar="FILE",
                    help="write the run's summary here (default: none)")  # fmt: skip

@@ -19,9 +19,10 @@ File layout (every key optional; unknown keys and bad values are one-line errors
     geofence_enu_m = [[-200, -200], [200, -200], [200, 200], [-200, 200]]
 
 The defaults are the paper's (the dataclasses'), with the ``feasible`` strategy (the
-planner the app is for), a planned UGV and the differential filter off (``nav.differential
-= "auto"`` turns on double differences with the UGV's raw GNSS whenever it arrives; on L1
-alone it is not yet better than the UAV's receiver alone, see docs/filter.md).
+planner the app is for), a planned UGV and the differential filter on (``nav.differential
+= "auto"``: double differences with the UGV's raw GNSS whenever it arrives, the UAV's
+receiver alone when it does not; ``"off"``: the UAV's receiver alone always, the library's
+``NavConfig`` default).
 ``--strategy``, ``--ugv-role`` and ``--differential`` on the command line replace the
 file's.
 """
@@ -53,7 +54,7 @@ def companion_config(
     differential: str | None = None,
 ) -> CompanionConfig:
     """The defaults with the TOML file at ``path`` (or an already parsed ``table``) applied,
-    then ``strategy``, ``ugv_role`` and ``differential`` (None: the file's, else ``off``).
+    then ``strategy``, ``ugv_role`` and ``differential`` (None: the file's, else ``auto``).
     :class:`ConfigError` on a bad file or value.
 
     The planner's objective is its strategy's default (``PlannerConfig.objective`` None)
@@ -85,7 +86,7 @@ def companion_config(
             raise ConfigError(f"unknown UGV role {ugv_role!r} (choose from {', '.join(UGV_ROLES)})")
         cfg = replace(cfg, ugv_role=ugv_role)
     if differential is not None or not diff_named:
-        mode = "off" if differential is None else differential
+        mode = "auto" if differential is None else differential
         if mode not in DIFFERENTIAL_MODES:
             raise ConfigError(
                 f"unknown differential mode {mode!r} (choose from {', '.join(DIFFERENTIAL_MODES)})"

@@ -14,6 +14,7 @@ import pymap3d
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega
 
+from coopnav_mav.app.config import companion_config
 from coopnav_mav.core.types import Truth
 from coopnav_mav.link.codec import Codec
 from coopnav_mav.link.convert import gps_from_unix_us
@@ -153,9 +154,13 @@ def test_origin_set_and_reported_back_and_timesync_answered_both_ways(run):
 def test_in_realtime_the_outputs_age_comes_from_timesync(tmp_path):
     """At the simulator's own pace (speed 1) the autopilot's clock runs with ours: our
     mapping of it (TIMESYNC) reads the simulator's boot clock to within the round trip,
-    and GLOBAL_POSITION_SENSOR's processing_time (its age when sent) is milliseconds."""
+    and GLOBAL_POSITION_SENSOR's processing_time (its age when sent) is milliseconds.  The
+    UAV's receiver alone: an output due while a differential epoch is being solved waits for
+    it (tens of milliseconds on a loaded machine), and that CPU time is the bench's to
+    measure, not this test's."""
     tlog = tmp_path / "app.tlog"
-    with app_thread(outputs=("global-position-sensor",), tlog=str(tlog)) as (app, pu, pg):
+    cfg = companion_config(differential="off")
+    with app_thread(cfg, outputs=("global-position-sensor",), tlog=str(tlog)) as (app, pu, pg):
         with sim_child(*sim_args(pu, pg, "--scenario", "open-sky", "--seed", "7",
                                  "--duration", "12")) as proc:  # fmt: skip
             assert wait_until(lambda: app.navout.counters["global-position-sensor"] >= 40, 20)

@@ -102,4 +102,4 @@ def test_a_log_cut_by_a_killed_process_replays_to_its_last_whole_frame(live, tmp
     assert rc == 0 and "torn last record" in out
     (e,) = json.loads((tmp_path / "r.json").read_text())["logs"]
     n = e["run"]["duration_s"]
-    assert e["mode"] == "replayed" and 0 < n < DURATION_S
+    assert e["mode"] == "replayed" and 0 < n < DURATION_S, (e["mode"], n, e.get("notes"))

@@ -74,9 +74,9 @@ def test_defaults_and_strategy_override():
     assert cfg.ugv_role == "parked" and cfg.strategy == "none"
 
 
-def test_the_app_runs_the_differential_filter_only_when_told():
-    assert companion_config().nav.differential == "off"  # as the library's default
-    assert CompanionConfig().nav.differential == "off"
+def test_the_app_runs_the_differential_filter_unless_told_not_to():
+    assert companion_config().nav.differential == "auto"  # the app's default
+    assert CompanionConfig().nav.differential == "off"  # the library's
     on = {"nav": {"differential": "auto"}}
     assert companion_config(table=on).nav.differential == "auto"  # the file's
     off = {"nav": {"differential": "off"}}
