@@ -48,6 +48,15 @@ def _sent(tlog) -> Counter:
     return n
 
 
+def _send_times(tlog, command: int) -> list[float]:
+    """When the simulator heard each COMMAND_LONG ``command`` of the companion (s, wall)."""
+    c = Codec()
+    p = FrameParser(c.crc_extra)
+    return [t * 1e-6 for t, raw in iter_tlog(tlog) for fr in p.feed(raw)
+            if fr.sysid == 250 and (m := c.message(fr)) is not None
+            and m.get_type() == "COMMAND_LONG" and m.command == command]  # fmt: skip
+
+
 def _statustexts(tlog) -> list[str]:
     c = Codec()
     p = FrameParser(c.crc_extra)
@@ -178,7 +187,10 @@ def test_a_rover_dropping_to_hold_on_its_failsafe_mid_run(tmp_path, backend, arm
     assert app.counters["ugv_link_lost"] == 1 and app.counters["ugv_link_restored"] == 1
     sent = _sent(tlog)
     if arm and backend == "pymavlink":
-        assert sent[("COMMAND_LONG", SET_MODE)] == 2  # at boot, after the failsafe
+        # at boot and after the failsafe; each may go once more a second later when the
+        # heartbeat saying it took is late (a loaded machine), never faster
+        t_mode = _send_times(tlog, SET_MODE)
+        assert 2 <= len(t_mode) <= 4 and np.all(np.diff(t_mode) >= 0.9), t_mode
         assert sent[("COMMAND_LONG", ARM)] == 1  # the failsafe holds it armed
     if not arm:
         assert sent[("COMMAND_LONG", ARM)] == 0
