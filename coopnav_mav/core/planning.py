@@ -10,9 +10,10 @@ Per epoch (:meth:`Planning.plan`):
    estimate and the UGV's report together, and a margin --, for every live hypothesis of the
    navigator (its own place and ellipse), swept over the track for the UGV's reaction time
    (with a turn or stop of ``uav_accel_mps2`` meanwhile) and for the plan's horizon; the
-   UGV's range of the epoch, when the filter fused it, is a second proof of clearance
-   (:func:`.planner.keepout.range_bound`: a range says how far the UAV is whatever its
-   estimate says, with the UAV's height bounded by its estimate or its mission's).
+   UGV's range of the epoch, when the filter fused it, is the second piece of evidence
+   (:func:`.planner.keepout.range_floor_m`: a range says how far the UAV is whatever its
+   estimate says, with the UAV's height bounded by its estimate or its mission's), joined
+   to the first: the UAV is where the estimate's discs and the range both allow.
 3. **The plan** (:func:`.planner.plan_steps`): the strategy's step for each UGV (two UGVs
    with ``feasible``: planned jointly); ``feasible`` plans outside the swept zone already,
    the paper's strategies know only the circle of the radius in force round the UAV.
@@ -38,7 +39,7 @@ from coopnav_mav.core import dop
 from coopnav_mav.core.frames import LocalFrame
 from coopnav_mav.core.nav.snapshot import NavSnapshot
 from coopnav_mav.core.planner import plan_steps, safety, track
-from coopnav_mav.core.planner.keepout import Zone, range_bound
+from coopnav_mav.core.planner.keepout import Zone, range_floor_m
 from coopnav_mav.core.process import VEL
 from coopnav_mav.core.types import Mission, PlannerStatus, UgvGoto, UgvHold
 from coopnav_mav.core.ugvstate import UgvBook
@@ -144,14 +145,13 @@ class Planning:
         out = []
         for tr in tracks:
             shifted = [_shifted(tr, h - mode) for h, _ in hyps]
-            bound = None
+            floor = None
             if dz is not None:
                 P = tr.sweep_enu_m[:, :2]
                 reach = float(np.max(np.hypot(*(P - P[0]).T) + tr.sweep_spread_m))
-                b = range_bound(u.range_m, u.range_sigma_m, dz, reach,
-                                base + self.cfg.keepout_margin_m, k)  # fmt: skip
-                bound = None if b is None else (ugv_enu_m[:2].copy(), b)
-            out.append(Zone.swept(shifted, base, infl, bound))
+                rho = range_floor_m(u.range_m, u.range_sigma_m, dz, reach, k)
+                floor = None if rho is None else (ugv_enu_m[:2].copy(), rho)
+            out.append(Zone.swept(shifted, base, infl, floor, base + self.cfg.keepout_margin_m))
         # the radius in force: the reaction zone's widest (what the paper's strategies'
         # circle must keep to for their steps to pass the safety rule)
         return out[0], out[1], float(np.max(out[0].radius_m))

@@ -24,13 +24,14 @@ Geometry only at the epochs: a chord between two points on or outside the circle
 inside it by its sagitta, ``d^2 / (8 R)`` (1.8 mm for 1 m and 70 m), which we ignore.
 
 Also here: :class:`Zone`, the keep-out swept over the UAV's predicted track (the companion's
-safety rule and the ``feasible`` planner's), with the range's own proof of clearance.
+safety rule and the ``feasible`` planner's), with the range's evidence of the UAV's distance
+joined to the estimate's.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -140,6 +141,12 @@ def arc_points_within(
     return c + R * np.column_stack((np.cos(phi), np.sin(phi)))
 
 
+ARC_STEP_M = 0.05
+"""Spacing of the samples of the range's circle in :class:`Zone`'s joint bound (m): the bound
+is lowered by half of it, so it stays a bound however coarse the samples."""
+ARC_SAMPLES_MAX = 1 << 15
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Zone:
     """The keep-out zone swept over one or more predicted tracks: the union of capsules, one
@@ -148,17 +155,26 @@ class Zone:
     the inflation for the estimate's uncertainty.  Horizontal (E, N) metres.
 
     The union of the discs centred anywhere on a leg is exactly its capsule, so no place
-    between two predicted points is missed however far apart they are.
+    between two predicted points is missed however far apart they are.  ``keepout_m`` is
+    the clearance asked of the UGV (the radius and its margin, none of the uncertainty):
+    the UAV may be anywhere in the **disc region** ``A``, the capsules of radius
+    ``radius_i - keepout_m``.
 
-    ``range_bound``: ``(p, b)``, a second proof of clearance that does not rest on the
-    estimate: a point ``x`` is at least ``b - |x - p|`` outside the zone (``p`` the UGV's
-    reported position; :func:`range_bound`).  A point is as far outside the zone as the
-    better of the two proofs says."""
+    ``range_floor``: ``(p, rho)``, the range's evidence (:func:`range_floor_m`): over the
+    zone's time the UAV stays at least ``rho`` from ``p`` (the UGV's reported position),
+    whatever its estimate says.  The UAV is then in ``U = A minus the open disc B(p, rho)``,
+    and a point ``x`` is clear by ``dist(x, U) - keepout_m`` (:meth:`clearance`)."""
 
     a_en_m: np.ndarray  # (S, 2)
     b_en_m: np.ndarray  # (S, 2)
     radius_m: np.ndarray  # (S,)
-    range_bound: tuple[np.ndarray, float] | None = None
+    range_floor: tuple[np.ndarray, float] | None = None
+    keepout_m: float = 0.0
+    _arc: tuple | None = field(init=False, default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.range_floor is not None and not self.empty:
+            object.__setattr__(self, "_arc", self._arc_inside())
 
     @classmethod
     def swept(
@@ -166,10 +182,13 @@ class Zone:
         tracks: Sequence,
         radius_m: float,
         inflation_m: Sequence[float] | float = 0.0,
-        range_bound: tuple[np.ndarray, float] | None = None,
+        range_floor: tuple[np.ndarray, float] | None = None,
+        keepout_m: float | None = None,
     ) -> Zone:
         """The zone of radius ``radius_m`` swept over ``tracks``, each inflated by its own
-        ``inflation_m`` (one value for all, or one per track)."""
+        ``inflation_m`` (one value for all, or one per track); ``keepout_m`` the clearance
+        asked (default ``radius_m``)."""
+        keep = float(radius_m if keepout_m is None else keepout_m)
         infl = np.broadcast_to(np.asarray(inflation_m, dtype=float), (len(tracks),))
         A, B, R = [], [], []
         for tr, k in zip(tracks, infl, strict=True):
@@ -181,24 +200,19 @@ class Zone:
             B.append(P[1:])
             R.append(radius_m + k + np.maximum(sp[:-1], sp[1:]))
         if not A:
-            return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), range_bound)
-        return cls(np.vstack(A), np.vstack(B), np.concatenate(R), range_bound)
+            return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), range_floor, keep)
+        return cls(np.vstack(A), np.vstack(B), np.concatenate(R), range_floor, keep)
 
     @property
     def empty(self) -> bool:
         return self.radius_m.size == 0
 
-    def clearance(self, points_en_m: np.ndarray) -> np.ndarray:
-        """How far each point ``(M, 2+)`` is outside the zone (m; negative inside, +inf
-        for an empty zone): ``min_i (dist(p, leg_i) - radius_i)``, or the range bound's
-        figure when that is larger."""
-        P = np.atleast_2d(np.asarray(points_en_m, dtype=float))[:, :2]
-        if self.empty:
-            return np.full(len(P), np.inf)
+    def _legs(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each point's offset from each leg's foot of the perpendicular, east and north
+        ``(M, S)`` each, and its length ``(M, S)``."""
         a, ab = self.a_en_m, self.b_en_m - self.a_en_m
         L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), _EPS_M)
-        # east and north apart, (M, S) each, worked in place: each leg's foot of the
-        # perpendicular and the distance to it, in the order of the dot product's terms
+        # worked in place: each leg's foot and the offset from it, in the dot product's order
         abx, aby = ab[:, 0], ab[:, 1]
         dx = P[:, 0, None] - a[None, :, 0]
         dy = P[:, 1, None] - a[None, :, 1]
@@ -208,32 +222,103 @@ class Zone:
         np.clip(f, 0.0, 1.0, out=f)
         dx -= f * abx
         dy -= f * aby
-        d = np.hypot(dx, dy, out=dx)
-        d -= self.radius_m
-        out = d.min(axis=1)
-        if self.range_bound is not None:
-            p, b = self.range_bound
-            out = np.maximum(out, b - np.hypot(P[:, 0] - p[0], P[:, 1] - p[1]))
-        return out
+        return dx, dy, np.hypot(dx, dy)
+
+    def _arc_inside(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The samples of the range's circle ``|y - p| = rho`` that lie within half their
+        spacing ``eta`` of the disc region ``A``: their angles (sorted), points ``(K, 2)``
+        and ``eta``.  Every point of the circle in ``A`` is within ``eta`` of one of them."""
+        p, rho = self.range_floor
+        if not rho > 0.0:
+            return np.zeros(0), np.zeros((0, 2)), 0.0
+        n = int(np.clip(np.ceil(2.0 * np.pi * rho / ARC_STEP_M), 64, ARC_SAMPLES_MAX))
+        th = -np.pi + 2.0 * np.pi * np.arange(n) / n
+        S = np.asarray(p, dtype=float)[:2] + rho * np.column_stack((np.cos(th), np.sin(th)))
+        eta = np.pi * rho / n  # half the arc between neighbours: more than half the chord
+        *_, d = self._legs(S)
+        near = np.min(d - self.uav_radius_m, axis=1) <= eta
+        return th[near], S[near], eta
+
+    @property
+    def uav_radius_m(self) -> np.ndarray:
+        """Each leg's capsule of the disc region ``A`` (where the UAV may be): ``(S,)``."""
+        return np.maximum(self.radius_m - self.keepout_m, 0.0)
+
+    def clearance(self, points_en_m: np.ndarray) -> np.ndarray:
+        """How far each point ``(M, 2+)`` is outside the zone (m; negative inside, +inf
+        for an empty zone): the best of three lower bounds of ``dist(x, U) - keepout_m``
+        (class docstring) --
+
+        * the discs alone: ``min_i (dist(x, leg_i) - radius_i)`` (inside ``A``, how deep);
+        * the range alone: ``rho - |x - p| - keepout_m``;
+        * both (:meth:`_joint`): the distance to ``A``'s part outside ``B(p, rho)``, which
+          grows as the UGV steps away from where the discs say the UAV is even when every
+          step brings it nearer the range's circle."""
+        P = np.atleast_2d(np.asarray(points_en_m, dtype=float))[:, :2]
+        if self.empty:
+            return np.full(len(P), np.inf)
+        dx, dy, d = self._legs(P)
+        out = (d - self.radius_m).min(axis=1)
+        if self.range_floor is None:
+            return out
+        p, rho = self.range_floor
+        to_p = P - np.asarray(p, dtype=float)[:2]
+        r = np.hypot(to_p[:, 0], to_p[:, 1])
+        out = np.maximum(out, rho - r - self.keepout_m)
+        return np.maximum(out, self._joint(to_p, r, dx, dy, d) - self.keepout_m)
+
+    def _joint(self, to_p, r, dx, dy, d) -> np.ndarray:
+        """A lower bound of ``dist(x, U)`` for points strictly inside ``B(p, rho)`` (``-inf``
+        elsewhere, and where ``U`` is empty: the discs and the range disagree, and the
+        bounds alone stand).
+
+        For ``x`` inside ``B`` the point of ``U_i = capsule_i minus B`` nearest ``x`` is
+        either the point of the capsule nearest ``x`` (when that lies outside ``B``: a
+        nearest point inside ``B``'s complement is a local, so the global, minimum over the
+        convex capsule) or on the circle ``|y - p| = rho`` within the capsule.  On the
+        circle the distance grows with the angle from ``x``'s bearing, so the samples of
+        :meth:`_arc_inside` nearest that bearing either way give it less ``eta``."""
+        p, rho = self.range_floor
+        th, S, eta = self._arc
+        inside = r < rho
+        out = np.full(len(r), np.inf)
+        # the capsules' nearest points, where they lie outside B
+        ru = self.uav_radius_m
+        gap = d - ru
+        with np.errstate(invalid="ignore", divide="ignore"):
+            shrink = np.where(d > 0, gap / d, 0.0)
+        qx = to_p[:, 0, None] - dx * shrink  # the nearest point, from p
+        qy = to_p[:, 1, None] - dy * shrink
+        ok = (gap > 0) & (np.hypot(qx, qy) >= rho)
+        if ok.any():
+            out = np.minimum(out, np.where(ok, gap, np.inf).min(axis=1))
+        if len(th):
+            bearing = np.arctan2(to_p[:, 1], to_p[:, 0])
+            k = np.searchsorted(th, bearing)
+            cand = np.stack((k % len(th), (k - 1) % len(th)))  # the next either way
+            off = S[cand] - (to_p + np.asarray(p, dtype=float)[:2])[None]
+            out = np.minimum(out, np.hypot(off[..., 0], off[..., 1]).min(axis=0) - eta)
+        return np.where(inside & np.isfinite(out), out, -np.inf)
 
 
-def range_bound(
+def range_floor_m(
     range_m: float,
     sigma_range_m: float,
     dz_max_m: float,
     reach_m: float,
-    radius_m: float,
     k_sigma: float = 3.0,
 ) -> float | None:
-    """The range's proof of clearance (:class:`Zone`'s ``range_bound`` figure), or None.
+    """The range's evidence (:class:`Zone`'s ``range_floor`` figure): the UAV's least
+    horizontal distance from the UGV over the zone's time, or None.
 
     A range ``r`` (to the UGV's real antenna) with the UAV at most ``dz_max`` above it puts
     the UAV at least ``h = sqrt((r - k sigma)^2 - dz_max^2)`` away horizontally, whatever its
-    estimate says; the UGV moving by ``x - p`` (its real position moves as its reported one:
-    it steers on its estimate) and the UAV by at most ``reach`` over the zone's time, the UAV
-    is then at least ``h - |x - p| - reach`` from ``x``: clear by that minus the radius."""
+    estimate says; moving by at most ``reach`` over the zone's time it stays at least
+    ``h - reach`` away.  The UGV moving by ``x - p`` (its real position moves as its
+    reported one: it steers on its estimate), the UAV is at least ``h - reach - |x - p|``
+    from ``x``."""
     r = float(range_m) - k_sigma * float(sigma_range_m)
     if not (np.isfinite(r) and np.isfinite(dz_max_m)) or r <= max(dz_max_m, 0.0):
         return None
     h = float(np.sqrt(r * r - max(dz_max_m, 0.0) ** 2))
-    return h - float(reach_m) - float(radius_m)
+    return h - float(reach_m)

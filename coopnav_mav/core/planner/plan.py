@@ -47,7 +47,7 @@ def _zone_only(cfg: PlannerConfig, zone: Zone | None) -> PlannerConfig:
     """``feasible``'s motion rules given its keep-out ``zone``: the fence and the obstacles,
     no circle (without a zone: the circle too).  It plans outside
     the keep-out zone it is given -- swept over the UAV's track, for every hypothesis, with
-    the range's proof of clearance -- and the companion's safety rule has the last word on
+    the range's evidence -- and the companion's safety rule has the last word on
     that zone; the circle of the radius in force round the estimate knows no range, and
     pushing the UGV out of it as the estimate's sigma grows (three satellites) carried the
     UGV, and the UAV's error with it, 300 m outward."""
