@@ -213,3 +213,19 @@ def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
     assert 2 <= len(hist) <= 10  # ~14 m of travel at 1 m per epoch, one point per 2 m
     assert np.all(np.linalg.norm(np.diff(hist, axis=0), axis=1) >= 2.0)
     assert last["prev_targets"][0] is not None
+
+
+def test_a_ugv_starting_inside_the_inflated_zone_steps_out_and_the_truth_stays_clear():
+    """Seed 12 (the building, the demo's scenario): the UGV starts inside the keep-out the
+    estimate's uncertainty inflates (a three-satellite sky), the range proving the UAV
+    farther.  It backs away until the discs and the range together prove it clear, then
+    drives -- where on the range's proof alone it was held almost the whole run -- and its
+    true distance to the UAV never falls below the radius."""
+    r = table.fly(table.Job("building", "gps", 12, 30.0, "feasible"))
+    p = table.run_summary(r, r["seq"])
+    steps = p["keepout_steps"]
+    assert steps.get("backing away", 0) >= 3, steps
+    assert steps.get("holding", 0) <= 5, steps
+    assert p["ugv_path_m"] > 15.0
+    assert p["keepout_violation_s"] == 0.0
+    assert p["ugv_min_distance_m"] > p["keepout_radius_m"]

@@ -141,7 +141,7 @@ def arc_points_within(
     return c + R * np.column_stack((np.cos(phi), np.sin(phi)))
 
 
-ARC_STEP_M = 0.05
+ARC_STEP_M = 0.5
 """Spacing of the samples of the range's circle in :class:`Zone`'s joint bound (m): the bound
 is lowered by half of it, so it stays a bound however coarse the samples."""
 ARC_SAMPLES_MAX = 1 << 15

@@ -22,6 +22,14 @@ The rule, given the strategy's step ``x`` from the UGV's reported position ``p``
    fractions of ``d_m``, and staying) that are legal, the one outside the reaction zone
    that is deepest outside the sweep zone (if none is outside the reaction zone, the one
    deepest outside that).
+
+Depth is the zones' clearance (:meth:`.keepout.Zone.clearance`): a lower bound of the
+distance, less the radius, to where the estimate's discs and the range both allow the UAV
+to be.  Staying is among the places of 3 and wins ties, so a UGV inside a zone moves only to
+a place proved clearer than where it stands: away from every place the UAV may be, never
+toward one.  Whatever is sent is proved at least as clear as staying or clear outright:
+with the truth inside the discs and the range, the true distance stays above the radius,
+or (a UGV already inside) above what was proved of staying.
 """
 
 from __future__ import annotations
