@@ -124,8 +124,9 @@ xy = st.floats(-150.0, 150.0, allow_nan=False)
     rho=st.floats(0.0, 160.0),
     px=xy,
     py=xy,
-    pick=st.tuples(st.integers(0, 2), st.floats(0.0, 1.0), st.floats(0.0, 2 * np.pi),
-                   st.floats(0.0, 1.0)),  # fmt: skip
+    pick=st.tuples(
+        st.integers(0, 2), st.floats(0.0, 1.0), st.floats(0.0, 2 * np.pi), st.floats(0.0, 1.0)
+    ),  # fmt: skip
     step_heading=st.floats(0.0, 2 * np.pi),
 )
 def test_an_allowed_step_never_takes_the_truth_closer_than_proved(
