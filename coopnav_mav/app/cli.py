@@ -47,8 +47,9 @@ SYSTEM_CONFIG = "/etc/coopnav/coopnav.toml"
 # the seed draws the time, the wall's azimuth and the UGV's start.  README.md gives what
 # it shows.
 DEMO_SCENARIO = "building"
-# seed 7: the UGV drives from the start (on some seeds the keep-out holds it while the UAV's
-# racetrack sweeps past its start)
+# seed 7: the UGV drives from the start (on some seeds it first backs out of the keep-out the
+# estimate's uncertainty inflates, on a few the keep-out holds it: where the UAV may be
+# surrounds it)
 DEMO_SEED = 7
 DEMO_DURATION_S = 240.0
 DEMO_SPEED = 4.0

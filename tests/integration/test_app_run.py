@@ -36,8 +36,8 @@ from testkit import sim_child
 
 pytestmark = pytest.mark.integration
 
-# seed 7, the demo's: its UGV drives from the start (on seed 4 the keep-out holds it for
-# most of the first 30 s while the UAV's track sweeps past)
+# seed 7, the demo's: its UGV drives from the start (on seed 4 it first backs out of the
+# keep-out the estimate's uncertainty inflates)
 SCENARIO, SEED, DURATION_S = "building", 7, 30
 KEY_HEX = "0001f2e3d4c5b6a79800707634320016224200ccff7a0052757374004d4156b3"
 SIM = ("--scenario", SCENARIO, "--seed", str(SEED), "--duration", str(DURATION_S))
@@ -311,7 +311,7 @@ def test_mavsdk_backend_drives_the_ugv_through_the_handshake(tmp_path):
     sim_tlog = tmp_path / "sim.tlog"
     with app_thread(ugv_backend="mavsdk") as (app, pu, pg):
         # seed 0: its UGV starts 112 m out, where the keep-out lets it drive at once (seed
-        # 4's, 79 m out, holds until the UAV's estimate is sure enough)
+        # 4's, 79 m out, first backs out of it)
         with sim_child(*sim_args(pu, pg, "--scenario", SCENARIO, "--seed", "0",
                                  "--duration", "20", "--clock", "lockstep",
                                  "--tlog", str(sim_tlog))) as proc:  # fmt: skip

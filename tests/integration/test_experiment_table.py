@@ -73,8 +73,8 @@ def test_every_strategy_flies_the_same_worlds(tiny):
     # the UGV's own error: its report against its truth, metres in the building
     assert all(0.0 < p["rms_3d_ugv_m"] < 20.0 for p in parked["per_run"])
     assert all(p["rms_3d_ugv_m"] is None for p in none["per_run"])  # no UGV, no report
-    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (seed 4: the
-        # UAV's track sweeps past the UGV's start for most of the 30 s)
+    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (where the
+        # UAV may be surrounds the UGV: every step nears some of it)
         for p in s[name]["per_run"]:
             held = p["keepout_steps"].get("holding", 0)
             assert p["ugv_path_m"] > 10.0 or held >= 10, (name, p["seed"], held)
@@ -201,8 +201,8 @@ def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(planning, "plan_steps", spy)
-    # seed 5: the UGV drives from the start (on seed 4 the keep-out holds it while the UAV
-    # passes, and there is no travel to space the lines of sight by)
+    # seed 5: the UGV drives from the start (a UGV that first backs out of the keep-out
+    # travels less to space the lines of sight by)
     table.fly(table.Job("building", "gps", 5, 15.0, "feasible"))
     assert len(seen) >= 10
     last = seen[-1]
