@@ -200,10 +200,7 @@ class Companion:
             b = self._by_anchor.get(event.anchor_id)
             if b is not None:
                 b.on_range(event)
-                used = self.nav.counters.get("uwb_used", 0)
                 self.nav.on_event(event)
-                if self.nav.counters.get("uwb_used", 0) > used:
-                    b.on_fused(event)
                 return []
         self.nav.on_event(event)
         return []
@@ -219,6 +216,9 @@ class Companion:
         nav.on_epoch_end(end.t_gps_s)
         if not nav.initialised:
             return []
+        for b in self.ugvs.values():  # the ranges the filter took, now its instant is closed
+            if b.range is not None and nav.range_fused_t(b.anchor_id) == b.range.t_gps_s:
+                b.on_fused(b.range)
         s = nav.snapshot(self.ugv_pos_ecef_m)
         self.last_snapshot = s
         cnt = dict(nav.counters)

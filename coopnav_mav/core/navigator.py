@@ -166,6 +166,12 @@ class Navigator:
     def initialised(self) -> bool:
         return bool(self._bank.hyps)
 
+    def range_fused_t(self, anchor_id: int) -> float | None:
+        """When the running filter last fused a range of ``anchor_id`` (None: never): at
+        once on the single-receiver path, at the instant's end on the differential one."""
+        run = self._bank.running
+        return None if run is None else run.uwb.fused_t.get(anchor_id)
+
     @property
     def ambiguous(self) -> bool:
         """More than one start-up solution is still being followed."""

@@ -439,7 +439,9 @@ class DifferentialFusion:
         self._update(lay_c, lay_p, pg, clk_r, clk_b, code_sd, phase_sd, lam, cols, M)
         check = None
         for u in mine:
+            used = fs.counters["uwb_used"]
             check = self._fuse_range(u, cols, M, terms.W) or check
+            self.uwb.note_fused(u, used)
         self._resolve(t, lay_p, pg, cols, M, a, check if c.ar_range_check else None, len(ids))
         return others
 

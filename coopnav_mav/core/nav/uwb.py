@@ -132,6 +132,7 @@ class UwbFusion:
         self.residual_m = math.nan
         self.test_ratio = math.nan
         self.t_used = -math.inf
+        self.fused_t: dict[int, float] = {}  # per anchor, the time of its last range fused
         self.last_range_m = math.nan
         self.p_nlos = math.nan  # the last range's probability of a blocked direct path
 
@@ -150,7 +151,18 @@ class UwbFusion:
 
     def update(self, u: UwbRange) -> None:
         """Fuse one range the filter :meth:`admits`, its motion and covariance propagated
-        to the range's time."""
+        to the range's time; :attr:`fused_t` notes it when the filter took it."""
+        used = self.fs.counters["uwb_used"]
+        self._update(u)
+        self.note_fused(u, used)
+
+    def note_fused(self, u: UwbRange, used_before: int) -> None:
+        """``u`` in :attr:`fused_t` when the filter took it: its ``uwb_used`` count rose
+        from ``used_before`` while fusing it (here, or in the differential fusion)."""
+        if self.fs.counters["uwb_used"] > used_before:
+            self.fused_t[u.anchor_id] = float(u.t_gps_s)
+
+    def _update(self, u: UwbRange) -> None:
         fs = self.fs
         c, cnt = fs.cfg, fs.counters
         a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
