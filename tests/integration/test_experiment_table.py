@@ -229,3 +229,23 @@ def test_a_ugv_starting_inside_the_inflated_zone_steps_out_and_the_truth_stays_c
     assert p["ugv_path_m"] > 15.0
     assert p["keepout_violation_s"] == 0.0
     assert p["ugv_min_distance_m"] > p["keepout_radius_m"]
+
+
+@pytest.mark.parametrize("filt", ["single", "differential"])
+def test_the_keep_out_has_the_ranges_the_filter_fused(filt, monkeypatch):
+    """The range's floor joins the keep-out on every epoch whose range the filter took,
+    whichever filter: the differential one fuses the instant's ranges when it closes."""
+    import coopnav_mav.core.planning as planning
+
+    epochs = []
+    real = planning.range_floor_m
+
+    def spy(*args, **kw):
+        epochs.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(planning, "range_floor_m", spy)
+    r = table.fly(table.Job("building", "gps", 12, 12.0, "feasible", filter=filt))
+    assert r["uwb_used"] >= 10
+    # two zones an epoch (reaction, sweep), one range each
+    assert len(epochs) >= 2 * (r["uwb_used"] - 1), (len(epochs), r["uwb_used"])
