@@ -73,8 +73,8 @@ def test_every_strategy_flies_the_same_worlds(tiny):
     # the UGV's own error: its report against its truth, metres in the building
     assert all(0.0 < p["rms_3d_ugv_m"] < 20.0 for p in parked["per_run"])
     assert all(p["rms_3d_ugv_m"] is None for p in none["per_run"])  # no UGV, no report
-    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (seed 4: the
-        # UAV's track sweeps past the UGV's start for most of the 30 s)
+    for name in PLANNED:  # a planned UGV drives, unless the keep-out holds it (where the
+        # UAV may be surrounds the UGV: every step nears some of it)
         for p in s[name]["per_run"]:
             held = p["keepout_steps"].get("holding", 0)
             assert p["ugv_path_m"] > 10.0 or held >= 10, (name, p["seed"], held)
@@ -201,8 +201,8 @@ def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(planning, "plan_steps", spy)
-    # seed 5: the UGV drives from the start (on seed 4 the keep-out holds it while the UAV
-    # passes, and there is no travel to space the lines of sight by)
+    # seed 5: the UGV drives from the start (a UGV that first backs out of the keep-out
+    # travels less to space the lines of sight by)
     table.fly(table.Job("building", "gps", 5, 15.0, "feasible"))
     assert len(seen) >= 10
     last = seen[-1]
@@ -213,3 +213,39 @@ def test_the_companion_gives_the_planner_the_filters_terms(monkeypatch):
     assert 2 <= len(hist) <= 10  # ~14 m of travel at 1 m per epoch, one point per 2 m
     assert np.all(np.linalg.norm(np.diff(hist, axis=0), axis=1) >= 2.0)
     assert last["prev_targets"][0] is not None
+
+
+def test_a_ugv_starting_inside_the_inflated_zone_steps_out_and_the_truth_stays_clear():
+    """Seed 12 (the building, the demo's scenario): the UGV starts inside the keep-out the
+    estimate's uncertainty inflates (a three-satellite sky), the range proving the UAV
+    farther.  It backs away until the discs and the range together prove it clear, then
+    drives -- where on the range's proof alone it was held almost the whole run -- and its
+    true distance to the UAV never falls below the radius."""
+    r = table.fly(table.Job("building", "gps", 12, 30.0, "feasible"))
+    p = table.run_summary(r, r["seq"])
+    steps = p["keepout_steps"]
+    assert steps.get("backing away", 0) >= 3, steps
+    assert steps.get("holding", 0) <= 5, steps
+    assert p["ugv_path_m"] > 15.0
+    assert p["keepout_violation_s"] == 0.0
+    assert p["ugv_min_distance_m"] > p["keepout_radius_m"]
+
+
+@pytest.mark.parametrize("filt", ["single", "differential"])
+def test_the_keep_out_has_the_ranges_the_filter_fused(filt, monkeypatch):
+    """The range's floor joins the keep-out on every epoch whose range the filter took,
+    whichever filter: the differential one fuses the instant's ranges when it closes."""
+    import coopnav_mav.core.planning as planning
+
+    epochs = []
+    real = planning.range_floor_m
+
+    def spy(*args, **kw):
+        epochs.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(planning, "range_floor_m", spy)
+    r = table.fly(table.Job("building", "gps", 12, 12.0, "feasible", filter=filt))
+    assert r["uwb_used"] >= 10
+    # two zones an epoch (reaction, sweep), one range each
+    assert len(epochs) >= 2 * (r["uwb_used"] - 1), (len(epochs), r["uwb_used"])
