@@ -198,3 +198,87 @@ def test_the_status_of_a_filter_without_the_fusion_is_single():
     nav = Navigator()
     s = nav.differential()
     assert s.fix_state == "single" and math.isnan(s.ratio) and np.all(np.isnan(s.baseline_ecef_m))
+
+
+def _ambiguity_bound(sc, ds, n_epochs: int, sigma_range_m: float) -> tuple[tuple, np.ndarray]:
+    """``(sat_ids, Q)``: the smallest covariance (cycles^2) any estimator can reach for the
+    double-differenced L1 ambiguities (against the first satellite) of the run's first
+    ``n_epochs``, given the UAV's path relative to its start exactly (the best an INS
+    could do): generalised least squares of the unknown start vector ``d0`` and the
+    integers as reals on every epoch's double-differenced carrier and code, both
+    receivers' multipath first-order Gauss-Markov per satellite as the simulator draws it
+    (:mod:`sitl_sim.receiver`), and the range ``|d| + eps`` of white ``sigma_range_m``.
+    The UAV must keep one set of satellites, all the UGV's too (asserted)."""
+    from coopnav_mav.core.sensor_specs import multipath_scale
+
+    A = ds.arrays
+    tabs = [
+        {k.split(".", 2)[2]: A[k] for k in A if k.startswith(f"gnss.{v}.")} for v in ("uav", "ugv")
+    ]
+
+    def sats(g, e):
+        return tuple(g["sat_id"][g["start"][e] : g["start"][e + 1]].tolist())
+
+    ids = sats(tabs[0], 0)
+    assert all(sats(tabs[0], e) == ids and set(ids) <= set(sats(tabs[1], e))
+               for e in range(n_epochs))  # fmt: skip
+    g = tabs[0]
+    idx = np.array([g["start"][e] + np.arange(len(ids)) for e in range(n_epochs)])  # (E, S)
+    el = g["el_rad"][idx]
+    pu = A["truth.uav.pos_ecef_m"][:n_epochs]
+    d = pu - A["truth.ugv.pos_ecef_m"][:n_epochs]
+    los = g["sat_pos_ecef_m"][idx] - pu[:, None, :]
+    los /= np.linalg.norm(los, axis=2, keepdims=True)
+    S, K, E = len(ids), len(ids) - 1, n_epochs
+    D = np.hstack((-np.ones((K, 1)), np.eye(K)))
+    lam = float(g["wavelength_m"][0])
+    lag = np.abs(np.subtract.outer(np.arange(E), np.arange(E)))
+
+    def dd_cov(code: bool) -> np.ndarray:  # (E K, E K), epoch-major
+        C = np.zeros((E, S, E, S))
+        for j in range(S):
+            for spec in (sc.uav_gnss, sc.ugv_gnss):
+                s = (spec.mp_sigma_m if code else spec.mp_phase_sigma_m) * multipath_scale(
+                    spec.mp_el_model, el[:, j]
+                )
+                w = spec.code_sigma_m**2 if code else spec.phase_noise_sigma_m(el[:, j]) ** 2
+                C[:, j, :, j] += np.outer(s, s) * np.exp(-lag / spec.mp_tau_s) + np.diag(
+                    np.broadcast_to(w, (E,)))  # fmt: skip
+        C = np.einsum("ks,esft,lt->ekfl", D, C, D)
+        return C.reshape(E * K, E * K)
+
+    G = np.einsum("ks,esx->ekx", D, los).reshape(E * K, 3)  # d(DD range)/d(d0)
+    H_phase = np.hstack((G, np.tile(lam * np.eye(K), (E, 1))))
+    H_code = np.hstack((G, np.zeros((E * K, K))))
+    H_range = np.hstack((d / np.linalg.norm(d, axis=1, keepdims=True), np.zeros((E, K))))
+    info = (H_phase.T @ np.linalg.solve(dd_cov(False), H_phase)
+            + H_code.T @ np.linalg.solve(dd_cov(True), H_code)
+            + H_range.T @ H_range / sigma_range_m**2)  # fmt: skip
+    return ids, np.linalg.inv(info)[3:, 3:]
+
+
+@pytest.mark.slow
+def test_with_the_range_the_float_ambiguities_approach_the_bound_of_the_geometry():
+    """Urban canyon, seed 1 (four satellites all the way, L1, the filter told the truth):
+    the float double-differenced ambiguities after 240 s are within 2.5 times (in sigma:
+    the generalised variance's root, whatever the reference satellite) of the smallest
+    covariance the run's geometry allows with the filter's range noise -- phase, code and
+    range all counted, the UAV's path known (:func:`_ambiguity_bound`) -- and not below it.
+    The range's along-range information must follow the relative vector as the double
+    differences shrink it across the range: with the range's identity imposed once, at
+    its first tie, the ratio is 2.8 on this run."""
+    seed, duration_s = 1, 240.0
+    sc = load_scenario("urban-canyon", seed=seed, duration_s=duration_s)
+    ds = generate(sc, seed, duration_s)
+    nav, epochs = flight(nav_config(sc, differential="auto", use_uwb=True))
+    for _ in epochs(ds.events()):
+        pass
+    ids, Q_bound = _ambiguity_bound(sc, ds, int(duration_s * sc.gnss_hz), sc.uwb.filter_sigma_m)
+    es = nav.state.es
+    i = es.indices([(s, "sdamb_L1") for s in ids])
+    assert np.all(i >= 0)
+    T = np.hstack((-np.ones((len(ids) - 1, 1)), np.eye(len(ids) - 1)))
+    Q = T @ es.P[np.ix_(i, i)] @ T.T
+    ratio = (np.linalg.det(Q) / np.linalg.det(Q_bound)) ** (1.0 / (2 * len(ids) - 2))
+    assert 1.0 <= ratio <= 2.5, ratio
+    assert nav.counters["dd_range_retie"] >= 1

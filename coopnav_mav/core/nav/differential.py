@@ -115,10 +115,14 @@ SD_PMP = "sdpmp"
 COUNTERS = (
     "dd_epochs", "dd_code_used", "dd_phase_used", "dd_phase_rejected", "dd_amb_new",
     "dd_amb_reset", "slip_lli", "slip_gf", "slip_doppler", "ar_fixed", "ar_float",
-    "ar_refused", "ar_coarse", "ar_hold", "dd_range_linear", "dd_range_inconsistent",
+    "ar_refused", "ar_coarse", "ar_hold", "dd_range_linear", "dd_range_retie",
+    "dd_range_inconsistent",
 )  # fmt: skip
 """The differential fusion's counters (in the hypothesis' ``fs.counters``)."""
 POS_COLS = np.arange(POS.start, POS.stop)
+RETIE_FACTOR = 4.0
+"""A tied track's identity is imposed again when the curvature's variance has fallen by
+this factor since its tie (:meth:`DifferentialFusion._impose_identity`)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -153,7 +157,10 @@ class _Track(CurvTrack):
     """A range track of the double differences (module docstring), kept among the range
     fusion's own (``UwbFusion.tracks``, which report the free ones' spheres): ``mode`` is
     ``free`` until the track's identity is in the filter, then ``moments``; the report's
-    white part is a state here, so ``W`` is zero."""
+    white part is a state here, so ``W`` is zero.  ``v2_tie_m2``: the moments' variance the
+    identity was last imposed with."""
+
+    v2_tie_m2: float = math.inf
 
 
 def _curv_key(anchor_id: int) -> tuple:
@@ -683,8 +690,7 @@ class DifferentialFusion:
             p_nlos = w._fuse_mixture(u, h, pred_rest + float(es.x[i_c]), rvar, p_nlos)
         beta, beta_var = uwb_range.bias(c.uwb, p_nlos)
         noise = rvar + beta_var
-        if tr.mode == FREE:
-            self._impose_identity(tr, key, u_new, t, a, cols, M, noise)
+        self._impose_identity(tr, key, u_new, t, a, cols, M, noise)
         tr.u = u_new
         tr.r_mark = fs.motion.pos_at(t)
         tr.corr_mark = fs.pos_corr_total_m.copy()
@@ -703,18 +709,36 @@ class DifferentialFusion:
     def _impose_identity(self, tr, key, u_ref, t, a, cols, M, noise_m2: float) -> None:
         """Once the relative vector is known well enough that the curvature is as small
         as the radio's noise (its moments' variance below it), the track's identity
-        ``c = |d| - u . d`` goes into the running filter, once, linearised at the estimate
+        ``c = |d| - u . d`` goes into the running filter, linearised at the estimate
         with its second-order moments (Gelb): ``x_c + dc = c_u(d) + grad . dd + b2 + v``,
         ``v`` of variance ``v2``, gated.  From then on the range's along-range information
         is the filter's, which the ambiguities need; before, the identity is applied when a
-        solution is reported (the sphere of a free track, :meth:`.uwb.UwbFusion.sphere_terms`)."""
+        solution is reported (the sphere of a free track, :meth:`.uwb.UwbFusion.sphere_terms`).
+
+        Tied, the curvature state keeps the variance it was tied with (the ranges see
+        ``u . d + c`` only) while the double differences go on shrinking the relative
+        vector's spread, and with it the curvature's: the identity is imposed again when
+        the present ``v2`` has fallen to ``1 / RETIE_FACTOR`` of the first tie's, if that tie
+        was above ``1 / RETIE_FACTOR`` of the radio's noise, so the range's along-range
+        information follows the geometry instead of staying at the first tie's.  Two ties a
+        track at most; the second's linearisation error is counted as new, at most a
+        quarter more information than it holds.  (Tying earlier, at ten times the radio's
+        sigma, was measured and left: where the filter's multipath model is half the
+        truth, the first epoch's tie takes a cross-range error of tens of metres for a few
+        and holds the along-range metres off: ``docs/filter.md``.)"""
         fs = self.fs
         es = fs.es
         d = uwb_range.relative_ecef(fs.motion.pos_at(t), a, M, es.x[cols])
         rho = float(np.linalg.norm(d))
         B = self._relative(cols, M)
         b2, v2 = uwb_range.curvature(d / rho, rho, B @ es.P @ B.T)
-        if v2 > noise_m2:
+        if tr.mode == FREE:
+            limit = noise_m2
+        elif tr.v2_tie_m2 > noise_m2 / RETIE_FACTOR:
+            limit = tr.v2_tie_m2 / RETIE_FACTOR
+        else:
+            return  # tied within the radio's noise: a new tie would add next to nothing
+        if v2 > limit:
             return
         i_c = es.index(key)
         grad = d / rho - u_ref
@@ -723,15 +747,17 @@ class DifferentialFusion:
         y = rho - float(u_ref @ d) + b2 - float(es.x[i_c])
         # gated as the range is: through the curvature the range's along-range value meets
         # the double differences' here, and a range they disagree with stays out of the
-        # running filter (the track stays free; the fix check still sees it)
-        res = scalar_update(es.P, h, y, max(v2, MIN_CURV_VAR_M2), fs.cfg.gate_uwb_chi2)
+        # running filter (the track stays as it was; the fix check still sees it)
+        v2 = max(v2, MIN_CURV_VAR_M2)
+        res = scalar_update(es.P, h, y, v2, fs.cfg.gate_uwb_chi2)
         if not res.accepted[0]:
             fs.counters["dd_range_inconsistent"] += 1
             return
         es.P = res.P
         fs.feedback(res.dx)
+        fs.counters["dd_range_linear" if tr.mode == FREE else "dd_range_retie"] += 1
         tr.mode = MOMENTS
-        fs.counters["dd_range_linear"] += 1
+        tr.v2_tie_m2 = v2
 
     # --------------------------------------------------------------------- ambiguities
     def _resolve(self, t, lay_p, pg, cols, M, a, check, n_sats: int) -> None:
