@@ -446,9 +446,7 @@ class DifferentialFusion:
         self._update(lay_c, lay_p, pg, clk_r, clk_b, code_sd, phase_sd, lam, cols, M)
         check = None
         for u in mine:
-            used = fs.counters["uwb_used"]
             check = self._fuse_range(u, cols, M, terms.W) or check
-            self.uwb.note_fused(u, used)
         self._resolve(t, lay_p, pg, cols, M, a, check if c.ar_range_check else None, len(ids))
         return others
 
@@ -681,7 +679,7 @@ class DifferentialFusion:
         pred_rest = uwb_range.predict_state(r, a, es.x, cols, M, None, i_b, 0.0)
         if free_start:
             beta, beta_var = uwb_range.bias(c.uwb, p_nlos)
-            w._diffuse_curv(key, u.range_m - pred_rest - beta, h_rest, rvar + beta_var)
+            w._diffuse_curv(key, u, u.range_m - pred_rest - beta, h_rest, rvar + beta_var)
             w.p_nlos = p_nlos
         else:
             # the range fusion's own scalar update (its blocked-path mixture, gate, score,

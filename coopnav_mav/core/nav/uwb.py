@@ -152,17 +152,6 @@ class UwbFusion:
     def update(self, u: UwbRange) -> None:
         """Fuse one range the filter :meth:`admits`, its motion and covariance propagated
         to the range's time; :attr:`fused_t` notes it when the filter took it."""
-        used = self.fs.counters["uwb_used"]
-        self._update(u)
-        self.note_fused(u, used)
-
-    def note_fused(self, u: UwbRange, used_before: int) -> None:
-        """``u`` in :attr:`fused_t` when the filter took it: its ``uwb_used`` count rose
-        from ``used_before`` while fusing it (here, or in the differential fusion)."""
-        if self.fs.counters["uwb_used"] > used_before:
-            self.fused_t[u.anchor_id] = float(u.t_gps_s)
-
-    def _update(self, u: UwbRange) -> None:
         fs = self.fs
         c, cnt = fs.cfg, fs.counters
         a = np.asarray(u.anchor_pos_ecef_m, dtype=float)
@@ -237,7 +226,7 @@ class UwbFusion:
             pred_rest += float(es.x[i_r])
         if free_start:
             b, b_var = uwb_range.bias(c.uwb, p_nlos)
-            self._diffuse_curv(key, u.range_m - pred_rest - b, h_rest, rvar + b_var)
+            self._diffuse_curv(key, u, u.range_m - pred_rest - b, h_rest, rvar + b_var)
         else:
             i_c = es.index(key)
             h = h_rest.copy()
@@ -373,7 +362,8 @@ class UwbFusion:
         else:
             es.add([key], np.array([mean_m]), np.array([var]), np.array([math.inf]), np.zeros(1))
 
-    def _diffuse_curv(self, key, innovation_m: float, h_rest: np.ndarray, rvar: float) -> None:
+    def _diffuse_curv(self, key, u: UwbRange, innovation_m: float, h_rest: np.ndarray,
+                      rvar: float) -> None:  # fmt: skip
         """Start a free curvature from this range with no information from it: ``c`` is
         what the range says once the rest of its row is taken out (``y - h_rest x``), its
         error the rest's and the range's own, ``delta_c = -h_rest . delta_x - eps``; so
@@ -397,8 +387,13 @@ class UwbFusion:
         P[:, i_c] = row
         self.residual_m = 0.0
         self.test_ratio = 0.0
-        fs.counters["uwb_used"] += 1
+        self._taken(u)
         self.t_used = fs.motion.t
+
+    def _taken(self, u: UwbRange) -> None:
+        """The filter took range ``u`` (both filters' one place to say so)."""
+        self.fs.counters["uwb_used"] += 1
+        self.fused_t[u.anchor_id] = float(u.t_gps_s)
 
     # ------------------------------------------------------------------ range update
     def _fuse(self, u: UwbRange, h: np.ndarray, pred_m: float, rvar: float) -> None:
@@ -414,7 +409,7 @@ class UwbFusion:
         if res.accepted[0]:
             es.P = res.P
             fs.feedback(res.dx)
-            cnt["uwb_used"] += 1
+            self._taken(u)
             self.t_used = u.t_gps_s
         else:
             cnt["uwb_rejected"] += 1
